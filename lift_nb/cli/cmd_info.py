@@ -1,0 +1,71 @@
+"""`lift info PATH`: summarise any supported input."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+
+def describe(path) -> dict:
+    """A JSON-friendly summary of a LiFT sequence, HCI scene or grid folder."""
+    from ..io import LiftSequence, open_any
+
+    obj = open_any(path)
+    if isinstance(obj, LiftSequence):
+        W, H = obj.image_size()
+        gt = []
+        if obj.obj_to_cam is not None:
+            gt.append("object poses")
+        if obj.has_masks:
+            gt.append("masks")
+        if obj.depth_path(0, "sensor").is_file():
+            gt.append("sensor depth")
+        if obj.depth_path(0, "gt").is_file():
+            gt.append("exact depth")
+        if obj.mesh_path is not None:
+            gt.append("mesh")
+        return {"format": "lift", "path": str(obj.root), "views": [obj.S, obj.T], "size": [W, H],
+                "frames": len(obj), "K": obj.K.tolist(), "baseline_m": obj.baseline, "prompt": obj.prompt,
+                "ground_truth": gt}
+    lf = obj
+    gt = []
+    if "gt_disparity" in lf.meta:
+        gt.append("disparity")
+    if lf.depth is not None:
+        gt.append("depth")
+    return {"format": lf.meta.get("format"), "path": lf.meta.get("path"), "views": [lf.S, lf.T],
+            "size": [lf.W, lf.H], "frames": 1,
+            "K": None if not np.isfinite(lf.K).all() else lf.K.tolist(),
+            "baseline_m": lf.baseline if np.isfinite(lf.baseline) else None, "ground_truth": gt}
+
+
+def format_info(info: dict) -> str:
+    K = info["K"]
+    lines = [
+        f"format      {info['format']}",
+        f"path        {info['path']}",
+        f"views       {info['views'][0]} x {info['views'][1]}",
+        f"size        {info['size'][0]} x {info['size'][1]} px",
+        f"frames      {info['frames']}",
+        "K           unknown (uncalibrated)" if K is None else
+        f"K           fx {K[0][0]:.2f}  fy {K[1][1]:.2f}  cx {K[0][2]:.2f}  cy {K[1][2]:.2f}",
+        "baseline    unknown" if info["baseline_m"] is None else f"baseline    {info['baseline_m'] * 1000:.3f} mm",
+        f"ground truth {', '.join(info['ground_truth']) or 'none'}",
+    ]
+    if info.get("prompt"):
+        lines.append(f"prompt      {info['prompt']!r}")
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    info = describe(args.path)
+    print(json.dumps(info, indent=2) if args.json else format_info(info))
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("info", help="summarise a LiFT sequence, HCI scene or NAME_RR_CC.png folder")
+    p.add_argument("path")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.set_defaults(func=run)
