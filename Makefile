@@ -1,0 +1,59 @@
+# lift_nb — two commands on a fresh machine: `make demo` and `make test`.
+# Both create .venv when missing, install system libraries (as root, when missing), torch==2.13.0
+# first (the CPU wheel; anything else could pull a multi-GB CUDA build), then the pinned rest.
+
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+PIP    := $(VENV)/bin/pip -q --disable-pip-version-check
+STAMP  := $(VENV)/.installed
+export HF_HUB_OFFLINE := 1
+export TRANSFORMERS_OFFLINE := 1
+export MPLBACKEND := Agg
+export VTK_DEFAULT_OPENGL_WINDOW := vtkEGLRenderWindow
+export PYTHONWARNINGS := ignore::DeprecationWarning
+
+.PHONY: demo test lab data reports notebooks benchmarks clean-venv syslibs
+
+$(STAMP): requirements.txt pyproject.toml
+	@$(MAKE) --no-print-directory syslibs
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	@echo "installing torch==2.13.0 (CPU) ..."
+	@$(PIP) install torch==2.13.0 2>&1 | grep -v "^WARNING: Location" || true
+	@$(PY) -c "import torch" || { echo "torch install failed"; exit 1; }
+	@echo "installing pinned requirements ..."
+	@$(PIP) install -r requirements.txt 2>&1 | grep -v "^WARNING: Location" || true
+	@$(PIP) install --no-deps -e . 2>&1 | grep -v "^WARNING: Location" || true
+	@$(PY) -c "import numpy, scipy, cv2, open3d, kornia, numba, papermill, lift_nb" || { echo "install incomplete"; exit 1; }
+	@touch $(STAMP)
+
+# open3d needs libusb-1.0 at import time; it is not on a fresh Debian image.
+syslibs:
+	@if ! ldconfig -p 2>/dev/null | grep -q libusb-1.0.so.0; then \
+	  if [ "$$(id -u)" = "0" ] && command -v apt-get >/dev/null; then \
+	    echo "installing libusb-1.0-0 ..."; \
+	    (apt-get update -qq && apt-get install -y -qq libusb-1.0-0) >/dev/null || { echo "apt-get install libusb-1.0-0 failed"; exit 1; }; \
+	  else echo "warning: libusb-1.0-0 is missing and cannot be installed (not root): open3d will not import"; fi; \
+	fi
+
+demo: $(STAMP)
+	$(PY) -m lift_nb.demo
+
+test: $(STAMP)
+	$(PY) tools/build_notebooks.py --check
+	$(PY) -m pytest -q
+
+lab: $(STAMP)
+	$(VENV)/bin/jupyter lab --no-browser --ip=127.0.0.1 notebooks/
+
+notebooks: $(STAMP)
+	$(PY) tools/build_notebooks.py
+
+data: $(STAMP)
+	$(PY) -m lift_nb.synthetic.suite --out data/synthetic
+
+benchmarks: $(STAMP)
+	@for b in benchmarks/*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
+
+clean-venv:
+	rm -rf $(VENV)
