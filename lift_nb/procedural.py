@@ -64,7 +64,7 @@ class ProceduralScene:
 
     def _box_colour(self, P: np.ndarray) -> np.ndarray:
         freq, phase, amp = self._texture_params()["box"]
-        c = 0.5 + 0.5 * np.sin(P @ freq.T + phase) @ amp / amp.sum(0) * 0.8
+        c = 0.5 + 1.1 * (np.sin(P @ freq.T + phase) @ amp / amp.sum(0))
         # A bright corner patch breaks the box's remaining symmetries in colour.
         h = np.asarray(self.box_size) / 2
         corner = np.all(P > h * 0.4, axis=-1)

@@ -1,0 +1,51 @@
+"""Every notebook runs headless in smoke mode and follows the notebook rules."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
+REQUIRED_PARAMETERS = ("smoke", "seed", "device", "out_dir")
+
+
+def _cells(nb_path):
+    return json.loads(nb_path.read_text())["cells"]
+
+
+@pytest.mark.parametrize("nb_path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_notebook_rules(nb_path):
+    cells = _cells(nb_path)
+    code = [c for c in cells if c["cell_type"] == "code"]
+    assert code and "parameters" in code[0].get("metadata", {}).get("tags", []), "first code cell must be tagged"
+    src = "".join(code[0]["source"])
+    for name in REQUIRED_PARAMETERS:
+        assert f"{name} =" in src, f"parameter {name} missing"
+    assert all(not c.get("outputs") for c in code), "committed with outputs"
+    assert any("import lift_nb" in "".join(c["source"]) for c in code)
+
+
+@pytest.mark.parametrize("nb_path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_papermill_sees_every_parameter(nb_path):
+    """papermill must parse every line of the parameters cell (a quote or '=' in a comment breaks it)."""
+    import re
+
+    import papermill
+
+    src = "".join(next(c for c in _cells(nb_path) if c["cell_type"] == "code")["source"])
+    assigned = {m.group(1) for m in re.finditer(r"^(\w+)\s*=", src, flags=re.M)}
+    assert set(papermill.inspect_notebook(str(nb_path))) == assigned
+
+
+@pytest.mark.parametrize("nb_path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_notebook_runs_in_smoke_mode(nb_path, tmp_path):
+    import papermill
+
+    out_dir = tmp_path / "out"
+    papermill.execute_notebook(str(nb_path), str(tmp_path / nb_path.name),
+                               parameters={"smoke": True, "out_dir": str(out_dir), "seed": 0},
+                               cwd=str(nb_path.parents[1]), kernel_name="python3", progress_bar=False,
+                               execution_timeout=300)
+    assert list(out_dir.glob("*.png")), "the notebook saved no figure"
