@@ -46,7 +46,7 @@ class RegistrationConfig:
     scale_to_object: bool = False  # multiply every distance by object_diagonal / reference_diagonal
     reference_diagonal: float = 0.2  # object diagonal the metric values above were chosen for
     seed: int = 0
-    deterministic: bool = True  # single-threaded seeded RANSAC (repeatable); False = all threads
+    deterministic: bool = True  # single-threaded and seeded: bit-identical reruns; False = all threads
 
     def scaled(self, object_diagonal: float | None) -> "RegistrationConfig":
         if not self.scale_to_object or object_diagonal is None:
@@ -133,10 +133,17 @@ def register_point_clouds(source_points: np.ndarray, target_points: np.ndarray,
     Returns:
         RegistrationResult with the source→target transform and the fitness of both stages.
     """
+    cfg = (config or RegistrationConfig()).scaled(object_diagonal(source_points))
+    # Open3D's parallel reductions (RANSAC, normals, ICP) vary in the last bits from run to run.
+    with _single_thread(cfg.deterministic):
+        return _register(source_points, target_points, source_colors, target_colors, cfg, init, global_stage)
+
+
+def _register(source_points, target_points, source_colors, target_colors, cfg: RegistrationConfig, init,
+              global_stage: bool) -> RegistrationResult:
     import open3d as o3d
 
     reg = o3d.pipelines.registration
-    cfg = (config or RegistrationConfig()).scaled(object_diagonal(source_points))
     use_color = source_colors is not None and target_colors is not None
     src = _cloud(source_points, source_colors if use_color else None, "source cloud")
     tgt = _cloud(target_points, target_colors if use_color else None, "target cloud")
@@ -161,13 +168,12 @@ def register_point_clouds(source_points: np.ndarray, target_points: np.ndarray,
         seconds["features"] = time.perf_counter() - t0
         t1 = time.perf_counter()
         o3d.utility.random.seed(cfg.seed)
-        with _single_thread(cfg.deterministic):
-            r = reg.registration_ransac_based_on_feature_matching(
-                feats[0][0], feats[1][0], feats[0][1], feats[1][1], cfg.mutual_filter, cfg.ransac_distance,
-                reg.TransformationEstimationPointToPoint(False), cfg.ransac_n,
-                [reg.CorrespondenceCheckerBasedOnEdgeLength(cfg.edge_length_ratio),
-                 reg.CorrespondenceCheckerBasedOnDistance(cfg.ransac_distance)],
-                reg.RANSACConvergenceCriteria(cfg.ransac_max_iterations, cfg.ransac_confidence))
+        r = reg.registration_ransac_based_on_feature_matching(
+            feats[0][0], feats[1][0], feats[0][1], feats[1][1], cfg.mutual_filter, cfg.ransac_distance,
+            reg.TransformationEstimationPointToPoint(False), cfg.ransac_n,
+            [reg.CorrespondenceCheckerBasedOnEdgeLength(cfg.edge_length_ratio),
+             reg.CorrespondenceCheckerBasedOnDistance(cfg.ransac_distance)],
+            reg.RANSACConvergenceCriteria(cfg.ransac_max_iterations, cfg.ransac_confidence))
         seconds["ransac"] = time.perf_counter() - t1
         T_global = np.asarray(r.transformation) @ T0
     else:
