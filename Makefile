@@ -20,7 +20,7 @@ $(STAMP): requirements.txt pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	@echo "installing torch==2.13.0 (CPU) ..."
 	@$(PIP) install torch==2.13.0 2>&1 | grep -v "^WARNING: Location" || true
-	@$(PY) -c "import torch" || { echo "torch install failed"; exit 1; }
+	@$(PY) -W ignore -c "import torch" || { echo "torch install failed"; exit 1; }
 	@echo "installing pinned requirements ..."
 	@$(PIP) install -r requirements.txt 2>&1 | grep -v "^WARNING: Location" || true
 	@$(PIP) install --no-deps -e . 2>&1 | grep -v "^WARNING: Location" || true

@@ -24,7 +24,8 @@ def build(src: Path) -> str:
     nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
     nb.metadata["language_info"] = {"name": "python"}
     nb.metadata.pop("jupytext", None)
-    for cell in nb.cells:
+    for i, cell in enumerate(nb.cells):
+        cell["id"] = f"cell-{i:03d}"  # stable ids: rebuilding an unchanged source changes nothing
         if cell.cell_type == "code":
             cell.outputs = []
             cell.execution_count = None
