@@ -1,0 +1,193 @@
+"""Photometric pose refinement by joint rasterisation (paper §3.3, supplementary).
+
+The current frame's Gaussians G_{t+1} are moved back into frame t by A(ξ) = inv(rel) and rendered
+together with the previous frame's Gaussians G_t. When the motion is right the two sets coincide and
+the union reproduces the subviews L_t; a wrong motion shows as a ghosted double image and a coverage
+error. We minimise
+
+    loss(ξ) = mean |render_rgb(G_t ∪ A(ξ) G_{t+1}) − L_t·M_t| + w_mask · (1 − Dice(render_alpha, M_t))
+
+over the subviews (ambient colour only: SH degree 0), and keep the pose of the minimum-loss step.
+
+Parametrisation: A(ξ) = C · exp(ξ) · C⁻¹ · A₀, with C the translation to G_t's centroid, so ξ's
+rotation turns the object about its own centre and does not drag it sideways; ξ = (ρ, ω) is the
+se(3) vector of lift_nb.refine.se3. The coarse estimate A₀ is the starting point (ξ = 0, no random
+perturbation, so runs repeat).
+
+Supervision (`supervision`): "t" is the paper's equation (L_t only); "t+1" renders the union moved
+forward, rel·G_t ∪ G_{t+1}, against L_{t+1}; "both" sums the two (what the reference code does, with
+162 cameras) and is our default. Why: with L_t alone the loss has a degenerate direction — pushing
+G_{t+1} slightly *behind* G_t hides it, and G_t alone already reproduces L_t — so "t" drifts in depth.
+The second term penalises exactly that (then rel·G_t is in front and must match L_{t+1}). Measured on
+the procedural box (1° / 1.7 mm ADD start error, 40 steps, pose only): "both" 0.45 mm, "t" 2.1 mm.
+
+Where we differ from the reference code (lift6dof-paper-and-code.md §2.8): we optimise what the paper
+says — ξ together with G_{t+1}'s ambient colour (SH DC), log-scales, opacities and quaternions
+(`optimise_appearance`; the reference silently updates only ξ, available as `optimise_appearance=False`),
+at the rates the reference configures but never applies (appearance lr×0.1, opacity ×0.5: at the full
+base rate the colours absorb the misalignment and the pose gains less — 1.68 → 1.37 mm instead of
+→ 0.9 mm in tests/refine);
+the learning rate really decays ×0.1 every 20 steps (the reference passes the loss as the epoch, so it
+never decays); no per-image standardisation (our colours share one exposure), a per-pixel Dice-free
+L1 on masked images plus a soft-Dice coverage term against the true masks (the reference compares
+against all-ones masks).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from ..errors import LiftDataError
+from ..gaussians import Gaussians, transform
+from ..render import render
+from ..views import ViewSet
+from .se3 import se3_exp
+
+SUPERVISION = ("t", "t+1", "both")
+
+
+@dataclass
+class RefineConfig:
+    """Pose refinement settings; `paper()` and `fast()` are the presets."""
+
+    steps: int = 400  # optimisation steps (paper 400)
+    lr: float = 1e-3  # base learning rate (rotation)
+    translation_lr_scale: float = 0.1  # translation lr = lr × this
+    opacity_lr_scale: float = 0.5  # opacity lr = lr × this
+    appearance_lr_scale: float = 0.1  # colour, scale, quaternion lr = lr × this (the reference's intended 1e-4)
+    decay_every: int = 20  # StepLR period in steps ...
+    decay_gamma: float = 0.1  # ... and factor
+    supervision: str = "both"  # "both" (default; see module doc), "t" (the paper's equation), "t+1"
+    optimise_appearance: bool = True  # paper: also colour, scales, opacities, quats; False: pose only
+    mask_weight: float = 0.5  # weight of the soft-Dice coverage term
+    views_per_step: int | None = None  # random subviews per step (None: all)
+    backend: str = "auto"  # rasterizer backend
+    seed: int = 0
+
+    @staticmethod
+    def paper() -> "RefineConfig":
+        return RefineConfig()
+
+    @staticmethod
+    def fast() -> "RefineConfig":
+        return RefineConfig(steps=50, views_per_step=12)
+
+
+@dataclass
+class RefineResult:
+    """rel: (4, 4) refined frame-t → frame-t+1 motion (centre-camera frame). losses: per step;
+    best_step: the step whose pose was kept (0 = the coarse pose itself)."""
+
+    rel: np.ndarray
+    losses: list[float]
+    best_step: int
+    initial_loss: float
+    best_loss: float
+    seconds: float
+    rel_history: list[np.ndarray] = field(default_factory=list, repr=False)
+
+
+def _translation(c: torch.Tensor) -> torch.Tensor:
+    T = torch.eye(4, dtype=c.dtype)
+    T[:3, 3] = c
+    return T
+
+
+def _joint_loss(fixed: Gaussians, moving: Gaussians, A: torch.Tensor, views: ViewSet, cfg: RefineConfig) -> torch.Tensor:
+    union = Gaussians.cat([fixed, transform(moving, A)])
+    out = render(union, views.cam_to_world, views.K, views.width, views.height, sh_degree=0, backend=cfg.backend)
+    target = views.images * views.masks[..., None]
+    l1 = (out.rgb - target).abs().mean()
+    inter = (out.alpha * views.masks).sum()
+    dice = 1 - 2 * inter / (out.alpha.sum() + views.masks.sum() + 1e-6)
+    return l1 + cfg.mask_weight * dice
+
+
+def refine_relative_pose(prev: Gaussians, curr: Gaussians, views_prev: ViewSet, views_curr: ViewSet | None,
+                         rel_init: np.ndarray, config: RefineConfig | None = None,
+                         callback=None) -> RefineResult:
+    """Refine the relative motion rel (frame t → t+1) by joint rasterisation.
+
+    Args:
+        prev: G_t, frame-t Gaussians (kept fixed), centre-camera frame.
+        curr: G_{t+1}, frame-t+1 Gaussians (ambient colour and shape optimised on a copy).
+        views_prev: subviews of frame t (needed for supervision "t"/"both").
+        views_curr: subviews of frame t+1 (needed for "t+1"/"both"; may be None for "t").
+        rel_init: (4, 4) coarse motion, e.g. from registration.
+        config: settings (default: the paper preset).
+        callback: optional f(step, loss, rel (4, 4) numpy) called after every step.
+
+    Returns:
+        RefineResult with the minimum-loss motion.
+    """
+    cfg = config or RefineConfig()
+    if cfg.supervision not in SUPERVISION:
+        raise LiftDataError(f"supervision must be one of {SUPERVISION}, got {cfg.supervision!r}")
+    if cfg.supervision in ("t+1", "both") and views_curr is None:
+        raise LiftDataError(f"supervision {cfg.supervision!r} needs the current frame's views")
+    if len(prev) == 0 or len(curr) == 0:
+        raise LiftDataError("pose refinement needs non-empty Gaussian sets")
+    t_start = time.perf_counter()
+    dtype = torch.float32
+    gen = torch.Generator().manual_seed(cfg.seed)
+    fixed = prev.detach().to(dtype=dtype)
+    moving = curr.detach().to(dtype=dtype).clone()
+    A0 = torch.as_tensor(np.linalg.inv(np.asarray(rel_init, dtype=np.float64)), dtype=dtype)
+    c = fixed.means.mean(0).detach()
+    Cm, Ci = _translation(c), _translation(-c)
+
+    rho = torch.zeros(3, dtype=dtype, requires_grad=True)
+    omega = torch.zeros(3, dtype=dtype, requires_grad=True)
+    groups = [{"params": [omega], "lr": cfg.lr}, {"params": [rho], "lr": cfg.lr * cfg.translation_lr_scale}]
+    if cfg.optimise_appearance:
+        dc = moving.sh[:, :1].clone().requires_grad_(True)
+        rest = moving.sh[:, 1:].clone()
+        moving.log_scales.requires_grad_(True)
+        moving.quats.requires_grad_(True)
+        moving.opacity_logits.requires_grad_(True)
+        groups += [{"params": [dc, moving.log_scales, moving.quats], "lr": cfg.lr * cfg.appearance_lr_scale},
+                   {"params": [moving.opacity_logits], "lr": cfg.lr * cfg.opacity_lr_scale}]
+    opt = torch.optim.AdamW(groups, betas=(0.9, 0.99), weight_decay=0.0)
+    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=cfg.decay_every, gamma=cfg.decay_gamma)
+
+    def current_moving() -> Gaussians:
+        if not cfg.optimise_appearance:
+            return moving
+        return Gaussians(moving.means, moving.quats, moving.log_scales, moving.opacity_logits,
+                         torch.cat([dc, rest], 1))
+
+    def pick(vs: ViewSet) -> ViewSet:
+        if cfg.views_per_step is None or cfg.views_per_step >= len(vs):
+            return vs
+        return vs.subset(torch.randperm(len(vs), generator=gen)[: cfg.views_per_step])
+
+    losses, history = [], []
+    for step in range(cfg.steps + 1):
+        A = Cm @ se3_exp(torch.cat([rho, omega])) @ Ci @ A0
+        loss = torch.zeros((), dtype=dtype)
+        g = current_moving()
+        if cfg.supervision in ("t", "both"):
+            loss = loss + _joint_loss(fixed, g, A, pick(views_prev), cfg)
+        if cfg.supervision in ("t+1", "both"):
+            # The same alignment seen from frame t+1: move G_t forward by rel = inv(A).
+            loss = loss + _joint_loss(g, fixed, torch.linalg.inv(A), pick(views_curr), cfg)
+        losses.append(float(loss.detach()))
+        history.append(torch.linalg.inv(A.detach()).double().numpy())
+        if callback is not None:
+            callback(step, losses[-1], history[-1])
+        if step == cfg.steps:
+            break  # the last pose is evaluated, not stepped past
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        sched.step()
+        if cfg.optimise_appearance:
+            with torch.no_grad():
+                moving.quats /= moving.quats.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    best = int(np.argmin(losses))
+    return RefineResult(rel=history[best], losses=losses, best_step=best, initial_loss=losses[0],
+                        best_loss=losses[best], seconds=time.perf_counter() - t_start, rel_history=history)

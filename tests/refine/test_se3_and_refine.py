@@ -1,0 +1,89 @@
+import numpy as np
+import pytest
+import torch
+
+from lift_nb.errors import LiftDataError
+from lift_nb.geometry import make_pose, rotvec_to_matrix
+from lift_nb.gaussians import Gaussians
+from lift_nb.procedural import ProceduralScene, default_pose
+from lift_nb.refine import RefineConfig, refine_relative_pose, se3_exp, se3_log, so3_exp
+from lift_nb.views import ViewSet, object_box
+
+
+def test_se3_exp_matches_kornia_and_log_inverts_it():
+    from kornia.geometry.liegroup import Se3
+
+    rng = np.random.default_rng(0)
+    xi = torch.tensor(rng.normal(0, 0.7, (16, 6)), dtype=torch.float64)
+    xi[0] = 0
+    xi[1, 3:] = 1e-6
+    T = se3_exp(xi)
+    assert torch.allclose(T, Se3.exp(xi).matrix(), atol=1e-10)
+    assert torch.allclose(se3_log(T), xi, atol=1e-7)
+    R = so3_exp(xi[:, 3:])
+    assert torch.allclose(R @ R.transpose(1, 2), torch.eye(3, dtype=torch.float64).expand(16, 3, 3), atol=1e-12)
+
+
+@pytest.mark.parametrize("at_zero", [False, True])
+def test_se3_exp_gradcheck(at_zero):
+    xi = torch.zeros(2, 6, dtype=torch.float64) if at_zero else torch.randn(2, 6, dtype=torch.float64)
+    xi.requires_grad_(True)
+    assert torch.autograd.gradcheck(se3_exp, (xi,), eps=1e-6, atol=1e-6)
+
+
+def _surfel_gaussians(lf):
+    m = lf.centre_mask()
+    ys, xs = np.nonzero(m)
+    Z = lf.depth[ys, xs]
+    X = np.stack([(xs - lf.K[0, 2]) / lf.K[0, 0] * Z, (ys - lf.K[1, 2]) / lf.K[1, 1] * Z, Z], 1)
+    return Gaussians.from_points(torch.tensor(X, dtype=torch.float32), torch.tensor(lf.centre_view()[ys, xs]),
+                                 scale=torch.tensor(0.8 * Z / lf.K[0, 0], dtype=torch.float32), opacity=0.9,
+                                 sh_degree=0)
+
+
+@pytest.fixture(scope="module")
+def two_frames():
+    scene = ProceduralScene(size=(80, 60), views=(5, 5), fov_deg=26)
+    P0 = default_pose()
+    rel_true = make_pose(rotvec_to_matrix([0.0, 0.05, 0.02]), [0.004, 0.0, 0.002])
+    lf0, lf1 = scene.render(P0), scene.render(rel_true @ P0)
+    box = object_box([lf0.masks, lf1.masks])
+    return (_surfel_gaussians(lf0), _surfel_gaussians(lf1), ViewSet.from_lightfield(lf0, box),
+            ViewSet.from_lightfield(lf1, box), rel_true)
+
+
+def _add_mm(rel, rel_true, X):
+    a = X @ rel[:3, :3].T + rel[:3, 3]
+    b = X @ rel_true[:3, :3].T + rel_true[:3, 3]
+    return 1000 * np.linalg.norm(a - b, axis=1).mean()
+
+
+@pytest.mark.parametrize("appearance", [False, True])
+def test_refinement_reduces_a_known_pose_error(two_frames, appearance):
+    g0, g1, v0, v1, rel_true = two_frames
+    rel_init = make_pose(rotvec_to_matrix([0.0, 0.0, np.radians(1.0)]), [0.0015, -0.001, 0.0]) @ rel_true
+    X = g0.means.double().numpy()
+    cfg = RefineConfig(steps=24, views_per_step=6, supervision="both", optimise_appearance=appearance)
+    r = refine_relative_pose(g0, g1, v0, v1, rel_init, cfg)
+    before, after = _add_mm(rel_init, rel_true, X), _add_mm(r.rel, rel_true, X)
+    assert after < 0.7 * before, (before, after)
+    # The kept pose is the one of the minimum-loss step.
+    assert r.best_loss == min(r.losses) and np.array_equal(r.rel, r.rel_history[r.best_step])
+    assert len(r.losses) == cfg.steps + 1 and r.losses[0] == r.initial_loss
+
+
+def test_exact_start_is_a_fixed_point_of_the_min_loss_choice(two_frames):
+    g0, g1, v0, v1, rel_true = two_frames
+    r = refine_relative_pose(g0, g1, v0, v1, rel_true, RefineConfig(steps=4, views_per_step=4))
+    X = g0.means.double().numpy()
+    assert _add_mm(r.rel, rel_true, X) < 0.5  # starting at the truth, refinement stays there
+
+
+def test_bad_input(two_frames):
+    g0, g1, v0, v1, rel_true = two_frames
+    with pytest.raises(LiftDataError, match="supervision"):
+        refine_relative_pose(g0, g1, v0, v1, rel_true, RefineConfig(supervision="bogus"))
+    with pytest.raises(LiftDataError, match="current frame's views"):
+        refine_relative_pose(g0, g1, v0, None, rel_true, RefineConfig(supervision="both"))
+    with pytest.raises(LiftDataError, match="non-empty"):
+        refine_relative_pose(g0[:0], g1, v0, v1, rel_true, RefineConfig(steps=1))
