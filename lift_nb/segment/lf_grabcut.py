@@ -14,9 +14,9 @@ Steps (paper §3.1 asks for object masks in all subviews; this is our weight-fre
    background in a band of `band_px` around the edge, sure background outside — and a short graph
    cut on the same features. "frozen" reuses the centre view's colour models (one appearance model
    for all 81 views, no re-learning), "grabcut" re-learns them per view, "none" keeps the warped
-   masks. "none" is the default because it measured best on the procedural scenes
-   (benchmarks/bench_segment.py: the cut adds a one-pixel ring on the uncovered side of the object);
-   the cut is there for captures whose disparity is worse than the object's edge colours.
+   masks. With an estimated disparity (the normal case) the cut helps: on the procedural scene
+   with `lift_nb.disparity.dense_disparity` mean IoU goes from 0.923 ("none") to 0.934 ("frozen");
+   with exact disparity it costs a little (0.967 → 0.960), see benchmarks/bench_segment.py.
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ class LFGrabCutConfig:
     disparity_weight: float = 1.0
     disparity_init: bool = True
     min_layer_gap: float = 0.15
-    refine: str = "none"
+    refine: str = "frozen"
     refine_iterations: int = 2
     band_px: int = 1
     close_px: int = 1

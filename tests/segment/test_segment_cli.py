@@ -42,7 +42,8 @@ def test_lf_grabcut_with_a_box(seq_path, tmp_path, capsys):
 def test_foundation_with_a_model_dir(seq_path, tmp_path, tiny_model_dir):
     out = tmp_path / "f.npz"
     rc = main(["segment", str(seq_path), "--backend", "foundation", "--box", "25", "15", "70", "55",
-               "--model-dir", str(tiny_model_dir), "--device", "cpu", "--out", str(out)])
+               "--model-dir", str(tiny_model_dir), "--device", "cpu",
+               "--disparity-source", "depth", "--out", str(out)])
     assert rc == 0
     assert np.load(out)["masks"].shape == (9, 9, 72, 96)
 

@@ -16,7 +16,8 @@ def test_lf_grabcut_matches_exact_masks_in_every_view(procedural_lf, exact_dispa
     res = segment_lightfield(procedural_lf, "lf-grabcut", prompt=prompt, disparity=exact_disparity)
     assert res.masks.shape == procedural_lf.masks.shape and res.masks.dtype == bool
     iou = iou_per_view(res.masks, procedural_lf.masks)
-    # Measured 0.967 mean / 0.954 min; exact propagation of the GT centre mask alone reaches 0.97.
+    # Measured 0.960 mean / 0.935 min (0.967 / 0.954 with refine="none"); propagating the exact
+    # centre mask alone reaches 0.971 / 0.957, the limit set by anti-aliased edges and uncovered sides.
     assert iou.mean() > 0.94, iou
     assert iou.min() > 0.92, iou
     assert res.info["disparity_source"] == "given" and res.ok
