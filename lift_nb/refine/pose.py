@@ -19,14 +19,16 @@ forward, rel·G_t ∪ G_{t+1}, against L_{t+1}; "both" sums the two (what the re
 162 cameras) and is our default. Why: with L_t alone the loss has a degenerate direction — pushing
 G_{t+1} slightly *behind* G_t hides it, and G_t alone already reproduces L_t — so "t" drifts in depth.
 The second term penalises exactly that (then rel·G_t is in front and must match L_{t+1}). Measured on
-the procedural box (1° / 1.7 mm ADD start error, 40 steps, pose only): "both" 0.45 mm, "t" 2.1 mm.
+the procedural 9×9 box (1° / 1.7 mm ADD start error, 40 steps of 8 views, pose only): "both" 0.45 mm,
+"t" 2.1 mm.
 
 Where we differ from the reference code (lift6dof-paper-and-code.md §2.8): we optimise what the paper
 says — ξ together with G_{t+1}'s ambient colour (SH DC), log-scales, opacities and quaternions
 (`optimise_appearance`; the reference silently updates only ξ, available as `optimise_appearance=False`),
 at the rates the reference configures but never applies (appearance lr×0.1, opacity ×0.5: at the full
-base rate the colours absorb the misalignment and the pose gains less — 1.68 → 1.37 mm instead of
-→ 0.9 mm in tests/refine);
+base rate the colours absorb the misalignment and the pose gains less: on the tests' 5×5 procedural
+box, 24 steps from a 1.68 mm ADD error, pose only → 0.85 mm, appearance at ×0.1 → 0.91 mm, at ×1 →
+1.37 mm, and supervision "t" → 2.13 mm);
 the learning rate really decays ×0.1 every 20 steps (the reference passes the loss as the epoch, so it
 never decays); no per-image standardisation (our colours share one exposure), a per-pixel Dice-free
 L1 on masked images plus a soft-Dice coverage term against the true masks (the reference compares
