@@ -13,7 +13,7 @@ export MPLBACKEND := Agg
 export VTK_DEFAULT_OPENGL_WINDOW := vtkEGLRenderWindow
 export PYTHONWARNINGS := ignore::DeprecationWarning
 
-.PHONY: demo test lab data reports notebooks benchmarks clean-venv syslibs
+.PHONY: demo test lab data reports reports-smoke notebooks benchmarks clean-venv syslibs
 
 $(STAMP): requirements.txt pyproject.toml
 	@$(MAKE) --no-print-directory syslibs
@@ -51,6 +51,13 @@ notebooks: $(STAMP)
 
 data: $(STAMP)
 	$(PY) -m lift_nb.synthetic.suite --out data/synthetic
+
+# Full run regenerates the committed reports/; SMOKE=1 (or reports-smoke) runs tiny data into reports/_smoke/.
+reports: $(STAMP)
+	$(VENV)/bin/lift reports $(if $(SMOKE),--smoke,)
+
+reports-smoke: $(STAMP)
+	$(VENV)/bin/lift reports --smoke
 
 benchmarks: $(STAMP)
 	@for b in benchmarks/*.py; do echo "== $$b"; $(PY) $$b || exit 1; done

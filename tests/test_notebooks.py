@@ -41,11 +41,10 @@ def test_papermill_sees_every_parameter(nb_path):
 
 @pytest.mark.parametrize("nb_path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
 def test_notebook_runs_in_smoke_mode(nb_path, tmp_path):
-    import papermill
+    """The smoke path of `lift reports --smoke`, one notebook at a time."""
+    from lift_nb.reports import ROOT, execute_notebook, load_params
 
     out_dir = tmp_path / "out"
-    papermill.execute_notebook(str(nb_path), str(tmp_path / nb_path.name),
-                               parameters={"smoke": True, "out_dir": str(out_dir), "seed": 0},
-                               cwd=str(nb_path.parents[1]), kernel_name="python3", progress_bar=False,
-                               execution_timeout=300)
+    params = {**load_params(ROOT / "reports" / "params", nb_path.stem), "smoke": True}
+    execute_notebook(nb_path, out_dir, params, timeout=300)
     assert list(out_dir.glob("*.png")), "the notebook saved no figure"

@@ -1,0 +1,65 @@
+"""The papermill batch runner: order, parameter files, failure handling, index."""
+
+from __future__ import annotations
+
+import json
+
+import nbformat
+import pytest
+
+from lift_nb.reports import run_reports
+
+
+def _notebook(path, body: str, params: str = 'smoke = True\nseed = 0\ndevice = "cpu"\nout_dir = "x"\nvalue = 1'):
+    nb = nbformat.v4.new_notebook()
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    p = nbformat.v4.new_code_cell(params)
+    p.metadata["tags"] = ["parameters"]
+    nb.cells = [p, nbformat.v4.new_code_cell(body)]
+    nbformat.write(nb, str(path))
+
+
+FIGURE = """
+import lift_nb.notebook as nb, matplotlib.pyplot as plt
+nb.setup(out_dir)
+fig, ax = plt.subplots(); ax.plot([0, value])
+nb.savefig(fig, "line", caption=f"a line to {value}")
+"""
+
+
+@pytest.fixture
+def project(tmp_path):
+    nbs = tmp_path / "notebooks"
+    nbs.mkdir()
+    _notebook(nbs / "01_a.ipynb", FIGURE)
+    _notebook(nbs / "02_b.ipynb", FIGURE)
+    params = tmp_path / "params"
+    params.mkdir()
+    (params / "02_b.yaml").write_text("value: 7\n")
+    return tmp_path
+
+
+def test_runs_in_order_with_parameter_files_and_indexes(project):
+    out = project / "reports"
+    runs = run_reports(out=out, notebooks_dir=project / "notebooks", params_dir=project / "params", log=lambda *_: None)
+    assert [r.name for r in runs] == ["01_a", "02_b"] and all(r.ok for r in runs)
+    assert (out / "02_b" / "line.png").is_file() and (out / "02_b" / "02_b.ipynb").is_file()
+    assert json.loads((out / "02_b" / "captions.json").read_text()) == {"line.png": "a line to 7"}
+    index = (out / "README.md").read_text()
+    assert "[line.png](01_a/line.png) — a line to 1" in index and "a line to 7" in index
+
+
+def test_a_failure_stops_the_run_and_keeps_earlier_reports(project):
+    out = project / "reports"
+    run_reports(out=out, notebooks_dir=project / "notebooks", params_dir=project / "params", log=lambda *_: None)
+    before = (out / "02_b" / "line.png").read_bytes()
+    _notebook(project / "notebooks" / "01_a.ipynb", "raise ValueError('broken on purpose')")
+    messages = []
+    runs = run_reports(out=out, notebooks_dir=project / "notebooks", params_dir=project / "params",
+                       log=messages.append)
+    assert [r.ok for r in runs] == [False]  # 02_b was not run
+    assert "ValueError" in runs[0].error and "broken on purpose" in runs[0].error
+    assert "raise ValueError" in runs[0].error  # the failing cell's source is shown
+    assert (out / "02_b" / "line.png").read_bytes() == before  # untouched
+    assert (out / "01_a" / "line.png").is_file()  # the last good 01_a is kept too
+    assert "Incomplete run" in (out / "README.md").read_text()
