@@ -16,13 +16,13 @@ from .auto import AutoPromptConfig, nearest_compact_layer
 from .foundation import FoundationConfig, FoundationModels, load_foundation_models
 from .lf_grabcut import LFGrabCutConfig
 from .prompts import Prompt, mask_to_box, parse_prompt, view_boxes
-from .propagate import forward_warp_labels, harmonise_disparity, propagate_mask, warp_to_centre
+from .propagate import forward_warp_labels, grid_offsets, harmonise_disparity, propagate_mask, warp_to_centre
 from .quality import Consistency, cross_view_consistency, iou_per_view, summarise
 
 __all__ = [
     "BACKENDS", "DISPARITY_SOURCES", "SegmentationResult", "segment_lightfield", "segment_sequence",
     "resolve_disparity", "disparity_from_depth", "LFGrabCutConfig", "FoundationConfig", "FoundationModels",
     "load_foundation_models", "AutoPromptConfig", "nearest_compact_layer", "Prompt", "parse_prompt",
-    "mask_to_box", "view_boxes", "forward_warp_labels", "propagate_mask", "warp_to_centre",
+    "mask_to_box", "view_boxes", "forward_warp_labels", "grid_offsets", "propagate_mask", "warp_to_centre",
     "harmonise_disparity", "iou_per_view", "summarise", "cross_view_consistency", "Consistency",
 ]

@@ -1,0 +1,164 @@
+# %% [markdown]
+# # 01 · Segmentation in every subview
+#
+# **Goal.** Get a mask of the tracked object in all `S × T` subviews of every frame (paper §3.1), with
+# no object model and — by default — no network weights.
+#
+# The light field does most of the work. Segment the object once, in the centre view; every other
+# view then follows from the geometry. A centre pixel `(x, y)` of disparity `d` (pixels per view step,
+# docs/conventions.md) appears in view `(s, t)` at
+#
+# $$ (x',\,y') = \big(x - (t - t_c)\,d,\;\; y - (s - s_c)\,d\big). $$
+#
+# Forward-warping the centre mask pixel by pixel along this rule gives a mask in every view. Where two
+# centre pixels land on the same target the **nearer one wins** (larger `d`), so an occluder in front
+# of the object hides it correctly; small cracks left by rounding are closed, and a short graph cut
+# in a band around each warped edge fixes what the disparity got wrong.
+#
+# Steps: (1) disparity, (2) a prompt — or none: the nearest compact disparity layer, (3) GrabCut in
+# the centre view, (4) propagation + per-view refinement, (5) quality, (6) a sequence, each frame
+# seeded by the one before.
+
+# %% tags=["parameters"]
+smoke = True  # tiny procedural light field (CI, well under a minute)
+seed = 0  # random seed
+device = "cpu"  # foundation backend only: "cpu", "cuda" or "auto"
+out_dir = "reports/01_segmentation"  # figures go here
+path = ""  # LiFT sequence (or HCI scene); empty: data/synthetic/* if present, else procedural
+frame = 0  # frame to segment
+box = None  # [x0, y0, x1, y1] in the centre view, or None for the automatic prompt
+disparity_source = "auto"  # "auto" (lift_nb.disparity if installed, else the dataset's depth), "estimate", "depth"
+refine = "frozen"  # per-view refinement: "none", "frozen" or "grabcut"
+n_frames = 3  # frames of the sequence run (smoke: 2)
+model_dir = ""  # folder with grounding-dino/ and sam2/ for the foundation backend (optional)
+text_prompt = ""  # object name for the foundation backend (default: the sequence's gdino_prompt.txt)
+interactive = None  # None: on in JupyterLab, off under CI/papermill
+
+# %%
+from pathlib import Path
+
+import lift_nb
+import lift_nb.io
+import lift_nb.notebook as nb
+from lift_nb import segment
+from lift_nb.segment import plots
+from lift_nb.procedural import ProceduralScene, procedural_lightfield, write_procedural_sequence
+
+out = nb.setup(out_dir, interactive=interactive, seed=seed)
+
+# %% [markdown]
+# ## Data
+# Smoke mode uses the procedural light field (a textured box in front of a textured wall, 96×72 px,
+# 9×9 views) whose masks are exact, so every number below is checked against ground truth. Otherwise a
+# LiFT sequence: `path`, the first `data/synthetic/*` sequence, or a procedural sequence written here.
+
+# %%
+seq = None
+if smoke:
+    lf = procedural_lightfield()
+else:
+    if not path:
+        synthetic = sorted(p for p in Path("data/synthetic").glob("*") if (p / "metadata.json").is_file())
+        path = str(synthetic[0]) if synthetic else str(write_procedural_sequence(out / "procedural_seq", n_frames))
+    seq = lift_nb.io.open_any(path)
+    lf = seq[frame] if isinstance(seq, lift_nb.io.LiftSequence) else seq
+print(f"{lf.S}x{lf.T} views of {lf.W}x{lf.H} px; ground-truth masks: {lf.masks is not None}")
+
+# %% [markdown]
+# ## 1 · Disparity
+# `resolve_disparity` takes the estimate of `lift_nb.disparity.dense_disparity` when that package is
+# installed, else the dataset's depth (`d = f·b / Z`). Bright is near.
+
+# %%
+disparity, source = segment.resolve_disparity(lf, source=disparity_source)
+print("disparity from:", source)
+
+# %% [markdown]
+# ## 2 · Prompt: the nearest compact disparity layer
+# Without a box, the object is the largest compact region among the nearest disparities that keeps away
+# from the image border (a table or floor in front of the object touches the border and is skipped).
+
+# %%
+region, layer = segment.nearest_compact_layer(disparity)
+print({k: round(v, 3) if isinstance(v, float) else v for k, v in layer.items()})
+
+# %% [markdown]
+# ## 3–4 · GrabCut in the centre view, propagation, refinement — one call
+# GrabCut sees two colour axes plus disparity (colour alone cannot separate this box from its wall).
+# The result holds `(S, T, H, W)` masks and an `info` dict (seed, box, timings).
+
+# %%
+config = segment.LFGrabCutConfig(refine=refine, disparity_source=disparity_source)
+res = segment.segment_lightfield(lf, "lf-grabcut", prompt=box, config=config, disparity=disparity)
+print("seed:", res.info["seed"], " centre box:", [round(v, 1) for v in res.info["centre_box"]],
+      f" time: {res.info['time_s']:.2f} s")
+nb.savefig(plots.layer_figure(lf, disparity, region, res.info["centre_box"]), "prompt")
+
+# %% [markdown]
+# The propagation on its own: the centre mask forward-warped into the top-left view. Red pixels are
+# those no centre pixel reaches — background uncovered beside the near object (it moved further than
+# the wall behind it).
+
+# %%
+labels = segment.forward_warp_labels(res.centre_mask, disparity, segment.grid_offsets(lf.S, lf.T))
+nb.savefig(plots.propagation_figure(lf, res.centre_mask, labels, (0, 0), res.masks), "propagation")
+
+# %%
+nb.savefig(plots.mask_grid(lf, res.masks, lf.masks, title="lf-grabcut masks"), "masks")
+
+# %% [markdown]
+# ## 5 · Quality
+# **IoU per subview** against the ground truth, and **cross-view consistency**: each view's mask is
+# pulled back into the centre view with the disparity and compared with the centre mask on the pixels
+# visible in both (needs no ground truth, so it also works on real captures).
+
+# %%
+if lf.masks is not None:
+    iou = segment.iou_per_view(res.masks, lf.masks)
+    print("IoU:", {k: v for k, v in segment.summarise(iou).items()})
+    nb.savefig(plots.score_heatmap(iou, "IoU vs ground truth"), "iou")
+consistency = segment.cross_view_consistency(res.masks, disparity)
+nb.savefig(plots.score_heatmap(consistency.iou, "cross-view consistency"), "consistency")
+
+# %% [markdown]
+# ## 6 · A sequence, each frame seeded by the previous one
+# `segment_sequence` runs the prompt on the first frame and, for every later frame, takes the box of
+# the previous centre mask grown by a margin. Frames are loaded one at a time.
+
+# %%
+if seq is None:
+    seq = lift_nb.io.LiftSequence(write_procedural_sequence(out / "procedural_seq", 2 if smoke else n_frames))
+frames = range(min(len(seq), 2 if smoke else n_frames))
+ious = []
+for r in segment.segment_sequence(seq, "lf-grabcut", prompt=box, config=config, frames=frames):
+    gt = seq.read_masks(r.info["frame"])
+    if gt is not None:
+        ious.append(segment.iou_per_view(r.masks, gt))
+        print(f"frame {r.info['frame']}: seed {r.info['seed']:8s} mean IoU {ious[-1].mean():.4f}  "
+              f"min {ious[-1].min():.4f}")
+if ious:
+    nb.savefig(plots.sequence_figure(ious), "sequence")
+
+# %% [markdown]
+# ## The foundation backend (optional)
+# With local weights — a folder holding `grounding-dino/` and `sam2/` saved with `save_pretrained` —
+# a text prompt gives a Grounding DINO box in the centre view, and SAM2 segments every subview from
+# that box moved by the object's median disparity. Nothing is downloaded.
+
+# %%
+if model_dir:
+    fcfg = segment.FoundationConfig(model_dir=model_dir, device=device)
+    fres = segment.segment_lightfield(lf, "foundation", prompt=text_prompt or None, config=fcfg, disparity=disparity)
+    nb.savefig(plots.mask_grid(lf, fres.masks, lf.masks, title="foundation masks"), "foundation_masks")
+else:
+    print("no model_dir: foundation backend skipped")
+
+# %% [markdown]
+# ## What to try
+# * `box = [25, 15, 70, 55]` (or a box of your own) instead of the automatic prompt.
+# * `refine = "none"`: the raw propagation — with exact disparity it is already at the ceiling set by
+#   anti-aliased edges; with an estimated disparity the per-view cut earns its time
+#   (`reports/bench_segment.md`).
+# * Feed a worse disparity (`disparity = cv2.blur(disparity, (7, 7))`) and watch the outer views
+#   degrade first: their error grows with `|t − t_c|·δd`.
+# * `smoke = False` with `path` set to a LiFT sequence, `n_frames = 10`: does the seeding keep up?
