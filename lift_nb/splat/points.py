@@ -1,0 +1,173 @@
+"""The object's centre-view point cloud, from depth or from the disparity stage, and its subsampling."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import LiftDataError
+from ..lightfield import LightField
+
+
+@dataclass
+class PointCloud:
+    """Object points seen by the centre view (the fields of the disparity stage's PointCloudResult
+    that the splat stage uses).
+
+    Attributes:
+        points: (N, 3) float32, metres, centre-camera frame.
+        colors: (N, 3) float32 RGB in [0, 1], the centre view's colour of each point.
+        pixels: (N, 2) int64 (x, y) centre-view pixel of each point, or None.
+        source: where the points came from ("depth", "disparity", "given").
+    """
+
+    points: np.ndarray
+    colors: np.ndarray
+    pixels: np.ndarray | None = None
+    source: str = "given"
+
+    def __post_init__(self):
+        self.points = np.asarray(self.points, dtype=np.float32)
+        if self.points.ndim != 2 or self.points.shape[1] != 3:
+            raise LiftDataError(f"points must have shape (N, 3), got {self.points.shape}")
+        if not np.all(np.isfinite(self.points)):
+            raise LiftDataError("points contain NaN or infinite values")
+        if self.colors is None:
+            self.colors = np.full_like(self.points, 0.5)
+        self.colors = np.asarray(self.colors, dtype=np.float32)
+        if self.colors.shape != self.points.shape:
+            raise LiftDataError(f"colors must have shape {self.points.shape}, got {self.colors.shape}")
+        if self.pixels is not None:
+            self.pixels = np.asarray(self.pixels, dtype=np.int64)
+            if self.pixels.shape != (len(self.points), 2):
+                raise LiftDataError(f"pixels must have shape ({len(self.points)}, 2), got {self.pixels.shape}")
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    def subset(self, index: np.ndarray) -> "PointCloud":
+        return PointCloud(self.points[index], self.colors[index],
+                          None if self.pixels is None else self.pixels[index], self.source)
+
+
+def unproject_pixels(xs: np.ndarray, ys: np.ndarray, Z: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """Back-project OpenCV pixels with depth: X = Z · K⁻¹ [x, y, 1]ᵀ.
+
+    Args:
+        xs, ys: (N,) pixel coordinates (integer = pixel centre).
+        Z: (N,) camera z, metres.
+        K: (3, 3) intrinsics.
+
+    Returns:
+        (N, 3) float64 points in that camera's frame, metres.
+    """
+    xs, ys, Z = (np.asarray(a, dtype=np.float64) for a in (xs, ys, Z))
+    rays = np.linalg.solve(np.asarray(K, dtype=np.float64), np.stack([xs, ys, np.ones_like(xs)]))
+    return (rays * Z).T
+
+
+def centre_mask_or_raise(lf: LightField, mask: np.ndarray | None) -> np.ndarray:
+    """The centre-view object mask: `mask` when given (checked), else `lf.masks` at the centre view."""
+    if mask is None:
+        mask = lf.centre_mask()
+        if mask is None:
+            raise LiftDataError("no object mask: pass mask= or give the light field masks (lf.masks)")
+    mask = np.asarray(mask)
+    if mask.shape != (lf.H, lf.W):
+        raise LiftDataError(f"mask must have the centre view's shape ({lf.H}, {lf.W}), got {mask.shape}")
+    mask = mask.astype(bool)
+    if not mask.any():
+        raise LiftDataError("the object mask of the centre view is empty")
+    return mask
+
+
+def depth_point_cloud(lf: LightField, mask: np.ndarray | None = None) -> PointCloud:
+    """Unproject the centre-view depth inside the object mask (one point per masked pixel).
+
+    Args:
+        lf: light field with `depth` (metres, 0 = missing).
+        mask: (H, W) bool centre-view object mask; default `lf.masks` at the centre.
+
+    Returns:
+        PointCloud in raster order of the masked pixels with valid depth.
+
+    Raises:
+        LiftDataError: when the light field has no depth or no masked pixel has depth.
+    """
+    if lf.depth is None:
+        raise LiftDataError("the light field has no depth (lf.depth) to unproject; give points= instead")
+    mask = centre_mask_or_raise(lf, mask)
+    valid = mask & np.isfinite(lf.depth) & (lf.depth > 0)
+    ys, xs = np.nonzero(valid)
+    if len(xs) == 0:
+        raise LiftDataError("no pixel of the object mask has a valid depth")
+    X = unproject_pixels(xs, ys, lf.depth[ys, xs], lf.K)
+    return PointCloud(X, lf.centre_view()[ys, xs], np.stack([xs, ys], -1), "depth")
+
+
+def disparity_available() -> bool:
+    """Whether the disparity stage's `object_point_cloud` can be imported."""
+    try:
+        from ..disparity import object_point_cloud  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def object_points(lf: LightField, mask: np.ndarray | None = None, source: str = "auto") -> PointCloud:
+    """The object's point cloud from the chosen source ("auto", "depth" or "disparity").
+
+    "auto" uses the disparity stage when it is installed (the paper's route: light-field disparity,
+    no depth sensor) and otherwise `lf.depth`.
+    """
+    if source == "auto":
+        source = "disparity" if disparity_available() else "depth"
+    if source == "depth":
+        return depth_point_cloud(lf, mask)
+    if source == "disparity":
+        if not disparity_available():
+            raise LiftDataError("point_source='disparity' needs lift_nb.disparity.object_point_cloud, "
+                                "which is not installed in this checkout")
+        from ..disparity import object_point_cloud
+
+        res = object_point_cloud(lf, centre_mask_or_raise(lf, mask))
+        return PointCloud(res.points, res.colors, getattr(res, "pixels", None), "disparity")
+    raise LiftDataError(f"point source must be 'auto', 'depth' or 'disparity', got {source!r}")
+
+
+def as_point_cloud(points) -> PointCloud:
+    """Accept a PointCloud, anything with `.points` (and optional `.colors`, `.pixels`), or an (N, 3) array."""
+    if isinstance(points, PointCloud):
+        return points
+    if hasattr(points, "points"):
+        return PointCloud(points.points, getattr(points, "colors", None), getattr(points, "pixels", None), "given")
+    arr = np.asarray(points)
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise LiftDataError(f"points must be an (N, 3) array or a point-cloud result, got shape {arr.shape}")
+    return PointCloud(arr, None, None, "given")
+
+
+def subsample_indices(n: int, cap: int, seed: int = 0) -> np.ndarray:
+    """Indices of at most `cap` of `n` points: all of them when n ≤ cap, else a seeded uniform draw
+    without replacement, returned sorted (so raster order is kept).
+
+    Returns:
+        (min(n, cap),) int64.
+    """
+    if n <= cap:
+        return np.arange(n, dtype=np.int64)
+    rng = np.random.default_rng(seed)
+    return np.sort(rng.choice(n, size=cap, replace=False)).astype(np.int64)
+
+
+def depth_inliers(z: np.ndarray, k: float) -> np.ndarray:
+    """(N,) bool: |z − median(z)| ≤ k · 1.4826 · MAD(z) (all true when k ≤ 0 or the MAD is 0)."""
+    z = np.asarray(z, dtype=np.float64)
+    if k <= 0 or len(z) < 3:
+        return np.ones(len(z), bool)
+    med = np.median(z)
+    sigma = 1.4826 * np.median(np.abs(z - med))
+    if sigma <= 0:
+        return np.ones(len(z), bool)
+    return np.abs(z - med) <= k * sigma
