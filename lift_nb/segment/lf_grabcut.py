@@ -15,8 +15,11 @@ Steps (paper §3.1 asks for object masks in all subviews; this is our weight-fre
    cut on the same features. "frozen" reuses the centre view's colour models (one appearance model
    for all 81 views, no re-learning), "grabcut" re-learns them per view, "none" keeps the warped
    masks. With an estimated disparity (the normal case) the cut helps: on the procedural scene
-   with `lift_nb.disparity.dense_disparity` mean IoU goes from 0.923 ("none") to 0.934 ("frozen");
-   with exact disparity it costs a little (0.967 → 0.960), see benchmarks/bench_segment.py.
+   with `lift_nb.disparity.dense_disparity` mean IoU rises by about 0.01 ("none" → "frozen");
+   with exact disparity it costs 0.007 (0.967 → 0.960), see reports/bench_segment.md. Part of the
+   gain is a cancellation: the estimate shaves about a pixel off the object's outline and the cut
+   tends to add one on the side the view uncovers. It costs time: on HCI cotton at 512² the whole
+   call takes ~7 s with "none" and ~22 s with "frozen" on 2 cores.
 """
 
 from __future__ import annotations
@@ -40,6 +43,8 @@ class LFGrabCutConfig:
 
     Attributes:
         iterations: GrabCut iterations in the centre view.
+        context_px, context_frac: the centre GrabCut works on the box grown by
+            max(px, frac · larger box side) on every side (background is learnt from that ring).
         disparity_feature: GrabCut on (two colour axes, disparity) instead of RGB (see FeatureMap).
         disparity_weight: share of the disparity channel's 8-bit range.
         disparity_init: start GrabCut from a near/far split of the disparity inside the box.
@@ -59,12 +64,14 @@ class LFGrabCutConfig:
     """
 
     iterations: int = 5
+    context_px: int = 16
+    context_frac: float = 0.5
     disparity_feature: bool = True
     disparity_weight: float = 1.0
     disparity_init: bool = True
     min_layer_gap: float = 0.15
     refine: str = "frozen"
-    refine_iterations: int = 2
+    refine_iterations: int = 1
     band_px: int = 1
     close_px: int = 1
     harmonise_px: int = 2
@@ -243,20 +250,28 @@ def grabcut_centre(features: np.ndarray, disparity: np.ndarray, box, cfg: LFGrab
         tri[inside & seed] = cv2.GC_PR_FGD
     if sure_fg is not None:
         tri[sure_fg] = cv2.GC_FGD
-    if not np.isin(tri, (cv2.GC_BGD, cv2.GC_PR_BGD)).any():
+    # GrabCut runs on the box plus a ring of context: outside the box everything is fixed background
+    # anyway, and the ring is what the background model should learn from (the local background).
+    m = max(cfg.context_px, cfg.context_frac * max(c1 - c0 + 1, r1 - r0 + 1))
+    R0, R1 = max(int(r0 - m), 0), min(int(np.ceil(r1 + m)), H - 1)
+    C0, C1 = max(int(c0 - m), 0), min(int(np.ceil(c1 + m)), W - 1)
+    sub = tri[R0:R1 + 1, C0:C1 + 1].copy()
+    if not np.isin(sub, (cv2.GC_BGD, cv2.GC_PR_BGD)).any():
         # A box over the whole image leaves GrabCut no background sample; let the border be one.
-        ring = np.zeros((H, W), bool)
+        ring = np.zeros(sub.shape, bool)
         ring[0], ring[-1], ring[:, 0], ring[:, -1] = True, True, True, True
-        tri[ring & (tri != cv2.GC_FGD)] = cv2.GC_PR_BGD
-    n_fg = int(np.isin(tri, (cv2.GC_FGD, cv2.GC_PR_FGD)).sum())
-    n_bg = int(np.isin(tri, (cv2.GC_BGD, cv2.GC_PR_BGD)).sum())
+        sub[ring & (sub != cv2.GC_FGD)] = cv2.GC_PR_BGD
+    n_fg = int(np.isin(sub, (cv2.GC_FGD, cv2.GC_PR_FGD)).sum())
+    n_bg = int(np.isin(sub, (cv2.GC_BGD, cv2.GC_PR_BGD)).sum())
     if n_fg < 10 or n_bg < 10:
         raise LiftDataError(f"the prompt box {tuple(round(v, 1) for v in box)} leaves GrabCut too few object "
                             f"({n_fg}) or background ({n_bg}) pixels to learn colours from")
     bgd = np.zeros((1, 65), np.float64)
     fgd = np.zeros((1, 65), np.float64)
-    cv2.grabCut(features, tri, None, bgd, fgd, cfg.iterations, cv2.GC_INIT_WITH_MASK)
-    mask = np.isin(tri, (cv2.GC_FGD, cv2.GC_PR_FGD))
+    cv2.grabCut(np.ascontiguousarray(features[R0:R1 + 1, C0:C1 + 1]), sub, None, bgd, fgd, cfg.iterations,
+                cv2.GC_INIT_WITH_MASK)
+    mask = np.zeros((H, W), bool)
+    mask[R0:R1 + 1, C0:C1 + 1] = np.isin(sub, (cv2.GC_FGD, cv2.GC_PR_FGD))
     if cfg.keep_largest and mask.any():
         anchor = sure_fg if sure_fg is not None and sure_fg.any() else seed
         mask = keep_component(mask, anchor)

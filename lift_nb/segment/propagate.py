@@ -41,12 +41,22 @@ def _check_disparity(disparity, shape: tuple[int, int]) -> np.ndarray:
     return d
 
 
-def splat_targets(disparity: np.ndarray, ds: int, dt: int):
+def depth_order(disparity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(order, rank) of the flat centre pixels by increasing disparity (ties by flat index)."""
+    d = np.asarray(disparity).reshape(-1)
+    order = np.lexsort((np.arange(d.size), d))
+    rank = np.empty(d.size, np.int64)
+    rank[order] = np.arange(d.size)
+    return order, rank
+
+
+def splat_targets(disparity: np.ndarray, ds: int, dt: int, order_rank=None):
     """Where every centre pixel lands in the view at offset (ds, dt), and who wins each target.
 
     Args:
         disparity: (H, W) float, pixels per view step, centre view.
         ds, dt: view offset (s − s_c, t − t_c).
+        order_rank: `depth_order(disparity)`, to reuse across views.
 
     Returns:
         target: (H·W,) int64 flat target index of each centre pixel, −1 where it leaves the image.
@@ -61,11 +71,9 @@ def splat_targets(disparity: np.ndarray, ds: int, dt: int):
     ty = np.floor(ys - ds * d + 0.5).astype(np.int64)
     inside = (tx >= 0) & (tx < W) & (ty >= 0) & (ty < H)
     target = np.where(inside, ty * W + tx, -1)
-    # Rank pixels by disparity once; the z-buffer keeps the highest rank per target. maximum.at is
-    # deterministic with repeated indices, unlike fancy assignment.
-    order = np.lexsort((np.arange(H * W), d))
-    rank = np.empty(H * W, np.int64)
-    rank[order] = np.arange(H * W)
+    # The z-buffer keeps the highest disparity rank per target; maximum.at is deterministic with
+    # repeated indices, unlike fancy assignment.
+    order, rank = depth_order(disparity) if order_rank is None else order_rank
     best = np.full(H * W, -1, np.int64)
     np.maximum.at(best, target[inside], rank[inside])
     winner = np.where(best >= 0, order[np.maximum(best, 0)], -1)
@@ -97,8 +105,9 @@ def forward_warp_labels(labels: np.ndarray, disparity: np.ndarray, offsets: np.n
     out = np.full((len(flat_off), H * W), UNKNOWN, np.int8)
     wd = np.full((len(flat_off), H * W), np.nan, np.float32) if return_disparity else None
     dflat = d.reshape(-1)
+    order_rank = depth_order(d)
     for i, (ds, dt) in enumerate(flat_off):
-        _, winner = splat_targets(d, int(ds), int(dt))
+        _, winner = splat_targets(d, int(ds), int(dt), order_rank)
         hit = winner >= 0
         out[i, hit] = lab[winner[hit]]
         if wd is not None:
@@ -194,9 +203,10 @@ def warp_to_centre(masks: np.ndarray, disparity: np.ndarray, visible_tol: float 
     dflat = d.reshape(-1)
     pulled = np.zeros_like(masks)
     valid = np.zeros_like(masks)
+    order_rank = depth_order(d)
     for s in range(S):
         for t in range(T):
-            target, winner = splat_targets(d, s - S // 2, t - T // 2)
+            target, winner = splat_targets(d, s - S // 2, t - T // 2, order_rank)
             inside = target >= 0
             tsafe = np.where(inside, target, 0)
             front = np.where(winner[tsafe] >= 0, dflat[np.maximum(winner[tsafe], 0)], -np.inf)

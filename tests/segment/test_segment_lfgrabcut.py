@@ -17,7 +17,7 @@ def test_lf_grabcut_matches_exact_masks_in_every_view(procedural_lf, exact_dispa
     assert res.masks.shape == procedural_lf.masks.shape and res.masks.dtype == bool
     iou = iou_per_view(res.masks, procedural_lf.masks)
     # Measured 0.960 mean / 0.935 min (0.967 / 0.954 with refine="none"); propagating the exact
-    # centre mask alone reaches 0.971 / 0.957, the limit set by anti-aliased edges and uncovered sides.
+    # centre mask alone reaches 0.973 / 0.959, the limit set by anti-aliased edges and uncovered sides.
     assert iou.mean() > 0.94, iou
     assert iou.min() > 0.92, iou
     assert res.info["disparity_source"] == "given" and res.ok
