@@ -59,7 +59,8 @@ if smoke:
 else:
     if not path:
         synthetic = sorted(p for p in Path("data/synthetic").glob("*") if (p / "metadata.json").is_file())
-        path = str(synthetic[0]) if synthetic else str(write_procedural_sequence(out / "_tmp" / "procedural_seq", n_frames))
+        scratch = out / "_tmp" / "procedural_seq"
+        path = str(synthetic[0]) if synthetic else str(write_procedural_sequence(scratch, n_frames))
     seq = lift_nb.io.open_any(path)
     lf = seq[frame] if isinstance(seq, lift_nb.io.LiftSequence) else seq
 print(f"{lf.S}x{lf.T} views of {lf.W}x{lf.H} px; ground-truth masks: {lf.masks is not None}")
@@ -127,7 +128,8 @@ nb.savefig(plots.score_heatmap(consistency.iou, "cross-view consistency"), "cons
 
 # %%
 if seq is None:
-    seq = lift_nb.io.LiftSequence(write_procedural_sequence(out / "_tmp" / "procedural_seq", 2 if smoke else n_frames))
+    scratch = out / "_tmp" / "procedural_seq"
+    seq = lift_nb.io.LiftSequence(write_procedural_sequence(scratch, 2 if smoke else n_frames))
 frames = range(min(len(seq), 2 if smoke else n_frames))
 ious = []
 for r in segment.segment_sequence(seq, "lf-grabcut", prompt=box, config=config, frames=frames):
