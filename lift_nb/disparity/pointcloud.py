@@ -1,0 +1,382 @@
+"""The object's coloured point cloud from fused disparity (paper §3.1, last step).
+
+For every pixel (u, v) of the (slightly eroded) centre-view object mask,
+
+    D = α·D_d + β,    Z = f·b / (D + offset),    X = Z·K⁻¹·[u, v, 1]ᵀ,
+
+with (u, v) the OpenCV pixel centre (docs/conventions.md) and offset = `meta["disparity_offset"]`
+for a sheared rig such as HCI's (0 otherwise). Points are in the centre camera frame, metres.
+
+Outliers are removed in two stages that each keep at least `min_keep_fraction` of their input, so
+a good cloud can never be emptied: (1) depth farther than k·σ from the median depth (σ = 1.4826·MAD,
+two-sided; the reference drops only far points with mean + 2·std), (2) statistical outlier removal
+on the mean distance to the nearest neighbours.
+
+Bad input raises LiftDataError with the reason (empty or whole-image mask, a box prompt outside the
+image, no confident texture near the object, a prior without valid pixels, a failed fit); with
+``on_bad_fit="flag"`` a failed fit returns an empty cloud whose ``flags`` say why instead.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ..errors import LiftDataError
+from ..lightfield import LightField
+from .fusion import FAILURE_FLAGS, AffineFit, FusionConfig, fuse_disparity, fusion_region
+from .plane_sweep import PlaneSweepConfig
+from .prior import DepthAnythingConfig, dense_prior, disparity_offset
+from .result import DisparityResult
+from .structure_tensor import StructureTensorConfig, estimate_disparity_range, structure_tensor_disparity
+
+
+@dataclass
+class PointCloudConfig:
+    """Parameters of :func:`object_point_cloud`.
+
+    Attributes:
+        prior: dense prior D_d: "plane-sweep" (weight-free default), "sensor" or "depth-anything".
+        sparse: structure-tensor parameters (D_s).
+        plane_sweep: plane-sweep parameters (prior "plane-sweep").
+        depth_anything: model location (prior "depth-anything").
+        fusion: affine-fit parameters (band, confidence threshold, robust method).
+        crop: compute D_s and D_d only on the fit region's bounding box plus a margin (same result
+            inside, much faster for small objects).
+        erode_px: the mask is eroded by this many px before unprojection (boundary pixels mix
+            object and background); skipped when it would empty the mask.
+        max_mask_share: a mask covering more of the image than this is refused (not an object).
+        depth_mad_k: stage-1 outlier rule |Z − median| > k·1.4826·MAD.
+        sor_neighbours, sor_std_ratio: stage-2 statistical outlier removal (k neighbours; mean
+            neighbour distance above mean + ratio·std is an outlier).
+        min_keep_fraction: each stage keeps at least this share of its input (the most inlying).
+        on_bad_fit: "raise" (LiftDataError) or "flag" (empty cloud, flags set).
+    """
+
+    prior: str = "plane-sweep"
+    sparse: StructureTensorConfig = field(default_factory=StructureTensorConfig)
+    plane_sweep: PlaneSweepConfig = field(default_factory=PlaneSweepConfig)
+    depth_anything: DepthAnythingConfig | None = None
+    fusion: FusionConfig = field(default_factory=FusionConfig)
+    crop: bool = True
+    erode_px: int = 1
+    max_mask_share: float = 0.95
+    depth_mad_k: float = 4.0
+    sor_neighbours: int = 16
+    sor_std_ratio: float = 2.0
+    min_keep_fraction: float = 0.9
+    on_bad_fit: str = "raise"
+
+
+@dataclass
+class PointCloudResult:
+    """Coloured object point cloud in the centre camera frame.
+
+    Attributes:
+        points: (N, 3) float32, metres, centre camera frame (OpenCV axes).
+        colors: (N, 3) float32 RGB in [0, 1] from the centre view.
+        pixels: (N, 2) int64 (x, y) centre-view pixel of each point.
+        disparity: (N,) float32 fused image-space disparity α·D_d + β, px per view step.
+        depth: (N,) float32 Z, metres.
+        fit: the AffineFit (α, β, residual, inlier share, its flags).
+        flags: every problem found (fit flags plus cloud flags such as "outlier_floor_reached",
+            "prior_missing_on_object").
+        info: counts per stage, crop box, the maps used ("sparse", "dense", "fused", "mask", "region").
+    """
+
+    points: np.ndarray
+    colors: np.ndarray
+    pixels: np.ndarray
+    disparity: np.ndarray
+    depth: np.ndarray
+    fit: AffineFit
+    flags: list[str] = field(default_factory=list)
+    info: dict = field(default_factory=dict)
+
+    @property
+    def alpha(self) -> float:
+        return self.fit.alpha
+
+    @property
+    def beta(self) -> float:
+        return self.fit.beta
+
+    @property
+    def residual(self) -> float:
+        return self.fit.residual
+
+    @property
+    def inlier_share(self) -> float:
+        return self.fit.inlier_share
+
+    @property
+    def ok(self) -> bool:
+        return self.fit.ok and len(self.points) > 0
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+
+# --- pure pieces ---------------------------------------------------------------------------------
+def disparity_to_depth(disparity: np.ndarray, focal: float, baseline: float, offset: float = 0.0) -> np.ndarray:
+    """Z = f·b / (d + offset), metres; NaN where d + offset <= 0 or d is not finite."""
+    d = np.asarray(disparity, dtype=np.float64) + offset
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(np.isfinite(d) & (d > 0), focal * baseline / d, np.nan)
+
+
+def unproject(pixels: np.ndarray, depth: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """X = Z·K⁻¹·[u, v, 1]ᵀ for OpenCV pixel centres.
+
+    Args:
+        pixels: (N, 2) (u, v) = (x, y) pixel coordinates.
+        depth: (N,) Z, metres.
+        K: (3, 3) intrinsics.
+
+    Returns:
+        (N, 3) float64 points in the camera frame, metres.
+    """
+    uv1 = np.column_stack([np.asarray(pixels, dtype=np.float64), np.ones(len(pixels))])
+    rays = uv1 @ np.linalg.inv(np.asarray(K, dtype=np.float64)).T
+    return rays * np.asarray(depth, dtype=np.float64)[:, None]
+
+
+def _keep_with_floor(score: np.ndarray, keep: np.ndarray, min_keep_fraction: float) -> tuple[np.ndarray, bool]:
+    """`keep`, or the ceil(f·N) lowest scores when `keep` would hold fewer."""
+    n = score.size
+    need = int(np.ceil(min_keep_fraction * n))
+    if keep.sum() >= need:
+        return keep, False
+    order = np.argsort(score, kind="stable")
+    out = np.zeros(n, bool)
+    out[order[:need]] = True
+    return out, True
+
+
+def remove_outliers(points: np.ndarray, depth_mad_k: float = 4.0, neighbours: int = 16, std_ratio: float = 2.0,
+                    min_keep_fraction: float = 0.9) -> tuple[np.ndarray, dict]:
+    """Two-stage outlier rejection with a floor on what each stage keeps.
+
+    Args:
+        points: (N, 3) metres, camera frame.
+        depth_mad_k: stage 1 keeps |Z − median(Z)| <= k·σ, σ = max(1.4826·MAD, 1e-3·median).
+        neighbours, std_ratio: stage 2 keeps mean k-NN distance <= mean + ratio·std.
+        min_keep_fraction: each stage keeps at least this share (its most inlying points).
+
+    Returns:
+        (keep (N,) bool, report dict with per-stage counts and whether a floor was reached).
+    """
+    from scipy.spatial import cKDTree
+
+    P = np.asarray(points, dtype=np.float64)
+    n = len(P)
+    report = {"input": n, "after_depth": n, "after_sor": n, "floor_reached": False}
+    keep = np.ones(n, bool)
+    if n < 4:
+        return keep, report
+    Z = P[:, 2]
+    med = np.median(Z)
+    sigma = max(1.4826 * np.median(np.abs(Z - med)), 1e-3 * abs(med), 1e-9)
+    score1 = np.abs(Z - med) / sigma
+    k1, floor1 = _keep_with_floor(score1, score1 <= depth_mad_k, min_keep_fraction)
+    idx = np.flatnonzero(k1)
+    report["after_depth"] = int(idx.size)
+    floor2 = False
+    if idx.size > neighbours + 1:
+        Q = P[idx]
+        dist, _ = cKDTree(Q).query(Q, k=neighbours + 1)
+        mean_d = dist[:, 1:].mean(axis=1)
+        thr = mean_d.mean() + std_ratio * mean_d.std()
+        k2, floor2 = _keep_with_floor(mean_d, mean_d <= thr, min_keep_fraction)
+        idx = idx[k2]
+    keep = np.zeros(n, bool)
+    keep[idx] = True
+    report["after_sor"] = int(idx.size)
+    report["floor_reached"] = bool(floor1 or floor2)
+    return keep, report
+
+
+# --- input checks --------------------------------------------------------------------------------
+def resolve_mask(lf: LightField, mask, max_share: float = 0.95) -> np.ndarray:
+    """The centre-view object mask from an array, a box prompt, or the light field's own masks.
+
+    Args:
+        lf: the light field.
+        mask: (H, W) or (S, T, H, W) bool-like array; a box prompt (x0, y0, x1, y1) in pixels
+            (inclusive corners, OpenCV pixel centres); or None to use `lf.masks`.
+        max_share: larger masks are refused.
+
+    Returns:
+        (H, W) bool.
+
+    Raises:
+        LiftDataError: no mask, wrong shape, empty, covering (almost) the whole image, or a box
+        prompt that lies outside the image.
+    """
+    H, W = lf.H, lf.W
+    if mask is None:
+        if lf.masks is None:
+            raise LiftDataError("no object mask: pass mask=(H, W) array or a box prompt, or use a light field with masks")
+        m = lf.centre_mask()
+    elif isinstance(mask, (tuple, list)) and len(mask) == 4 and all(np.isscalar(v) for v in mask):
+        x0, y0, x1, y1 = (float(v) for v in mask)
+        if not all(np.isfinite([x0, y0, x1, y1])) or x1 < x0 or y1 < y0:
+            raise LiftDataError(f"box prompt must be finite (x0, y0, x1, y1) with x0 <= x1 and y0 <= y1, got {mask}")
+        if x1 < -0.5 or y1 < -0.5 or x0 > W - 0.5 or y0 > H - 0.5:
+            raise LiftDataError(f"box prompt {tuple(mask)} lies outside the {W}x{H} image "
+                                f"(pixel centres run from (0, 0) to ({W - 1}, {H - 1}))")
+        m = np.zeros((H, W), bool)
+        m[max(0, int(np.ceil(y0))):min(H, int(np.floor(y1)) + 1), max(0, int(np.ceil(x0))):min(W, int(np.floor(x1)) + 1)] = True
+    else:
+        m = np.asarray(mask)
+        if m.ndim == 4 and m.shape == (lf.S, lf.T, H, W):
+            m = m[lf.centre_index]
+        if m.shape != (H, W):
+            raise LiftDataError(f"mask must have shape ({H}, {W}) (centre view) or ({lf.S}, {lf.T}, {H}, {W}), "
+                                f"got {m.shape}")
+        if m.dtype != bool:
+            if not np.all(np.isfinite(m.astype(np.float64))):
+                raise LiftDataError("mask contains NaN or infinite values")
+            m = m != 0
+    m = np.asarray(m, dtype=bool)
+    n = int(m.sum())
+    if n == 0:
+        raise LiftDataError("the object mask is empty (no pixel set in the centre view)")
+    if n > max_share * m.size:
+        raise LiftDataError(f"the object mask covers {100 * n / m.size:.1f} % of the image (more than "
+                            f"{100 * max_share:.0f} %): that is not an object mask, and no surroundings are left "
+                            "for the disparity fit")
+    return m
+
+
+def _erode(mask: np.ndarray, px: int) -> np.ndarray:
+    import cv2
+
+    if px <= 0:
+        return mask
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * px + 1, 2 * px + 1))
+    e = cv2.erode(mask.astype(np.uint8), k, borderType=cv2.BORDER_REPLICATE).astype(bool)
+    return e if e.any() else mask
+
+
+def _paste(full_shape, box, sub: DisparityResult) -> DisparityResult:
+    x0, y0, w, h = box
+    d = np.full(full_shape, np.nan, np.float32)
+    c = np.zeros(full_shape, np.float32)
+    d[y0:y0 + h, x0:x0 + w] = sub.disparity
+    c[y0:y0 + h, x0:x0 + w] = sub.confidence
+    return DisparityResult(d, c, {**sub.info, "crop": box})
+
+
+def _bad_fit_message(fit: AffineFit, cfg: PointCloudConfig, prior: str) -> str:
+    why = []
+    if "too_few_points" in fit.flags:
+        why.append(f"only {fit.n_points} pixels near the object have structure-tensor confidence >= "
+                   f"{cfg.fusion.min_confidence} (at least {cfg.fusion.min_points} needed): the texture is too "
+                   "flat or the mask and band too small")
+    if "degenerate_prior" in fit.flags:
+        why.append(f"the {prior} prior is (nearly) constant over the fit region, so its scale cannot be fitted")
+    if "low_inlier_share" in fit.flags:
+        why.append(f"only {100 * fit.inlier_share:.1f} % of the fit pixels agree with the affine model "
+                   f"(at least {100 * cfg.fusion.min_inlier_share:.0f} % needed; residual MAD {fit.residual_mad:.3f} px)")
+    if "uncorrelated_prior" in fit.flags:
+        why.append(f"the {prior} prior does not follow the light-field disparity near the object (correlation "
+                   f"{fit.correlation:.2f} over the inliers, at least {cfg.fusion.min_correlation} needed)")
+    if "negative_scale" in fit.flags:
+        why.append(f"the fitted scale alpha={fit.alpha:.4f} is not positive: the {prior} prior orders depth "
+                   "oppositely to the light field")
+    return "disparity fusion failed: " + "; ".join(why)
+
+
+def object_point_cloud(lf: LightField, mask=None, config: PointCloudConfig | None = None, *,
+                       sparse: DisparityResult | None = None, dense: DisparityResult | None = None) -> PointCloudResult:
+    """Coloured point cloud of the masked object: D_s and D_d, affine fit on a band, unprojection.
+
+    Args:
+        lf: the light field (finite baseline and focal length needed).
+        mask: centre-view mask (H, W), an (S, T, H, W) mask stack, a box prompt (x0, y0, x1, y1), or
+            None for `lf.masks`.
+        config: parameters (prior, band, thresholds, outlier removal).
+        sparse, dense: precomputed full-size D_s and D_d (skip their computation).
+
+    Returns:
+        PointCloudResult (centre camera frame, metres) with the fit report and flags.
+
+    Raises:
+        LiftDataError: see the module docstring.
+    """
+    cfg = config or PointCloudConfig()
+    if cfg.on_bad_fit not in ("raise", "flag"):
+        raise LiftDataError(f"PointCloudConfig.on_bad_fit must be 'raise' or 'flag', got {cfg.on_bad_fit!r}")
+    if not (np.isfinite(lf.baseline) and lf.baseline > 0):
+        raise LiftDataError(f"the point cloud needs the light field's baseline (metres), got {lf.baseline!r}")
+    t0 = time.perf_counter()
+    m = resolve_mask(lf, mask, cfg.max_mask_share)
+    region = fusion_region(m, cfg.fusion.band_px)
+    H, W = lf.H, lf.W
+    box = (0, 0, W, H)
+    if sparse is None or dense is None:
+        sp_cfg = cfg.sparse
+        rng = sp_cfg.disparity_range or estimate_disparity_range(lf)
+        sp_cfg = replace(sp_cfg, disparity_range=rng)
+        ps_cfg = replace(cfg.plane_sweep, disparity_range=cfg.plane_sweep.disparity_range or rng)
+        sub = lf
+        if cfg.crop:
+            reach = max(abs(rng[0]), abs(rng[1])) + sp_cfg.validity
+            margin = int(np.ceil(reach * max(lf.S, lf.T) / 2 + 3 * sp_cfg.outer_sigma + 3 * sp_cfg.inner_sigma)) + 4
+            ys, xs = np.nonzero(region)
+            x0, x1 = max(0, xs.min() - margin), min(W, xs.max() + 1 + margin)
+            y0, y1 = max(0, ys.min() - margin), min(H, ys.max() + 1 + margin)
+            box = (int(x0), int(y0), int(x1 - x0), int(y1 - y0))
+            if box != (0, 0, W, H):
+                sub = lf.crop(*box)
+        if sparse is None:
+            sparse = _paste((H, W), box, structure_tensor_disparity(sub, sp_cfg))
+        if dense is None:
+            if cfg.prior == "depth-anything":  # a monocular network wants the whole image for context
+                dense = dense_prior(lf, cfg.prior, depth_anything=cfg.depth_anything)
+            else:
+                dense = _paste((H, W), box, dense_prior(sub, cfg.prior, plane_sweep=ps_cfg))
+    for name, r in (("sparse", sparse), ("dense", dense)):
+        if r.shape != (H, W):
+            raise LiftDataError(f"{name} disparity map is {r.shape}, the light field's views are {(H, W)}")
+    fused, fit = fuse_disparity(sparse, dense, region, cfg.fusion)
+    flags = [f for f in fit.flags]
+    info = {"crop": box, "mask": m, "region": region, "sparse": sparse, "dense": dense, "fused": fused,
+            "prior": cfg.prior}
+    if not fit.ok:
+        if cfg.on_bad_fit == "raise":
+            raise LiftDataError(_bad_fit_message(fit, cfg, cfg.prior))
+        empty = np.zeros((0, 3), np.float32)
+        info["seconds"] = time.perf_counter() - t0
+        return PointCloudResult(empty, empty.copy(), np.zeros((0, 2), np.int64), np.zeros(0, np.float32),
+                                np.zeros(0, np.float32), fit, flags, info)
+    use = _erode(m, cfg.erode_px)
+    ys, xs = np.nonzero(use)
+    D = fused.disparity[ys, xs]
+    Z = disparity_to_depth(D, lf.focal, lf.baseline, disparity_offset(lf))
+    good = np.isfinite(Z)
+    info["mask_pixels"] = int(use.sum())
+    info["invalid_depth"] = int((~good).sum())
+    if (~good).sum() > 0.5 * good.size:
+        flags.append("prior_missing_on_object")
+    if not good.any():
+        raise LiftDataError(f"no mask pixel has a valid fused depth (the {cfg.prior} prior is missing or the "
+                            f"fused disparity + offset is <= 0 on all {good.size} object pixels)")
+    xs, ys, D, Z = xs[good], ys[good], D[good], Z[good]
+    P = unproject(np.column_stack([xs, ys]), Z, lf.K)
+    keep, report = remove_outliers(P, cfg.depth_mad_k, cfg.sor_neighbours, cfg.sor_std_ratio, cfg.min_keep_fraction)
+    if report["floor_reached"]:
+        flags.append("outlier_floor_reached")
+    info["outliers"] = report
+    colors = lf.centre_view()[ys[keep], xs[keep]]
+    info["seconds"] = time.perf_counter() - t0
+    return PointCloudResult(P[keep].astype(np.float32), np.asarray(colors, np.float32),
+                            np.column_stack([xs[keep], ys[keep]]).astype(np.int64), D[keep].astype(np.float32),
+                            Z[keep].astype(np.float32), fit, flags, info)
+
+
+__all__ = ["PointCloudConfig", "PointCloudResult", "object_point_cloud", "unproject", "disparity_to_depth",
+           "remove_outliers", "resolve_mask", "FAILURE_FLAGS"]
