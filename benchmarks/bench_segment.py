@@ -85,7 +85,8 @@ def main() -> int:
                 lines.append(f"| {dname} | {pname} | {refine} | {i.mean():.4f} | {i.min():.4f} | {i[sc]:.4f} | "
                              f"{c.mean:.4f} | {dt:.2f} | {ratio} |")
     lines += ["", "GrabCut features: colour only (RGB) against the default (two colour axes + disparity), box prompt,",
-              "exact disparity, refine='frozen':", "", "| features | mean IoU | min IoU | centre IoU |", "|---|---|---|---|"]
+              "exact disparity, refine='frozen':", "",
+              "| features | mean IoU | min IoU | centre IoU |", "|---|---|---|---|"]
     for name, feat in (("colour + disparity", True), ("RGB only", False)):
         try:
             res = segment_lightfield(lf, "lf-grabcut", prompt=PROMPTS["box"],

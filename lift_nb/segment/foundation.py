@@ -93,7 +93,8 @@ def pick_device(device: str) -> str:
 def _not_found(what: str, where: str, exc: Exception) -> LiftDataError:
     return LiftDataError(f"cannot load {what} from {where!r} without downloading ({type(exc).__name__}: "
                          f"{str(exc).splitlines()[0] if str(exc) else ''}). Save the model with save_pretrained "
-                         f"into a folder and pass it (--model-dir DIR with {DETECTOR_SUBDIR}/ and {SEGMENTER_SUBDIR}/), "
+                         f"into a folder and pass it (--model-dir DIR with {DETECTOR_SUBDIR}/ and "
+                         f"{SEGMENTER_SUBDIR}/), "
                          "or put it in the Hugging Face cache")
 
 

@@ -81,7 +81,8 @@ def parse_prompt(prompt, width: int, height: int) -> Prompt:
         try:
             n = np.asarray(prompt, dtype=np.float64).size
         except (TypeError, ValueError):
-            raise LiftDataError(f"cannot read a prompt from {prompt!r} (expected None, text, a box or a point)") from None
+            raise LiftDataError(f"cannot read a prompt from {prompt!r} "
+                                "(expected None, text, a box or a point)") from None
         if n == 4:
             p = Prompt("box", box=_numbers(prompt, 4, "prompt box"))
         elif n == 2:
