@@ -160,12 +160,24 @@ def _angular_apply(M: np.ndarray, stack: np.ndarray) -> np.ndarray:
     """M (A', A) applied along axis 0 of an (A, ...) stack."""
     A = stack.shape[0]
     flat = stack.reshape(A, -1)
-    return (M.astype(np.float32) @ flat).reshape((M.shape[0],) + stack.shape[1:])
+    return np.einsum("ij,jk->ik", M.astype(np.float32), flat).reshape((M.shape[0],) + stack.shape[1:])
+
+
+def _angular_3tap(stack: np.ndarray, taps: np.ndarray) -> np.ndarray:
+    """Correlate axis 0 with 3 taps, continuing the ends linearly (v[−1] = 2·v[0] − v[1]); slice arithmetic."""
+    a, b, c = (float(t) for t in taps)
+    pad = np.concatenate([2 * stack[:1] - stack[1:2], stack, 2 * stack[-1:] - stack[-2:-1]], axis=0)
+    return a * pad[:-2] + b * pad[1:-1] + c * pad[2:]
 
 
 def epi_structure_tensor(epis: np.ndarray, spatial_axis: int, centre: int, inner_sigma: float = 0.75,
                          outer_sigma: float = 2.0, rows: np.ndarray | None = None) -> np.ndarray:
     """Structure tensor of a stack of EPIs, evaluated on chosen angular lines.
+
+    The EPIs are smoothed by G_σi in both axes, differentiated with Scharr's kernels (central
+    difference across, [3, 10, 3]/16 along), and the products averaged by G_σo. Along the short
+    angular axis the ends are continued linearly (see :func:`angular_filter_matrix`) and the outer
+    window is renormalised, so the first and last views do not bias the slope.
 
     Args:
         epis: (A, H, W, C) float32: A views along one angular axis (a view row or column of the light
@@ -182,20 +194,16 @@ def epi_structure_tensor(epis: np.ndarray, spatial_axis: int, centre: int, inner
         intensity² per px² (per px·view, per view²).
     """
     epis = np.asarray(epis, dtype=np.float32)
-    if epis.ndim != 4:
-        raise LiftDataError(f"EPI stack must be (A, H, W, C), got shape {epis.shape}")
+    if epis.ndim != 4 or epis.shape[0] < 2:
+        raise LiftDataError(f"EPI stack must be (A >= 2, H, W, C), got shape {epis.shape}")
     A = epis.shape[0]
     rows = np.array([centre]) if rows is None else np.asarray(rows)
     g = gaussian_kernel(inner_sigma)
-    smooth = np.convolve(g, _SCHARR_SMOOTH)
-    deriv = np.convolve(g, _SCHARR_DIFF)  # correlation taps of (smoothing, then central difference)
-    M_smooth = angular_filter_matrix(A, smooth)
-    M_deriv = angular_filter_matrix(A, deriv)
-    M_outer = angular_filter_matrix(A, gaussian_kernel(outer_sigma), "renormalise")[rows]  # (R, A)
-    used = np.flatnonzero(np.abs(M_outer).sum(0) > 0)
-    g_s = _spatial_filter(_angular_apply(M_smooth[used], epis), deriv, spatial_axis)
-    g_a = _spatial_filter(_angular_apply(M_deriv[used], epis), smooth, spatial_axis)
-    W_out = M_outer[:, used]
+    # One Gaussian pass in each axis is shared by both derivatives; the 3-tap Scharr parts follow.
+    smoothed = _spatial_filter(_angular_apply(angular_filter_matrix(A, g), epis), g, spatial_axis)
+    g_s = _angular_3tap(_spatial_filter(smoothed, _SCHARR_DIFF, spatial_axis), _SCHARR_SMOOTH)
+    g_a = _spatial_filter(_angular_3tap(smoothed, _SCHARR_DIFF), _SCHARR_SMOOTH, spatial_axis)
+    W_out = angular_filter_matrix(A, gaussian_kernel(outer_sigma), "renormalise")[rows]  # (R, A)
     J = np.stack([_angular_apply(W_out, g_s * g_s), _angular_apply(W_out, g_a * g_a),
                   _angular_apply(W_out, g_s * g_a)], axis=-1)  # (R, H, W, C, 3)
     og = gaussian_kernel(outer_sigma)

@@ -96,11 +96,12 @@ def test_sheared_rig_uses_the_offset(procedural_lf):
     scene, lf = procedural_lf
     sheared = LightField(shear_views(lf.images, 1.0), lf.K, lf.baseline, lf.poses, lf.masks, lf.depth,
                          {"disparity_offset": 1.0})
-    r = object_point_cloud(sheared, lf.centre_mask(), config=PointCloudConfig(prior="sensor"))
+    cfg = PointCloudConfig(prior="sensor", sparse=StructureTensorConfig(views="cross"))
+    r = object_point_cloud(sheared, lf.centre_mask(), config=cfg)
     assert np.median(r.disparity) < 1.0                 # image-space: the unsheared box has d ≈ 1.6–2.0
     assert np.median(_mesh_errors_mm(r, scene)) < 1.0
     no_offset = replace(sheared, meta={})
-    r_wrong = object_point_cloud(no_offset, lf.centre_mask(), config=PointCloudConfig(prior="sensor", on_bad_fit="flag"))
+    r_wrong = object_point_cloud(no_offset, lf.centre_mask(), config=replace(cfg, on_bad_fit="flag"))
     assert not r_wrong.ok or np.median(_mesh_errors_mm(r_wrong, scene)) > 50
 
 
@@ -134,7 +135,7 @@ def test_flat_texture_is_reported(procedural_lf):
     flat = replace(lf, images=np.full_like(lf.images, 0.5))
     with pytest.raises(LiftDataError, match="no textured region"):
         object_point_cloud(flat, lf.centre_mask())
-    cfg = PointCloudConfig(sparse=StructureTensorConfig(disparity_range=(0.5, 2.5)), prior="sensor")
+    cfg = PointCloudConfig(sparse=StructureTensorConfig(disparity_range=(0.5, 2.5), views="cross"), prior="sensor")
     with pytest.raises(LiftDataError, match="too flat"):
         object_point_cloud(flat, lf.centre_mask(), cfg)
 
