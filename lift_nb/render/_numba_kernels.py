@@ -1,0 +1,673 @@
+"""Numba kernels of the ``cpu`` backend: projection, binning, compositing and their backwards.
+
+Imported lazily by :mod:`lift_nb.render.raster_cpu` (never by ``import lift_nb``). The model is
+exactly that of :mod:`lift_nb.render.projection` and :mod:`lift_nb.render.raster_torch`.
+
+* Kernels are plain serial ``@njit(nogil=True, cache=True)`` functions over a range
+  ``[start_item, stop_item)`` of work items; ``raster_cpu`` runs chunks of the range on Python
+  threads (the GIL is released). Each work item writes only its own outputs, so no atomics:
+  projection forward and camera gradients loop per camera, Gaussian gradients per Gaussian,
+  compositing per (camera, tile).
+* Kernels are generic over float32/float64 (numba compiles one specialisation per dtype). In the
+  compositing kernels, whose inner loops run per pixel, the floating constants are passed in as
+  arguments of the array dtype so float32 data stays float32; the projection kernels run per
+  (camera, Gaussian) and simply compute in float64.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+_CACHE = True
+
+# ---- binning -------------------------------------------------------------------------------------
+
+
+@njit(cache=_CACHE)
+def count_tiles(rects, visible, ntx, counts):  # pragma: no cover - compiled
+    """counts[c, tile] = number of visible Gaussians of camera c whose box touches the tile.
+
+    rects: (C, N, 4) int64 inclusive tile boxes (tx0, ty0, tx1, ty1); visible: (C, N) bool;
+    counts: (C, ntx·nty) int64 output, zeroed by the caller.
+    """
+    C, N = visible.shape
+    for c in range(C):
+        for n in range(N):
+            if visible[c, n]:
+                for ty in range(rects[c, n, 1], rects[c, n, 3] + 1):
+                    for tx in range(rects[c, n, 0], rects[c, n, 2] + 1):
+                        counts[c, ty * ntx + tx] += 1
+
+
+@njit(cache=_CACHE)
+def fill_tiles(rects, visible, order, ntx, offsets, ids):  # pragma: no cover - compiled
+    """Write Gaussian ids into their tiles' ranges of `ids`, front to back.
+
+    order: (C, N) stable depth order of every camera's Gaussians, so each tile's list comes out
+    sorted; offsets: (C·ntiles + 1,) start of every (camera, tile) range in ids (int32 output).
+    """
+    C, N = visible.shape
+    ntiles = (offsets.shape[0] - 1) // C if C > 0 else 0
+    for c in range(C):
+        fill = offsets[c * ntiles : (c + 1) * ntiles].copy()
+        for k in range(N):
+            n = order[c, k]
+            if visible[c, n]:
+                for ty in range(rects[c, n, 1], rects[c, n, 3] + 1):
+                    for tx in range(rects[c, n, 0], rects[c, n, 2] + 1):
+                        t = ty * ntx + tx
+                        ids[fill[t]] = n
+                        fill[t] += 1
+
+
+# ---- compositing ---------------------------------------------------------------------------------
+
+
+@njit(cache=_CACHE)
+def reject_sigma(opacity, alpha_min, one):  # pragma: no cover - compiled
+    """σ above which opacity·exp(−σ) < alpha_min for sure, so exp need not be evaluated.
+
+    ln(opacity / alpha_min), widened by 1e-3·(1 + |value|) so that rounding never rejects an entry
+    the exact test (alpha < alpha_min) would keep; the exact test still decides the others.
+    """
+    t = np.log(opacity / alpha_min)
+    return t + (one + abs(t)) * (one / 1000)
+
+
+@njit(cache=_CACHE)
+def row_span(mx, my, ha, b, hc, thr, py, x0, x1):  # pragma: no cover - compiled
+    """Pixel columns [lo, hi] of row `py`, clipped to [x0, x1), where σ ≤ thr (hi < lo: none).
+
+    σ(dx, dy) = ha·dx² + b·dx·dy + hc·dy² with d = mean − pixel (ha = a/2, hc = c/2). For fixed dy
+    the set σ ≤ thr is an interval in dx (a quadratic); it is widened by 1e-3 px so rounding never
+    drops a pixel the exact per-pixel test would keep.
+    """
+    dy = my - py
+    bq = b * dy
+    disc = bq * bq - 4.0 * ha * (hc * dy * dy - thr)
+    if disc < 0.0:
+        return 1, 0
+    root = np.sqrt(disc)
+    dx_lo = (-bq - root) / (2.0 * ha)
+    dx_hi = (-bq + root) / (2.0 * ha)
+    lo = max(x0, int(np.ceil(mx - dx_hi - 1e-3)))
+    hi = min(x1 - 1, int(np.floor(mx - dx_lo + 1e-3)))
+    return lo, hi
+
+
+@njit(nogil=True, cache=_CACHE)
+def composite_forward(
+    start_item, stop_item,
+    offsets, ids, means2d, conics, colors, depths, opacities, extents, xs, ys, tile_size, ntx,
+    half, one, alpha_min, alpha_max, t_min,
+    out_rgb, out_D, out_T, out_last,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Front-to-back compositing of the (camera, tile) work items [start_item, stop_item).
+
+    Entry-major: each tile walks its depth-sorted list once, and every entry visits only the tile
+    pixels inside its footprint ellipse (row by row, :func:`row_span`), so per-pixel work is about
+    the number of Gaussians that really reach the pixel. Each pixel still receives its entries front
+    to back, so the result is the sequential 3DGS compositing, early stop included.
+
+    Inputs (C cameras, N Gaussians): offsets (C·ntiles + 1,) and ids from binning; means2d
+    (C, N, 2) px; conics (C, N, 3); colors (C, N, 3); depths (C, N); opacities (N,); extents
+    (C, N, 2) footprint half-widths, px; xs (W,), ys (H,) pixel-centre coordinates; scalars of the
+    array dtype (half = 0.5, one = 1). Outputs: out_rgb (C, H, W, 3) Σ w c; out_D (C, H, W) Σ w z;
+    out_T (C, H, W) final transmittance; out_last (C, H, W) int32, one past the last composited
+    entry of the pixel's tile list (0 when none).
+    """
+    C, H, W = out_T.shape
+    ntiles = (offsets.shape[0] - 1) // C
+    zero = half - half
+    for job in range(start_item, stop_item):
+        c = job // ntiles
+        tile = job - c * ntiles
+        ty = tile // ntx
+        tx = tile - ty * ntx
+        y0, x0 = ty * tile_size, tx * tile_size
+        y1, x1 = min(y0 + tile_size, H), min(x0 + tile_size, W)
+        nx = x1 - x0
+        npix = (y1 - y0) * nx
+        start = offsets[job]
+        m = offsets[job + 1] - start
+        T = np.empty(npix, dtype=out_T.dtype)
+        T[:] = one
+        acc = np.zeros((npix, 4), dtype=out_T.dtype)
+        last = np.zeros(npix, dtype=np.int32)
+        done = np.zeros(npix, dtype=np.bool_)
+        n_done = 0
+        for j in range(m):
+            n = ids[start + j]
+            mx = means2d[c, n, 0]
+            my = means2d[c, n, 1]
+            ha = half * conics[c, n, 0]
+            b = conics[c, n, 1]
+            hc = half * conics[c, n, 2]
+            op = opacities[n]
+            thr = reject_sigma(op, alpha_min, one)
+            f0, f1, f2, f3 = colors[c, n, 0], colors[c, n, 1], colors[c, n, 2], depths[c, n]
+            ey = extents[c, n, 1]
+            for py in range(max(y0, int(np.ceil(my - ey))), min(y1 - 1, int(np.floor(my + ey))) + 1):
+                lo, hi = row_span(mx, my, ha, b, hc, thr, ys[py], x0, x1)
+                dy = my - ys[py]
+                base = (py - y0) * nx - x0
+                for px in range(lo, hi + 1):
+                    li = base + px
+                    if done[li]:
+                        continue
+                    dx = mx - xs[px]
+                    sigma = ha * dx * dx + hc * dy * dy + b * dx * dy
+                    if sigma < zero or sigma > thr:
+                        continue
+                    alpha = min(alpha_max, op * np.exp(-sigma))
+                    if alpha < alpha_min:
+                        continue
+                    t_cur = T[li]
+                    next_T = t_cur * (one - alpha)
+                    if next_T < t_min:
+                        done[li] = True
+                        n_done += 1
+                        continue
+                    w = alpha * t_cur
+                    acc[li, 0] += w * f0
+                    acc[li, 1] += w * f1
+                    acc[li, 2] += w * f2
+                    acc[li, 3] += w * f3
+                    T[li] = next_T
+                    last[li] = j + 1
+            if n_done == npix:
+                break
+        for py in range(y0, y1):
+            for px in range(x0, x1):
+                li = (py - y0) * nx + (px - x0)
+                out_rgb[c, py, px, 0] = acc[li, 0]
+                out_rgb[c, py, px, 1] = acc[li, 1]
+                out_rgb[c, py, px, 2] = acc[li, 2]
+                out_D[c, py, px] = acc[li, 3]
+                out_T[c, py, px] = T[li]
+                out_last[c, py, px] = last[li]
+
+
+@njit(nogil=True, cache=_CACHE)
+def composite_backward(
+    start_item, stop_item,
+    offsets, ids, means2d, conics, colors, depths, opacities, extents, xs, ys, tile_size, ntx,
+    half, one, alpha_min, alpha_max,
+    out_T, out_last, g_rgb, g_alpha, g_D, grad_isect,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Gradients per tile-list entry for the work items [start_item, stop_item), back to front.
+
+    With T_i the transmittance before entry i, w_i = alpha_i T_i, a feature f (rgb, z) and the
+    incoming gradient g of the pixel, the outputs F = Σ w_i f_i and A = 1 − T_final give
+
+        ∂L/∂f_i = w_i g,
+        ∂L/∂alpha_i = T_i (g·f_i) − (S_i − g_A T_final) / (1 − alpha_i),  S_i = Σ_{k>i} w_k (g·f_k),
+
+    and T_i is recovered from the saved T_final as T_{i+1} / (1 − alpha_i) (the standard 3DGS
+    backward). Through alpha = o·exp(−σ) (when not clamped at alpha_max), ∂alpha/∂o = exp(−σ),
+    ∂alpha/∂σ = −alpha, and σ = ½(a dx² + c dy²) + b dx dy with d = mean − pixel. Entries visit the
+    same pixels as in the forward, in reverse order.
+
+    g_rgb (C, H, W, 3), g_alpha (C, H, W), g_D (C, H, W): incoming gradients. grad_isect
+    (n_isect, 10) output, zeroed by the caller: per entry d/d(mean x, mean y, conic a, conic b,
+    conic c, opacity, r, g, b, z).
+    """
+    C, H, W = out_T.shape
+    ntiles = (offsets.shape[0] - 1) // C
+    zero = half - half
+    for job in range(start_item, stop_item):
+        c = job // ntiles
+        tile = job - c * ntiles
+        ty = tile // ntx
+        tx = tile - ty * ntx
+        y0, x0 = ty * tile_size, tx * tile_size
+        y1, x1 = min(y0 + tile_size, H), min(x0 + tile_size, W)
+        nx = x1 - x0
+        npix = (y1 - y0) * nx
+        start = offsets[job]
+        if offsets[job + 1] == start:
+            continue
+        # Per pixel: running transmittance, the suffix sum S (g is constant per pixel, so the
+        # features enter only through g·f and one scalar does), g_A·T_final, g and `last`.
+        T = np.empty(npix, dtype=out_T.dtype)
+        S = np.zeros(npix, dtype=out_T.dtype)
+        GA = np.empty(npix, dtype=out_T.dtype)
+        G = np.empty((npix, 4), dtype=out_T.dtype)
+        last = np.empty(npix, dtype=np.int32)
+        max_last = 0
+        for py in range(y0, y1):
+            for px in range(x0, x1):
+                li = (py - y0) * nx + (px - x0)
+                T[li] = out_T[c, py, px]
+                GA[li] = g_alpha[c, py, px] * out_T[c, py, px]
+                G[li, 0] = g_rgb[c, py, px, 0]
+                G[li, 1] = g_rgb[c, py, px, 1]
+                G[li, 2] = g_rgb[c, py, px, 2]
+                G[li, 3] = g_D[c, py, px]
+                last[li] = out_last[c, py, px]
+                max_last = max(max_last, last[li])
+        for j in range(max_last - 1, -1, -1):
+            n = ids[start + j]
+            mx = means2d[c, n, 0]
+            my = means2d[c, n, 1]
+            a = conics[c, n, 0]
+            b = conics[c, n, 1]
+            cc = conics[c, n, 2]
+            ha = half * a
+            hc = half * cc
+            op = opacities[n]
+            thr = reject_sigma(op, alpha_min, one)
+            f0, f1, f2, f3 = colors[c, n, 0], colors[c, n, 1], colors[c, n, 2], depths[c, n]
+            ey = extents[c, n, 1]
+            d_mx = zero
+            d_my = zero
+            d_a = zero
+            d_b = zero
+            d_c = zero
+            d_o = zero
+            d_f0 = zero
+            d_f1 = zero
+            d_f2 = zero
+            d_f3 = zero
+            for py in range(max(y0, int(np.ceil(my - ey))), min(y1 - 1, int(np.floor(my + ey))) + 1):
+                lo, hi = row_span(mx, my, ha, b, hc, thr, ys[py], x0, x1)
+                dy = my - ys[py]
+                base = (py - y0) * nx - x0
+                for px in range(lo, hi + 1):
+                    li = base + px
+                    if j >= last[li]:
+                        continue
+                    dx = mx - xs[px]
+                    sigma = ha * dx * dx + hc * dy * dy + b * dx * dy
+                    if sigma < zero or sigma > thr:
+                        continue
+                    gauss = np.exp(-sigma)
+                    raw = op * gauss
+                    alpha = min(alpha_max, raw)
+                    if alpha < alpha_min:
+                        continue
+                    inv_one_minus = one / (one - alpha)
+                    t_before = T[li] * inv_one_minus
+                    T[li] = t_before
+                    w = alpha * t_before
+                    g0, g1, g2, g3 = G[li, 0], G[li, 1], G[li, 2], G[li, 3]
+                    d_f0 += w * g0
+                    d_f1 += w * g1
+                    d_f2 += w * g2
+                    d_f3 += w * g3
+                    gf = g0 * f0 + g1 * f1 + g2 * f2 + g3 * f3
+                    dL_dalpha = t_before * gf + (GA[li] - S[li]) * inv_one_minus
+                    S[li] += w * gf
+                    if raw > alpha_max:
+                        continue  # clamped: alpha does not depend on o or σ here
+                    d_o += dL_dalpha * gauss
+                    dL_dsigma = -dL_dalpha * alpha
+                    d_a += dL_dsigma * half * dx * dx
+                    d_b += dL_dsigma * dx * dy
+                    d_c += dL_dsigma * half * dy * dy
+                    d_mx += dL_dsigma * (a * dx + b * dy)
+                    d_my += dL_dsigma * (b * dx + cc * dy)
+            k = start + j
+            grad_isect[k, 0] = d_mx
+            grad_isect[k, 1] = d_my
+            grad_isect[k, 2] = d_a
+            grad_isect[k, 3] = d_b
+            grad_isect[k, 4] = d_c
+            grad_isect[k, 5] = d_o
+            grad_isect[k, 6] = d_f0
+            grad_isect[k, 7] = d_f1
+            grad_isect[k, 8] = d_f2
+            grad_isect[k, 9] = d_f3
+
+
+@njit(cache=_CACHE)
+def reduce_gradients(offsets, ids, grad_isect, g_means2d, g_conics, g_opac, g_colors, g_depths):  # pragma: no cover
+    """Sum per-entry gradients into per-(camera, Gaussian) arrays (zeroed by the caller).
+
+    g_means2d (C, N, 2), g_conics (C, N, 3), g_opac (C, N), g_colors (C, N, 3), g_depths (C, N).
+    A camera's tile lists are one contiguous range of `ids`.
+    """
+    C = g_depths.shape[0]
+    ntiles = (offsets.shape[0] - 1) // C
+    for c in range(C):
+        for k in range(offsets[c * ntiles], offsets[(c + 1) * ntiles]):
+            n = ids[k]
+            g_means2d[c, n, 0] += grad_isect[k, 0]
+            g_means2d[c, n, 1] += grad_isect[k, 1]
+            g_conics[c, n, 0] += grad_isect[k, 2]
+            g_conics[c, n, 1] += grad_isect[k, 3]
+            g_conics[c, n, 2] += grad_isect[k, 4]
+            g_opac[c, n] += grad_isect[k, 5]
+            g_colors[c, n, 0] += grad_isect[k, 6]
+            g_colors[c, n, 1] += grad_isect[k, 7]
+            g_colors[c, n, 2] += grad_isect[k, 8]
+            g_depths[c, n] += grad_isect[k, 9]
+
+
+# ---- projection and SH colour --------------------------------------------------------------------
+# The SH basis of lift_nb.gaussians.sh written as homogeneous polynomials P_k of degree l_k, so that
+# Y_k(d / |d|) = P_k(d) / |d|^l_k and ∂Y_k/∂d = (∇P_k(d̂) − l_k P_k(d̂) d̂) / |d|.
+_SH_C0 = 0.28209479177387814
+_SH_C1 = 0.4886025119029199
+_SH_C2 = (1.0925484305920792, -1.0925484305920792, 0.31539156525252005, -1.0925484305920792, 0.5462742152960396)
+_SH_C3 = (
+    -0.5900435899266435,
+    2.890611442640554,
+    -0.4570457994644658,
+    0.3731763325901154,
+    -0.4570457994644658,
+    1.445305721320277,
+    -0.5900435899266435,
+)
+
+
+@njit(cache=_CACHE)
+def sh_basis_grad(x, y, z, basis, grad):  # pragma: no cover - compiled
+    """Fill basis[k] = P_k(x, y, z) and grad[k] = ∇P_k(x, y, z) for k < len(basis) ≤ 16."""
+    K = basis.shape[0]
+    basis[0] = _SH_C0
+    grad[0, 0], grad[0, 1], grad[0, 2] = 0.0, 0.0, 0.0
+    if K <= 1:
+        return
+    c1 = _SH_C1
+    basis[1] = -c1 * y
+    basis[2] = c1 * z
+    basis[3] = -c1 * x
+    grad[1, 0], grad[1, 1], grad[1, 2] = 0.0, -c1, 0.0
+    grad[2, 0], grad[2, 1], grad[2, 2] = 0.0, 0.0, c1
+    grad[3, 0], grad[3, 1], grad[3, 2] = -c1, 0.0, 0.0
+    if K <= 4:
+        return
+    xx, yy, zz = x * x, y * y, z * z
+    a0, a1, a2, a3, a4 = _SH_C2
+    basis[4] = a0 * x * y
+    basis[5] = a1 * y * z
+    basis[6] = a2 * (2.0 * zz - xx - yy)
+    basis[7] = a3 * x * z
+    basis[8] = a4 * (xx - yy)
+    grad[4, 0], grad[4, 1], grad[4, 2] = a0 * y, a0 * x, 0.0
+    grad[5, 0], grad[5, 1], grad[5, 2] = 0.0, a1 * z, a1 * y
+    grad[6, 0], grad[6, 1], grad[6, 2] = -2.0 * a2 * x, -2.0 * a2 * y, 4.0 * a2 * z
+    grad[7, 0], grad[7, 1], grad[7, 2] = a3 * z, 0.0, a3 * x
+    grad[8, 0], grad[8, 1], grad[8, 2] = 2.0 * a4 * x, -2.0 * a4 * y, 0.0
+    if K <= 9:
+        return
+    b0, b1, b2, b3, b4, b5, b6 = _SH_C3
+    basis[9] = b0 * y * (3.0 * xx - yy)
+    basis[10] = b1 * x * y * z
+    basis[11] = b2 * y * (4.0 * zz - xx - yy)
+    basis[12] = b3 * z * (2.0 * zz - 3.0 * xx - 3.0 * yy)
+    basis[13] = b4 * x * (4.0 * zz - xx - yy)
+    basis[14] = b5 * z * (xx - yy)
+    basis[15] = b6 * x * (xx - 3.0 * yy)
+    grad[9, 0], grad[9, 1], grad[9, 2] = 6.0 * b0 * x * y, 3.0 * b0 * (xx - yy), 0.0
+    grad[10, 0], grad[10, 1], grad[10, 2] = b1 * y * z, b1 * x * z, b1 * x * y
+    grad[11, 0], grad[11, 1], grad[11, 2] = -2.0 * b2 * x * y, b2 * (4.0 * zz - xx - 3.0 * yy), 8.0 * b2 * y * z
+    grad[12, 0], grad[12, 1], grad[12, 2] = -6.0 * b3 * x * z, -6.0 * b3 * y * z, b3 * (6.0 * zz - 3.0 * (xx + yy))
+    grad[13, 0], grad[13, 1], grad[13, 2] = b4 * (4.0 * zz - 3.0 * xx - yy), -2.0 * b4 * x * y, 8.0 * b4 * x * z
+    grad[14, 0], grad[14, 1], grad[14, 2] = 2.0 * b5 * x * z, -2.0 * b5 * y * z, b5 * (xx - yy)
+    grad[15, 0], grad[15, 1], grad[15, 2] = 3.0 * b6 * (xx - yy), -6.0 * b6 * x * y, 0.0
+
+
+@njit(nogil=True, cache=_CACHE)
+def project_forward(
+    start_item, stop_item,
+    means, M, sh, opacities, Rv, tv, campos, intr, limits, width, height, near, far, eps2d, alpha_min,
+    out_means2d, out_conics, out_depths, out_colors, out_extents, out_visible,
+):  # fmt: skip  # pragma: no cover - compiled
+    """EWA projection and SH colour of all N Gaussians in the cameras [start_item, stop_item).
+
+    means (N, 3); M (N, 3, 3) = R(q)·diag(scale), so Σ = M Mᵀ; sh (N, K, 3), K the bases used;
+    opacities (N,); Rv (C, 3, 3), tv (C, 3) world-to-camera; campos (C, 3) camera centres;
+    intr (fx, fy, cx, cy); limits (u_lo, u_hi, v_lo, v_hi) the Jacobian clamp bounds on x/z and
+    y/z (±inf: off). Outputs are the (C, N, ·) fields of ProjectedGaussians (visible: bool).
+    """
+    N = means.shape[0]
+    K = sh.shape[1]
+    fx, fy, cx, cy = intr[0], intr[1], intr[2], intr[3]
+    basis = np.empty(K)
+    grad = np.empty((K, 3))
+    for c in range(start_item, stop_item):
+        for n in range(N):
+            px = Rv[c, 0, 0] * means[n, 0] + Rv[c, 0, 1] * means[n, 1] + Rv[c, 0, 2] * means[n, 2] + tv[c, 0]
+            py = Rv[c, 1, 0] * means[n, 0] + Rv[c, 1, 1] * means[n, 1] + Rv[c, 1, 2] * means[n, 2] + tv[c, 1]
+            pz = Rv[c, 2, 0] * means[n, 0] + Rv[c, 2, 1] * means[n, 1] + Rv[c, 2, 2] * means[n, 2] + tv[c, 2]
+            in_depth = pz > near and pz < far
+            zs = pz if in_depth else 1.0
+            u = px / zs
+            v = py / zs
+            uj = min(max(u, limits[0]), limits[1])
+            vj = min(max(v, limits[2]), limits[3])
+            j00 = fx / zs
+            j02 = -fx * uj / zs
+            j11 = fy / zs
+            j12 = -fy * vj / zs
+            # Σ₂ = A Aᵀ + eps·I with A = J · Rv · M (2 × 3)
+            s00 = 0.0
+            s11 = 0.0
+            s01 = 0.0
+            for k in range(3):
+                w0 = Rv[c, 0, 0] * M[n, 0, k] + Rv[c, 0, 1] * M[n, 1, k] + Rv[c, 0, 2] * M[n, 2, k]
+                w1 = Rv[c, 1, 0] * M[n, 0, k] + Rv[c, 1, 1] * M[n, 1, k] + Rv[c, 1, 2] * M[n, 2, k]
+                w2 = Rv[c, 2, 0] * M[n, 0, k] + Rv[c, 2, 1] * M[n, 1, k] + Rv[c, 2, 2] * M[n, 2, k]
+                A0 = j00 * w0 + j02 * w2
+                A1 = j11 * w1 + j12 * w2
+                s00 += A0 * A0
+                s11 += A1 * A1
+                s01 += A0 * A1
+            ca = s00 + eps2d
+            cc = s11 + eps2d
+            det = max(ca * cc - s01 * s01, 1e-12)
+            m2x = fx * u + cx
+            m2y = fy * v + cy
+            out_means2d[c, n, 0] = m2x
+            out_means2d[c, n, 1] = m2y
+            out_conics[c, n, 0] = cc / det
+            out_conics[c, n, 1] = -s01 / det
+            out_conics[c, n, 2] = ca / det
+            out_depths[c, n] = pz
+            dx = means[n, 0] - campos[c, 0]
+            dy = means[n, 1] - campos[c, 1]
+            dz = means[n, 2] - campos[c, 2]
+            inv_len = 1.0 / max(np.sqrt(dx * dx + dy * dy + dz * dz), 1e-12)
+            sh_basis_grad(dx * inv_len, dy * inv_len, dz * inv_len, basis, grad)
+            for ch in range(3):
+                acc = 0.5
+                for k in range(K):
+                    acc += basis[k] * sh[n, k, ch]
+                out_colors[c, n, ch] = max(acc, 0.0)
+            # Culling box: alpha ≥ alpha_min ⇔ σ ≤ τ = ln(opacity / alpha_min).
+            tau = max(np.log(opacities[n] / alpha_min), 0.0)
+            ex = np.sqrt(2.0 * tau * ca) * 1.001 + 1e-3
+            ey = np.sqrt(2.0 * tau * cc) * 1.001 + 1e-3
+            lo_x, hi_x, lo_y, hi_y = m2x - ex, m2x + ex, m2y - ey, m2y + ey
+            vis = (
+                in_depth and tau > 0.0
+                and hi_x >= 0.0 and lo_x <= width - 1 and hi_y >= 0.0 and lo_y <= height - 1
+                and np.floor(hi_x) >= np.ceil(lo_x) and np.floor(hi_y) >= np.ceil(lo_y)
+                and np.isfinite(m2x) and np.isfinite(m2y) and np.isfinite(det)
+            )  # fmt: skip
+            out_visible[c, n] = vis
+            out_extents[c, n, 0] = ex if vis else 0.0
+            out_extents[c, n, 1] = ey if vis else 0.0
+
+
+@njit(cache=_CACHE)
+def _project_vjp(
+    c, n, means, M, sh, Rv, tv, campos, intr, limits, near, far, eps2d,
+    g_means2d, g_conics, g_depths, g_colors, basis, grad, W, A, g_raw, gW, g_sh_row,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Backward of one (camera c, Gaussian n) entry of project_forward.
+
+    Returns the gradients w.r.t. the camera-frame mean p = Rv m + tv (3 values) and w.r.t. the
+    unnormalised view direction d = m − campos (3 values); fills gW (3, 3) with the gradient w.r.t.
+    W = Rv·M, and when g_sh_row has K rows adds the gradient w.r.t. sh[n] into it. basis (K,),
+    grad (K, 3), W (3, 3), A (2, 3) and g_raw (3,) are scratch buffers.
+    """
+    fx, fy = intr[0], intr[1]
+    px = Rv[c, 0, 0] * means[n, 0] + Rv[c, 0, 1] * means[n, 1] + Rv[c, 0, 2] * means[n, 2] + tv[c, 0]
+    py = Rv[c, 1, 0] * means[n, 0] + Rv[c, 1, 1] * means[n, 1] + Rv[c, 1, 2] * means[n, 2] + tv[c, 1]
+    pz = Rv[c, 2, 0] * means[n, 0] + Rv[c, 2, 1] * means[n, 1] + Rv[c, 2, 2] * means[n, 2] + tv[c, 2]
+    in_depth = pz > near and pz < far
+    zs = pz if in_depth else 1.0
+    iz = 1.0 / zs
+    u = px * iz
+    v = py * iz
+    uj = min(max(u, limits[0]), limits[1])
+    vj = min(max(v, limits[2]), limits[3])
+    j00 = fx * iz
+    j02 = -fx * uj * iz
+    j11 = fy * iz
+    j12 = -fy * vj * iz
+    for k in range(3):
+        for r in range(3):
+            W[r, k] = Rv[c, r, 0] * M[n, 0, k] + Rv[c, r, 1] * M[n, 1, k] + Rv[c, r, 2] * M[n, 2, k]
+        A[0, k] = j00 * W[0, k] + j02 * W[2, k]
+        A[1, k] = j11 * W[1, k] + j12 * W[2, k]
+    ca = A[0, 0] * A[0, 0] + A[0, 1] * A[0, 1] + A[0, 2] * A[0, 2] + eps2d
+    cc = A[1, 0] * A[1, 0] + A[1, 1] * A[1, 1] + A[1, 2] * A[1, 2] + eps2d
+    cb = A[0, 0] * A[1, 0] + A[0, 1] * A[1, 1] + A[0, 2] * A[1, 2]
+    det = ca * cc - cb * cb
+    # conic = (cc, −cb, ca) / det, so with q = (g_A cc − g_B cb + g_C ca) / det²:
+    g_ca = 0.0
+    g_cb = 0.0
+    g_cc = 0.0
+    if det > 1e-12:
+        gA_, gB_, gC_ = g_conics[c, n, 0], g_conics[c, n, 1], g_conics[c, n, 2]
+        inv = 1.0 / det
+        q = (gA_ * cc - gB_ * cb + gC_ * ca) * inv * inv
+        g_ca = -cc * q + gC_ * inv
+        g_cb = 2.0 * cb * q - gB_ * inv
+        g_cc = -ca * q + gA_ * inv
+    # Σ₂ = A Aᵀ + eps·I: ∂L/∂A = 2 G A with G = [[g_ca, g_cb / 2], [g_cb / 2, g_cc]].
+    g_j00 = 0.0
+    g_j02 = 0.0
+    g_j11 = 0.0
+    g_j12 = 0.0
+    for k in range(3):
+        gA0 = 2.0 * g_ca * A[0, k] + g_cb * A[1, k]
+        gA1 = g_cb * A[0, k] + 2.0 * g_cc * A[1, k]
+        g_j00 += gA0 * W[0, k]
+        g_j02 += gA0 * W[2, k]
+        g_j11 += gA1 * W[1, k]
+        g_j12 += gA1 * W[2, k]
+        gW[0, k] = j00 * gA0
+        gW[1, k] = j11 * gA1
+        gW[2, k] = j02 * gA0 + j12 * gA1
+    # means2d = (fx u + cx, fy v + cy); J depends on iz and on u, v where they are not clamped.
+    g_u = fx * g_means2d[c, n, 0]
+    g_v = fy * g_means2d[c, n, 1]
+    g_iz = fx * g_j00 - fx * uj * g_j02 + fy * g_j11 - fy * vj * g_j12
+    if limits[0] < u < limits[1]:
+        g_u += -fx * iz * g_j02
+    if limits[2] < v < limits[3]:
+        g_v += -fy * iz * g_j12
+    g_px = g_u * iz
+    g_py = g_v * iz
+    g_iz += g_u * px + g_v * py
+    g_pz = g_depths[c, n]
+    if in_depth:
+        g_pz += -g_iz * iz * iz
+    # colour = max(0, 0.5 + Σ_k Y_k(d̂) sh_k)
+    dx = means[n, 0] - campos[c, 0]
+    dy = means[n, 1] - campos[c, 1]
+    dz = means[n, 2] - campos[c, 2]
+    length = max(np.sqrt(dx * dx + dy * dy + dz * dz), 1e-12)
+    ux, uy, uz = dx / length, dy / length, dz / length
+    K = sh.shape[1]
+    sh_basis_grad(ux, uy, uz, basis, grad)
+    for ch in range(3):
+        acc = 0.5
+        for k in range(K):
+            acc += basis[k] * sh[n, k, ch]
+        g_raw[ch] = g_colors[c, n, ch] if acc >= 0.0 else 0.0
+    gdx = 0.0
+    gdy = 0.0
+    gdz = 0.0
+    for k in range(1, K):
+        wk = sh[n, k, 0] * g_raw[0] + sh[n, k, 1] * g_raw[1] + sh[n, k, 2] * g_raw[2]
+        radial = (1 if k < 4 else (2 if k < 9 else 3)) * basis[k]
+        gdx += wk * (grad[k, 0] - radial * ux)
+        gdy += wk * (grad[k, 1] - radial * uy)
+        gdz += wk * (grad[k, 2] - radial * uz)
+    if g_sh_row.shape[0] == K:
+        for k in range(K):
+            for ch in range(3):
+                g_sh_row[k, ch] += basis[k] * g_raw[ch]
+    return g_px, g_py, g_pz, gdx / length, gdy / length, gdz / length
+
+
+@njit(nogil=True, cache=_CACHE)
+def project_backward_gaussians(
+    start_item, stop_item,
+    means, M, sh, Rv, tv, campos, intr, limits, near, far, eps2d,
+    g_means2d, g_conics, g_depths, g_colors,
+    g_means, g_M, g_sh,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Gradients w.r.t. means (N, 3), M (N, 3, 3) and sh (N, K, 3) of the Gaussians
+    [start_item, stop_item), summed over all cameras. Outputs are zeroed by the caller."""
+    C = Rv.shape[0]
+    K = sh.shape[1]
+    basis = np.empty(K)
+    grad = np.empty((K, 3))
+    W = np.empty((3, 3))
+    A = np.empty((2, 3))
+    g_raw = np.empty(3)
+    gW = np.empty((3, 3))
+    g_sh_row = np.empty((K, 3))
+    for n in range(start_item, stop_item):
+        g_sh_row[:] = 0.0
+        for c in range(C):
+            g_px, g_py, g_pz, gdx, gdy, gdz = _project_vjp(
+                c, n, means, M, sh, Rv, tv, campos, intr, limits, near, far, eps2d,
+                g_means2d, g_conics, g_depths, g_colors, basis, grad, W, A, g_raw, gW, g_sh_row,
+            )  # fmt: skip
+            # p = Rv m + tv, W = Rv M, d = m − campos
+            for i in range(3):
+                g_means[n, i] += Rv[c, 0, i] * g_px + Rv[c, 1, i] * g_py + Rv[c, 2, i] * g_pz
+                for k in range(3):
+                    g_M[n, i, k] += Rv[c, 0, i] * gW[0, k] + Rv[c, 1, i] * gW[1, k] + Rv[c, 2, i] * gW[2, k]
+            g_means[n, 0] += gdx
+            g_means[n, 1] += gdy
+            g_means[n, 2] += gdz
+        for k in range(K):
+            for ch in range(3):
+                g_sh[n, k, ch] = g_sh_row[k, ch]
+
+
+@njit(nogil=True, cache=_CACHE)
+def project_backward_cameras(
+    start_item, stop_item,
+    means, M, sh, Rv, tv, campos, intr, limits, near, far, eps2d,
+    g_means2d, g_conics, g_depths, g_colors,
+    g_Rv, g_tv, g_campos,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Gradients w.r.t. Rv (C, 3, 3), tv (C, 3) and campos (C, 3) of the cameras
+    [start_item, stop_item), summed over all Gaussians. Outputs are zeroed by the caller."""
+    N = means.shape[0]
+    K = sh.shape[1]
+    basis = np.empty(K)
+    grad = np.empty((K, 3))
+    W = np.empty((3, 3))
+    A = np.empty((2, 3))
+    g_raw = np.empty(3)
+    gW = np.empty((3, 3))
+    no_sh = np.zeros((0, 3))
+    for c in range(start_item, stop_item):
+        for n in range(N):
+            g_px, g_py, g_pz, gdx, gdy, gdz = _project_vjp(
+                c, n, means, M, sh, Rv, tv, campos, intr, limits, near, far, eps2d,
+                g_means2d, g_conics, g_depths, g_colors, basis, grad, W, A, g_raw, gW, no_sh,
+            )  # fmt: skip
+            g_p = (g_px, g_py, g_pz)
+            for r in range(3):
+                g_tv[c, r] += g_p[r]
+                for i in range(3):
+                    # p = Rv m + tv and W = Rv M both depend on Rv.
+                    g_Rv[c, r, i] += g_p[r] * means[n, i] + (
+                        gW[r, 0] * M[n, i, 0] + gW[r, 1] * M[n, i, 1] + gW[r, 2] * M[n, i, 2]
+                    )
+            g_campos[c, 0] -= gdx
+            g_campos[c, 1] -= gdy
+            g_campos[c, 2] -= gdz

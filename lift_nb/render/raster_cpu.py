@@ -1,0 +1,257 @@
+"""The ``cpu`` backend: numba kernels with hand-derived backwards, wrapped as torch autograd Functions.
+
+* ``_ProjectCPU``: EWA projection + SH colour of every (camera, Gaussian); backward per Gaussian
+  (means, covariance factor, SH) and, only when the poses need gradients, per camera.
+* ``_CompositeCPU``: binning into tiles, front-to-back compositing per (camera, tile), and its
+  back-to-front backward.
+
+Only the N-sized steps stay in torch autograd (quaternion and log-scale to the covariance factor
+M, sigmoid, the pose inverse). The model is exactly :mod:`lift_nb.render.projection` +
+:mod:`lift_nb.render.raster_torch`, the oracle of the tests. numba is imported on first use; the
+kernels release the GIL and run in chunks on a small thread pool (see :func:`set_num_threads`).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import torch
+
+from ..gaussians.container import Gaussians
+from ..gaussians.covariance import quat_scale_to_matrix
+from ..gaussians.sh import num_sh_bases
+from .projection import ProjectedGaussians, RasterSettings, num_tiles, rigid_inverse, tile_rects
+
+_KERNELS = None
+_POOL: ThreadPoolExecutor | None = None
+_NUM_THREADS: int | None = None
+
+
+def kernels():
+    """The numba kernel module (imported, hence compiled or loaded from numba's cache, on first use)."""
+    global _KERNELS
+    if _KERNELS is None:
+        from . import _numba_kernels
+
+        _KERNELS = _numba_kernels
+    return _KERNELS
+
+
+def num_threads() -> int:
+    """Worker threads of the cpu backend: set_num_threads(), else $LIFT_RENDER_THREADS, else the usable cores."""
+    if _NUM_THREADS is not None:
+        return _NUM_THREADS
+    env = os.environ.get("LIFT_RENDER_THREADS")
+    if env:
+        return max(1, int(env))
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def set_num_threads(n: int | None) -> None:
+    """Use `n` worker threads in the cpu backend (None: back to the default, see :func:`num_threads`)."""
+    global _NUM_THREADS, _POOL
+    _NUM_THREADS = None if n is None else max(1, int(n))
+    if _POOL is not None:
+        _POOL.shutdown(wait=True)
+        _POOL = None
+
+
+def _parallel(kernel, n_items: int, *args) -> None:
+    """Run ``kernel(start, stop, *args)`` over [0, n_items) in chunks on the worker threads.
+
+    The kernels are compiled with ``nogil=True``, so the threads run in parallel. About eight
+    chunks per thread keep the load balanced when work items differ in cost (e.g. empty tiles).
+    """
+    global _POOL
+    threads = num_threads()
+    if threads == 1 or n_items < 2:
+        kernel(0, n_items, *args)
+        return
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="lift_render")
+    chunks = min(n_items, 8 * threads)
+    bounds = np.linspace(0, n_items, chunks + 1).astype(np.int64)
+    futures = [_POOL.submit(kernel, int(bounds[i]), int(bounds[i + 1]), *args) for i in range(chunks)]
+    for f in futures:
+        f.result()
+
+
+def _np(t: torch.Tensor) -> np.ndarray:
+    return np.ascontiguousarray(t.detach().cpu().numpy())
+
+
+def _np_dtype(dtype: torch.dtype):
+    return np.float32 if dtype == torch.float32 else np.float64
+
+
+class _ProjectCPU(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, means, M, sh, opacities, Rv, tv, campos, intr, limits, width, height, settings):
+        k = kernels()
+        npdt = _np_dtype(means.dtype)
+        arrays = tuple(_np(t) for t in (means, M, sh, opacities, Rv, tv, campos))
+        a_intr = np.asarray(intr, np.float64)
+        a_limits = np.asarray(limits, np.float64)
+        C, N = Rv.shape[0], means.shape[0]
+        s = settings
+        outs = (
+            np.empty((C, N, 2), npdt),  # means2d
+            np.empty((C, N, 3), npdt),  # conics
+            np.empty((C, N), npdt),  # depths
+            np.empty((C, N, 3), npdt),  # colors
+            np.empty((C, N, 2), npdt),  # extents
+            np.empty((C, N), np.bool_),  # visible
+        )
+        _parallel(k.project_forward, C, *arrays, a_intr, a_limits, width, height,
+                  s.near_plane, s.far_plane, s.eps2d, s.alpha_min, *outs)  # fmt: skip
+        ctx.state = (arrays, a_intr, a_limits, settings)
+        ctx.device = means.device
+        tensors = tuple(torch.from_numpy(a).to(means.device) for a in outs)
+        ctx.mark_non_differentiable(tensors[4], tensors[5])
+        return tensors
+
+    @staticmethod
+    def backward(ctx, g_means2d, g_conics, g_depths, g_colors, _g_extents, _g_visible):
+        k = kernels()
+        (means, M, sh, _opacities, Rv, tv, campos), a_intr, a_limits, s = ctx.state
+        incoming = tuple(_np(g).astype(means.dtype, copy=False) for g in (g_means2d, g_conics, g_depths, g_colors))
+        common = (means, M, sh, Rv, tv, campos, a_intr, a_limits, s.near_plane, s.far_plane, s.eps2d, *incoming)
+        need = ctx.needs_input_grad
+        g_means = g_M = g_sh = g_Rv = g_tv = g_campos = None
+        if need[0] or need[1] or need[2]:
+            out = (np.zeros_like(means), np.zeros_like(M), np.zeros_like(sh))
+            _parallel(k.project_backward_gaussians, len(means), *common, *out)
+            g_means, g_M, g_sh = (torch.from_numpy(a).to(ctx.device) for a in out)
+        if need[4] or need[5] or need[6]:
+            out = (np.zeros_like(Rv), np.zeros_like(tv), np.zeros_like(campos))
+            _parallel(k.project_backward_cameras, len(Rv), *common, *out)
+            g_Rv, g_tv, g_campos = (torch.from_numpy(a).to(ctx.device) for a in out)
+        return g_means, g_M, g_sh, None, g_Rv, g_tv, g_campos, None, None, None, None, None
+
+
+def jacobian_limits(K: torch.Tensor, width: int, height: int, settings: RasterSettings):
+    """(u_lo, u_hi, v_lo, v_hi): the bounds on x/z, y/z used in the projection Jacobian (see projection.py)."""
+    fx, fy, cx, cy = (float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]))
+    if not settings.clamp_jacobian:
+        return (-np.inf, np.inf, -np.inf, np.inf)
+    tan_x, tan_y = 0.5 * width / fx, 0.5 * height / fy
+    return (
+        -(cx + 0.5) / fx - 0.3 * tan_x,
+        (width - 0.5 - cx) / fx + 0.3 * tan_x,
+        -(cy + 0.5) / fy - 0.3 * tan_y,
+        (height - 0.5 - cy) / fy + 0.3 * tan_y,
+    )
+
+
+def project_cpu(
+    gaussians: Gaussians,
+    cam_to_world: torch.Tensor,
+    K: torch.Tensor,
+    width: int,
+    height: int,
+    sh_degree: int,
+    settings: RasterSettings,
+) -> ProjectedGaussians:
+    """Numba version of :func:`lift_nb.render.projection.project_gaussians` (same arguments and result
+    up to rounding; differentiable w.r.t. the Gaussians and `cam_to_world`, K is a constant)."""
+    viewmats = rigid_inverse(cam_to_world)
+    intr = (float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]))
+    M = quat_scale_to_matrix(gaussians.quats, gaussians.log_scales)
+    opacities = gaussians.opacities
+    sh = gaussians.sh[:, : num_sh_bases(sh_degree), :]
+    means2d, conics, depths, colors, extents, visible = _ProjectCPU.apply(
+        gaussians.means, M, sh, opacities, viewmats[:, :3, :3], viewmats[:, :3, 3], cam_to_world[:, :3, 3],
+        intr, jacobian_limits(K, width, height, settings), width, height, settings,
+    )  # fmt: skip
+    return ProjectedGaussians(means2d, conics, depths, colors, opacities, extents, visible)
+
+
+class _CompositeCPU(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, means2d, conics, colors, depths, opacities, extents, rects, visible, width, height, settings):
+        k = kernels()
+        npdt = _np_dtype(means2d.dtype)
+        ts = settings.tile_size
+        ntx, nty = num_tiles(width, height, ts)
+        C = means2d.shape[0]
+        data = tuple(_np(t) for t in (means2d, conics, colors, depths, opacities, extents))
+        a_rects, a_visible = _np(rects), _np(visible)
+        # Binning: per (camera, tile) a front-to-back list of Gaussian ids, as ranges of one array.
+        counts = np.zeros((C, ntx * nty), np.int64)
+        k.count_tiles(a_rects, a_visible, ntx, counts)
+        offsets = np.zeros(C * ntx * nty + 1, np.int64)
+        np.cumsum(counts.reshape(-1), out=offsets[1:])
+        ids = np.empty(int(offsets[-1]), np.int32)
+        k.fill_tiles(a_rects, a_visible, np.argsort(data[3], axis=1, kind="stable"), ntx, offsets, ids)
+        pixels = (np.arange(width, dtype=npdt), np.arange(height, dtype=npdt), ts, ntx)
+        scalars = (npdt(0.5), npdt(1.0), npdt(settings.alpha_min), npdt(settings.alpha_max))
+        out_rgb = np.empty((C, height, width, 3), npdt)
+        out_D = np.empty((C, height, width), npdt)
+        out_T = np.empty((C, height, width), npdt)
+        out_last = np.empty((C, height, width), np.int32)
+        _parallel(k.composite_forward, C * ntx * nty, offsets, ids, *data, *pixels, *scalars,
+                  npdt(settings.transmittance_min), out_rgb, out_D, out_T, out_last)  # fmt: skip
+        ctx.state = (offsets, ids, data, pixels, scalars, out_T, out_last)
+        ctx.device = means2d.device
+        to = means2d.device
+        return torch.from_numpy(out_rgb).to(to), torch.from_numpy(1.0 - out_T).to(to), torch.from_numpy(out_D).to(to)
+
+    @staticmethod
+    def backward(ctx, g_rgb, g_alpha, g_D):
+        k = kernels()
+        offsets, ids, data, pixels, scalars, out_T, out_last = ctx.state
+        npdt = data[0].dtype
+        C, N = data[3].shape
+        incoming = tuple(_np(g).astype(npdt, copy=False) for g in (g_rgb, g_alpha, g_D))
+        grad_isect = np.zeros((len(ids), 10), npdt)
+        _parallel(k.composite_backward, len(offsets) - 1, offsets, ids, *data, *pixels, *scalars,
+                  out_T, out_last, *incoming, grad_isect)  # fmt: skip
+        g_means2d = np.zeros((C, N, 2), npdt)
+        g_conics = np.zeros((C, N, 3), npdt)
+        g_opac = np.zeros((C, N), npdt)
+        g_colors = np.zeros((C, N, 3), npdt)
+        g_depths = np.zeros((C, N), npdt)
+        k.reduce_gradients(offsets, ids, grad_isect, g_means2d, g_conics, g_opac, g_colors, g_depths)
+        to = ctx.device
+        return (
+            torch.from_numpy(g_means2d).to(to),
+            torch.from_numpy(g_conics).to(to),
+            torch.from_numpy(g_colors).to(to),
+            torch.from_numpy(g_depths).to(to),
+            torch.from_numpy(g_opac.sum(0)).to(to),
+            None, None, None, None, None, None,
+        )  # fmt: skip
+
+
+def rasterize_cpu(proj: ProjectedGaussians, width: int, height: int, settings: RasterSettings):
+    """Composite projected Gaussians with the numba kernels (same contract as ``rasterize_torch``).
+
+    Returns:
+        rgb (C, H, W, 3) without background, alpha (C, H, W) = 1 − final transmittance,
+        D (C, H, W) = Σ w_i z_i, metres.
+    """
+    rects = tile_rects(proj, width, height, settings.tile_size)
+    return _CompositeCPU.apply(
+        proj.means2d, proj.conics, proj.colors, proj.depths, proj.opacities, proj.extents, rects, proj.visible,
+        width, height, settings,
+    )  # fmt: skip
+
+
+def warmup(dtypes=(torch.float32,)) -> float:
+    """Compile (or load from numba's cache) every cpu-backend kernel for `dtypes`; returns the seconds taken."""
+    from .api import render
+
+    t0 = time.perf_counter()
+    for dtype in dtypes:
+        g = Gaussians.from_points(torch.tensor([[0.0, 0.0, 1.0]], dtype=dtype), scale=0.05).requires_grad_()
+        c2w = torch.eye(4, dtype=dtype)[None].requires_grad_()
+        K = torch.tensor([[8.0, 0, 3.5], [0, 8.0, 3.5], [0, 0, 1]], dtype=dtype)
+        out = render(g, c2w, K, 8, 8, backend="cpu")
+        (out.rgb.sum() + out.alpha.sum() + out.depth.sum()).backward()
+    return time.perf_counter() - t0
