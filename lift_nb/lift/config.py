@@ -1,0 +1,83 @@
+"""One typed config for the LiFT tracker; `LiftConfig.preset(...)` builds the fast/paper variants."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, replace
+
+from ..errors import LiftDataError
+from ..refine import RefineConfig
+from ..register import RegistrationConfig
+from ..splat.config import SplatConfig
+
+MODES = ("full", "no-online-training", "no-sh-init", "icp-only")
+SEGMENTATIONS = ("gt", "lf-grabcut", "foundation")
+DEPTHS = ("lightfield", "sensor")
+PRESETS = ("fast", "paper")
+
+
+@dataclass
+class LiftConfig:
+    """The LiFT-6DoF tracker.
+
+    Attributes:
+        preset: "fast" (CPU default: object crops, view subsets, fewer steps) or "paper".
+        mode: "full"; the paper's ablations "no-online-training" (SH-initialised Gaussians, no
+            training), "no-sh-init" (colourless Gaussians trained from scratch), "icp-only" (colored
+            ICP on the raw coloured point clouds, no Gaussians, no refinement).
+        segmentation: where the per-subview masks come from: "gt" (the dataset's masks),
+            "lf-grabcut" (weight-free; seeded from the previous frame) or "foundation".
+        prompt: segmentation prompt (text for "foundation"; None: automatic / the sequence's prompt).
+        model_dir: local weights folder for "foundation".
+        depth: "lightfield" (structure tensor + dense prior from the light field; the paper's
+            setting, no depth sensor) or "sensor" (the sequence's depth maps; see depth_source).
+        depth_source: which depth maps "sensor" reads: "sensor" (`depth/`) or "gt" (`depth_gt/`).
+        splat: Gaussian initialisation + training (its preset follows `preset`).
+        registration: FPFH + RANSAC + colored ICP.
+        refine: photometric pose refinement.
+        refine_max_side: longest side of the refinement views (object crop), pixels; None: full size.
+        constant_velocity: predict each frame's motion from the previous one (the start of both the
+            local and the global registration candidates).
+        seed: seeds segmentation, training, RANSAC and refinement.
+    """
+
+    preset: str = "fast"
+    mode: str = "full"
+    segmentation: str = "gt"
+    prompt: str | None = None
+    model_dir: str | None = None
+    depth: str = "lightfield"
+    depth_source: str = "sensor"
+    splat: SplatConfig = field(default_factory=lambda: SplatConfig.preset("fast", n_heldout=0))
+    registration: RegistrationConfig = field(default_factory=lambda: RegistrationConfig(scale_to_object=True))
+    refine: RefineConfig = field(default_factory=RefineConfig.fast)
+    refine_max_side: int | None = 128
+    constant_velocity: bool = True
+    seed: int = 0
+
+    @staticmethod
+    def preset_config(preset: str = "fast", **overrides) -> "LiftConfig":
+        """The named preset with field overrides (e.g. mode="icp-only", segmentation="lf-grabcut")."""
+        if preset not in PRESETS:
+            raise LiftDataError(f"preset must be one of {PRESETS}, got {preset!r}")
+        if preset == "paper":
+            base = LiftConfig(preset="paper", splat=SplatConfig.preset("paper", n_heldout=0),
+                              refine=RefineConfig.paper(), refine_max_side=None,
+                              registration=RegistrationConfig(scale_to_object=False))
+        else:
+            base = LiftConfig()
+        bad = [k for k in overrides if k not in LiftConfig.__dataclass_fields__]
+        if bad:
+            raise LiftDataError(f"unknown LiftConfig fields {bad}")
+        return replace(base, **overrides).validate()
+
+    def validate(self) -> "LiftConfig":
+        for name, value, allowed in (("mode", self.mode, MODES), ("segmentation", self.segmentation, SEGMENTATIONS),
+                                     ("depth", self.depth, DEPTHS), ("preset", self.preset, PRESETS),
+                                     ("depth_source", self.depth_source, ("sensor", "gt"))):
+            if value not in allowed:
+                raise LiftDataError(f"{name} must be one of {allowed}, got {value!r}")
+        self.splat.validate()
+        return self
+
+    def to_dict(self) -> dict:
+        return asdict(self)
