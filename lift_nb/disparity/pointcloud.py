@@ -343,7 +343,7 @@ def object_point_cloud(lf: LightField, mask=None, config: PointCloudConfig | Non
         if r.shape != (H, W):
             raise LiftDataError(f"{name} disparity map is {r.shape}, the light field's views are {(H, W)}")
     fused, fit = fuse_disparity(sparse, dense, region, cfg.fusion)
-    flags = [f for f in fit.flags]
+    flags = [f for f in fit.flags if f != "subsampled"]  # informative only; it stays in fit.flags
     info = {"crop": box, "mask": m, "region": region, "sparse": sparse, "dense": dense, "fused": fused,
             "prior": cfg.prior}
     if not fit.ok:
