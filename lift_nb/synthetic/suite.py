@@ -1,0 +1,99 @@
+"""The named synthetic suite: `python -m lift_nb.synthetic.suite --out data/synthetic` (or `lift generate-suite`).
+
+Eight sequences of the kinds the paper evaluates, in material pairs where the paper has them:
+
+==========================  =========================================================
+box_diffuse_slide           textured box, matte, horizontal motion
+box_shiny_slide             the same box and motion, metallic foil (only the material differs)
+jug_glossy_tilt             glazed jug with a handle, tipping onto an edge and back
+jug_glossy_zmotion          the same jug moving away from the camera (0.43 → 0.58 m)
+teabox_diffuse_tilt         printed tea box, tipping
+teabox_diffuse_rotate       the same tea box spinning about the vertical
+car_diffuse_throw           toy car thrown: arc through the air, tumbling 20° per frame
+car_shiny_throw             the same throw with metallic paint
+==========================  =========================================================
+
+Default preset: 320x240 per view, 9x9 views, 15 frames; `--preset tiny` (64x48, 5x5, 4 frames) is
+for tests and quick demos. A sequence folder that already holds its exact settings is skipped, so
+an interrupted run resumes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+SUITE = ("box_diffuse_slide", "box_shiny_slide", "jug_glossy_tilt", "jug_glossy_zmotion", "teabox_diffuse_tilt",
+         "teabox_diffuse_rotate", "car_diffuse_throw", "car_shiny_throw")
+
+
+def generate_suite(out: str | Path, preset: str = "default", names=None, seed: int = 0, overwrite: bool = False,
+                   frames: int | None = None, size=None, views=None, log=print) -> dict:
+    """Generate the suite (or `names` from it) under `out`; returns and writes out/suite.json."""
+    from .generate import SequenceSpec, generate_sequence
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    names = list(SUITE if not names else names)
+    summary = {"preset": preset, "seed": seed, "sequences": {}}
+    t0 = time.perf_counter()
+    c0 = time.process_time()
+    for name in names:
+        spec = SequenceSpec.preset(name, preset, seed=seed, frames=frames, size=size, views=views)
+        log(f"[suite] {name}: {spec.size[0]}x{spec.size[1]}, {spec.views[0]}x{spec.views[1]} views, "
+            f"{spec.frames} frames")
+
+        def progress(i, n, sec, name=name):
+            log(f"[suite]   {name} frame {i + 1}/{n} in {sec:.1f} s")
+
+        st = generate_sequence(spec, out / name, overwrite=overwrite, progress=progress)
+        summary["sequences"][name] = {"wall_s": st["wall_s"], "cpu_s": st["cpu_s"], **st["summary"]}
+    summary["wall_s"] = time.perf_counter() - t0
+    summary["cpu_s"] = time.process_time() - c0
+    (out / "suite.json").write_text(json.dumps(summary, indent=1) + "\n")
+    log(f"[suite] done: {len(names)} sequences in {summary['wall_s']:.0f} s wall ({summary['cpu_s']:.0f} s CPU)")
+    return summary
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", required=True, help="folder for the sequences (e.g. data/synthetic; never commit it)")
+    p.add_argument("--preset", default="default", choices=["default", "tiny"],
+                   help="default: 320x240, 9x9 views, 15 frames; tiny: 64x48, 5x5, 4 frames")
+    p.add_argument("--only", default=None, help="comma-separated subset of the suite's names")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--frames", type=int, default=None, help="override the preset's frame count")
+    p.add_argument("--overwrite", action="store_true", help="regenerate sequences that are already complete")
+
+
+def run(args) -> int:
+    from ..errors import LiftDataError
+
+    names = None
+    if args.only:
+        names = [n.strip() for n in args.only.split(",") if n.strip()]
+        unknown = [n for n in names if n not in SUITE]
+        if unknown:
+            raise LiftDataError(f"--only: {unknown} not in the suite {list(SUITE)}")
+    generate_suite(args.out, args.preset, names, args.seed, args.overwrite, args.frames,
+                   log=lambda m: print(m, flush=True))
+    return 0
+
+
+def main(argv=None) -> int:
+    from ..errors import LiftDataError
+
+    p = argparse.ArgumentParser(prog="python -m lift_nb.synthetic.suite", description=__doc__.split("\n")[0])
+    add_arguments(p)
+    args = p.parse_args(argv)
+    try:
+        return run(args)
+    except LiftDataError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
