@@ -1,0 +1,39 @@
+"""`--method lift` behind the shared run loop: result files, resume, options."""
+
+import json
+
+import numpy as np
+import pytest
+
+from lift_nb.procedural import ProceduralScene, procedural_trajectory, write_procedural_sequence
+from lift_nb.tracking.registry import available_methods, default_method
+from lift_nb.tracking.run import track_sequence
+
+TINY = {"depth": "sensor", "train_steps": 10, "refine_steps": 4, "max_gaussians": 600}
+
+
+@pytest.fixture(scope="module")
+def seq(tmp_path_factory):
+    root = tmp_path_factory.mktemp("liftrun") / "seq"
+    write_procedural_sequence(root, 3, ProceduralScene(size=(64, 48), views=(5, 5), fov_deg=26),
+                              procedural_trajectory(3, step_t=(0.003, 0.0, 0.0), step_rotvec=(0.0, 0.03, 0.0)))
+    return root
+
+
+def test_lift_is_registered_and_the_default():
+    assert "lift" in available_methods() and default_method() == "lift"
+
+
+def test_track_writes_results_and_resumes(seq, tmp_path):
+    out = tmp_path / "run"
+    first = track_sequence(seq, out, "lift", TINY, max_frames=2)
+    assert first.computed == 2 and not first.complete
+    lines = (out / "frames.jsonl").read_text().splitlines()
+    assert len(lines) == 2 and json.loads(lines[1])["info"]["registration"]["fitness"] > 0.5
+    second = track_sequence(seq, out, "lift", TINY)
+    assert second.computed == 1 and second.complete  # frames 0 and 1 were not recomputed
+    assert (out / "poses.npy").is_file() and (out / "results_bop.csv").is_file()
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["frames"] == 3 and m["method"] == "lift" and m["ADDS_AUC"] > 0.9
+    again = track_sequence(seq, out, "lift", TINY)
+    assert again.computed == 0 and np.array_equal(again.poses, second.poses)
