@@ -40,10 +40,14 @@ class SHInitConfig:
         max_gaussians: cap on the number of Gaussians; the point cloud is subsampled to it by a
             seeded uniform draw without replacement (kept in the cloud's order). The authors'
             config has a 15 000 cap that the code never applies.
-        init_opacity: opacity of every initial Gaussian (code: 0.1; 0.5 gives a nearly opaque
-            surface from the start, so colour gradients are not starved).
+        init_opacity: opacity of every initial Gaussian (code: 0.1). 0.7 makes the one-per-pixel
+            splats a nearly opaque surface from the start; with the paper's small opacity learning
+            rate (0.5 × 1e-3 on logits) opacity barely moves in a few hundred steps, so its initial
+            value matters (tuning on the procedural box: 0.5 → 0.7 gained 1.3 dB held-out PSNR).
         footprint_scale: initial isotropic scale = footprint_scale · Z/f (the back-projected pixel
             footprint) · sqrt(N_cloud / N_kept) (so a subsampled cloud still covers the surface).
+            Orientations start as the identity: isotropic Gaussians have no preferred axis, and
+            training makes them anisotropic (no normal estimation).
         occlusion_rel_tol, occlusion_abs_tol: a ray (point, view) is occluded when the view's
             z-buffer of the point cloud is nearer than the point's depth by more than
             max(abs_tol, rel_tol · z) (metres).
@@ -60,6 +64,8 @@ class SHInitConfig:
             (exact for procedural/synthetic data); "disparity" calls
             `lift_nb.disparity.object_point_cloud`; "auto" uses disparity when that package is
             installed and falls back to depth.
+        torch_threads: torch intra-op threads during the fit (restored afterwards; None: leave
+            torch's setting alone); see TrainConfig.torch_threads.
         seed: seed of the subsampling draw.
     """
 
@@ -68,7 +74,7 @@ class SHInitConfig:
     ridge_lambda: float = 1e-2
     dc_ridge_weight: float = 0.0
     max_gaussians: int = 4096
-    init_opacity: float = 0.5
+    init_opacity: float = 0.7
     footprint_scale: float = 1.0
     occlusion_rel_tol: float = 0.02
     occlusion_abs_tol: float = 1e-3
@@ -77,6 +83,7 @@ class SHInitConfig:
     depth_outlier_k: float = 4.0
     drop_unseen: bool = True
     point_source: str = "auto"
+    torch_threads: int | None = 1
     seed: int = 0
 
     def validate(self) -> "SHInitConfig":
@@ -122,7 +129,9 @@ class TrainConfig:
         lr_quats: quaternions (3DGS and code: 1e-3).
         lr_opacity: opacity logits (paper: 0.5 × lr_means).
         lr_sh_dc, lr_sh_rest: DC and degree ≥ 1 coefficients once unfrozen (3DGS: 2.5e-3 and
-            2.5e-3 / 20; code: 1e-4 for all). Colours are already fitted by the SH initialisation.
+            2.5e-3 / 20; code: 1e-4 for all). 1e-2 and 5e-4 here: colour trains only from step 50
+            and `fast` has 200 steps; on the procedural box this gained ~2 dB held-out PSNR over
+            3DGS's values (reports/training.md).
         sh_unfreeze_every: SH degree l is trained from step (l + 1)·every on (degree 0 first);
             before that the coefficients keep their initial values (and still render).
         lr_schedule: "constant" (paper) or "cosine" (decay to 1 % over the run; the code adds a
@@ -137,6 +146,10 @@ class TrainConfig:
         eval_every: held-out PSNR is measured every this many steps (0: only at the end); the
             evaluation time is excluded from the training seconds.
         backend: renderer backend ("auto": gsplat on CUDA, numba "cpu" otherwise).
+        torch_threads: torch intra-op threads while training on the CPU (restored afterwards);
+            None leaves torch's setting alone. 1 by default: the per-step tensors are small, and
+            on the shared 2-core machines two torch threads made a step 8-15× slower under load
+            (numba's raster kernels keep using every core).
         device: "auto" (CUDA when available), "cpu" or "cuda".
         seed: seed of the view sampling.
     """
@@ -151,8 +164,8 @@ class TrainConfig:
     lr_log_scales: float = 5e-3
     lr_quats: float = 1e-3
     lr_opacity: float = 5e-4
-    lr_sh_dc: float = 2.5e-3
-    lr_sh_rest: float = 1.25e-4
+    lr_sh_dc: float = 1e-2
+    lr_sh_rest: float = 5e-4
     betas: tuple[float, float] = (0.9, 0.99)
     weight_decay: float = 0.0
     sh_unfreeze_every: int = 50
@@ -165,6 +178,7 @@ class TrainConfig:
     prune_opacity: float = 0.005
     eval_every: int = 25
     backend: str = "auto"
+    torch_threads: int | None = 1
     device: str = "auto"
     seed: int = 0
 
@@ -186,6 +200,8 @@ class TrainConfig:
             raise LiftDataError(f"scale_bounds must satisfy 0 < lo < hi, got {self.scale_bounds}")
         if self.sh_unfreeze_every < 1:
             raise LiftDataError(f"sh_unfreeze_every must be >= 1, got {self.sh_unfreeze_every}")
+        if self.torch_threads is not None and self.torch_threads < 1:
+            raise LiftDataError(f"torch_threads must be >= 1 or None, got {self.torch_threads}")
         if self.device not in ("auto", "cpu", "cuda"):
             raise LiftDataError(f"device must be 'auto', 'cpu' or 'cuda', got {self.device!r}")
         return self

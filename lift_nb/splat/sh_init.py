@@ -34,6 +34,7 @@ from ..gaussians.sh import C0, num_sh_bases, rgb_to_sh_dc, sh_basis
 from ..lightfield import LightField
 from .config import SHInitConfig, SplatConfig
 from .points import PointCloud, as_point_cloud, depth_inliers, object_points, subsample_indices
+from .threads import torch_threads
 
 
 # ---- geometry of the rays ---------------------------------------------------------------------
@@ -327,6 +328,14 @@ def fit_sh_coefficients(
     return _solve(A, B)
 
 
+def condition_numbers(A: torch.Tensor) -> torch.Tensor:
+    """(N,) 2-norm condition numbers of symmetric positive semi-definite (N, K, K) matrices
+    (eigenvalue ratio; inf where the smallest eigenvalue is not positive)."""
+    ev = torch.linalg.eigvalsh(A)
+    lo, hi = ev[..., 0], ev[..., -1]
+    return torch.where(lo > 0, hi / lo.clamp_min(1e-300), torch.full_like(hi, float("inf")))
+
+
 def fit_diagnostics(dirs, weights, degree: int, ridge_lambda: float, dc_weight: float) -> dict[str, np.ndarray]:
     """How well the rays pin down the SH coefficients, per point.
 
@@ -341,8 +350,8 @@ def fit_diagnostics(dirs, weights, degree: int, ridge_lambda: float, dc_weight: 
     ones = YtW.sum(-1, keepdim=True)  # Yᵀ W_v 1
     dc = _solve(A, ones)[:, 0, 0] * C0
     return {
-        "cond_gram": torch.linalg.cond(gram).numpy(),
-        "cond_ridge": torch.linalg.cond(A).numpy(),
+        "cond_gram": condition_numbers(gram).numpy(),
+        "cond_ridge": condition_numbers(A).numpy(),
         "dc_share": dc.numpy(),
     }
 
@@ -449,6 +458,11 @@ def init_gaussians(
     if not isinstance(lf, LightField):
         raise LiftDataError(f"lf must be a LightField, got {type(lf).__name__}")
     cfg = _init_config(config)
+    with torch_threads(cfg.torch_threads):
+        return _init(lf, mask, points, cfg, views)
+
+
+def _init(lf, mask, points, cfg: SHInitConfig, views) -> SHInitResult:
     cloud = object_points(lf, mask, cfg.point_source) if points is None else as_point_cloud(points)
     if len(cloud) == 0:
         raise LiftDataError("the point cloud is empty")

@@ -25,6 +25,7 @@ from ..gaussians.quaternion import normalize_quat
 from ..lightfield import LightField
 from ..render import render
 from .config import SplatConfig, TrainConfig
+from .threads import torch_threads
 from .views import ViewSet, prepare_views, split_views
 
 GEOMETRY_FIELDS = ("means", "quats", "log_scales", "opacity_logits")
@@ -291,6 +292,11 @@ def train_gaussians(
         LiftDataError: for a light field without masks, an empty Gaussian set or a bad config.
     """
     cfg = _train_config(config)
+    with torch_threads(cfg.torch_threads):
+        return _train(lf, gaussians, cfg, callback)
+
+
+def _train(lf: LightField, gaussians: Gaussians, cfg: TrainConfig, callback) -> TrainResult:
     if not isinstance(gaussians, Gaussians) or len(gaussians) == 0:
         raise LiftDataError("train_gaussians needs a non-empty Gaussians set")
     if lf.masks is None:

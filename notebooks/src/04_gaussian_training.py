@@ -1,0 +1,110 @@
+# %% [markdown]
+# # 04 · Online Gaussian training
+#
+# **Goal.** Refine the SH-initialised Gaussians of one frame (notebook 03) against the subviews, so
+# that they render the object from directions they were not trained on.
+#
+# Each step renders a random subset of the training views (black background) and takes one AdamW
+# step on
+#
+# $$ \mathcal{L} = \tfrac12\,\frac{1}{3|M|}\sum_{p \in M} \lVert \hat I(p) - I(p) \rVert_1
+#    \;+\; \tfrac12\Big(1 - \frac{2\sum_p \alpha(p) M(p)}{\sum_p \alpha(p) + \sum_p M(p)}\Big), $$
+#
+# a masked L1 over the object pixels plus a soft Dice between the rendered alpha and the subview
+# mask (the authors' 0.5/0.5 weights). After **every** step the quaternions are normalised and the
+# scales clamped to $[10^{-3} d, 10^{-2} d]$ ($d$ = the object's bounding-box diagonal), acting on
+# the tensors the optimiser holds at that moment, so the clamp keeps working after pruning.
+# Geometry trains first; the SH degrees are unfrozen one by one every 50 steps, DC first.
+#
+# Quality is measured on **held-out subviews** (8 views spread over the grid, used neither by the SH
+# fit nor by training): PSNR over the object mask.
+
+# %% tags=["parameters"]
+smoke = True  # procedural light field, few steps (CI)
+seed = 0  # random seed (view sampling)
+device = "cpu"  # "cpu", "cuda" or "auto"
+out_dir = "reports/04_gaussian_training"  # figures and the PLY go here
+path = ""  # LiFT sequence with masks, or empty for the procedural light field
+frame = 0  # frame of a LiFT sequence
+preset = "fast"  # "fast" (CPU) or "paper" (1000 steps, all views, full resolution)
+steps = 200  # training steps (smoke mode uses 30)
+
+# %%
+import numpy as np
+
+import lift_nb
+import lift_nb.notebook as nb
+from lift_nb.gaussians import load_ply, save_ply
+from lift_nb.procedural import procedural_lightfield
+from lift_nb.splat import SplatConfig, build_gaussians, split_views, train_gaussians
+from lift_nb.splat import analysis, plots
+
+out = nb.setup(out_dir, seed=seed)
+lf = procedural_lightfield() if (smoke or not path) else lift_nb.load_lightfield(path, frame=frame)
+cfg = SplatConfig.preset(preset, steps=30 if smoke else steps, device=device, seed=seed,
+                         **({"views_per_step": 8, "eval_every": 10} if smoke else {}))
+cfg.init.point_source = "depth" if lf.depth is not None else "auto"
+print(f"{lf.S}x{lf.T} views of {lf.W}x{lf.H} px; preset {cfg.name}: {cfg.train.steps} steps, "
+      f"{cfg.train.views_per_step or 'all'} views per step, max side {cfg.train.max_side}")
+
+# %% [markdown]
+# ## Step 1 · initial Gaussians (notebook 03), without the held-out views
+
+# %%
+train_views, held_views = split_views(lf, cfg.train.n_heldout)
+gaussians0 = build_gaussians(lf, config=cfg, views=train_views)
+print(f"{len(gaussians0)} Gaussians; held-out views {held_views.tolist()}")
+
+# %% [markdown]
+# ## Step 2 · training
+# A callback renders one held-out view at a few steps, so we can watch it converge.
+
+# %%
+snap_steps = sorted({1, cfg.train.steps // 3, 2 * cfg.train.steps // 3, cfg.train.steps} - {0})
+recorder = analysis.SnapshotRecorder.for_lightfield(lf, held_views[0], snap_steps)
+recorder.record(0, gaussians0)
+result = train_gaussians(lf, gaussians0, cfg, callback=recorder)
+print(f"held-out PSNR {result.heldout_psnr_init:.2f} dB -> {result.heldout_psnr:.2f} dB "
+      f"in {result.seconds:.1f} s ({len(result.gaussians)} Gaussians, {result.n_pruned} pruned)")
+
+# %%
+frames = recorder.frames
+truth = recorder.views.images[0].numpy()
+fig = plots.image_row_figure([frames[s][0] for s in sorted(frames)] + [truth],
+                             [f"step {s}" for s in sorted(frames)] + [f"held-out view {held_views[0]}"],
+                             mask=recorder.views.masks[0].numpy())
+nb.savefig(fig, "heldout_renders")
+
+# %%
+fig = plots.training_curves_figure(result.history, title=f"preset {cfg.name}")
+nb.savefig(fig, "training_curves")
+
+# %% [markdown]
+# ## Step 3 · export
+# The INRIA 3DGS PLY layout (opacity logits, log-scales, wxyz quaternions, channel-major `f_rest`) opens
+# in standard splat viewers; reading it back gives the same Gaussians.
+
+# %%
+ply = save_ply(out / "frame.ply", result.gaussians)
+back = load_ply(ply)
+print(ply, f"{ply.stat().st_size / 1e3:.0f} kB,", len(back), "Gaussians, SH degree", back.sh_degree,
+      "| max |means diff|", float((back.means - result.gaussians.means).abs().max()))
+
+# %% [markdown]
+# ## Step 4 · a 3D look
+# The Gaussian means coloured by their DC colour (pyvista off screen when it works, else matplotlib).
+
+# %%
+png, how = plots.gaussians_3d_image(result.gaussians, out / "gaussians_3d.png")
+print("3D view rendered with", how, "->", png)
+if nb.is_interactive():
+    from IPython.display import Image, display
+
+    display(Image(filename=str(png)))
+
+# %% [markdown]
+# ## What to try
+# * `preset = "paper"` on a GPU (`device = "cuda"`, gsplat backend): 1000 steps on every training view.
+# * `steps = 800` on the CPU: `benchmarks/training.py` compares it with the 200-step default.
+# * `SplatConfig.preset("fast", mask_loss="bce")`, or `lr_schedule="cosine"`.
+# * Set `n_heldout=0` to train on all 81 views, as the tracker does.
