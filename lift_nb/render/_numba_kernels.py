@@ -8,6 +8,8 @@ exactly that of :mod:`lift_nb.render.projection` and :mod:`lift_nb.render.raster
   threads (the GIL is released). Each work item writes only its own outputs, so no atomics:
   projection forward and camera gradients loop per camera, Gaussian gradients per Gaussian,
   compositing per (camera, tile).
+* ``error_model="numpy"``: divisions follow IEEE (no per-division zero check); every division is by
+  a quantity that is positive by construction.
 * Kernels are generic over float32/float64 (numba compiles one specialisation per dtype). In the
   compositing kernels, whose inner loops run per pixel, the floating constants are passed in as
   arguments of the array dtype so float32 data stays float32; the projection kernels run per
@@ -24,28 +26,40 @@ _CACHE = True
 # ---- binning -------------------------------------------------------------------------------------
 
 
-@njit(cache=_CACHE)
-def count_tiles(rects, visible, ntx, counts):  # pragma: no cover - compiled
-    """counts[c, tile] = number of visible Gaussians of camera c whose box touches the tile.
+@njit(cache=_CACHE, error_model="numpy")
+def tile_rect(mx, my, ex, ey, width, height, tile_size):  # pragma: no cover - compiled
+    """Inclusive tile box (tx0, ty0, tx1, ty1) of the pixel centres inside [m − e, m + e]
+    (same rule as projection.tile_rects)."""
+    x0 = min(max(np.ceil(mx - ex), 0.0), width - 1.0)
+    x1 = min(max(np.floor(mx + ex), 0.0), width - 1.0)
+    y0 = min(max(np.ceil(my - ey), 0.0), height - 1.0)
+    y1 = min(max(np.floor(my + ey), 0.0), height - 1.0)
+    return int(x0) // tile_size, int(y0) // tile_size, int(x1) // tile_size, int(y1) // tile_size
 
-    rects: (C, N, 4) int64 inclusive tile boxes (tx0, ty0, tx1, ty1); visible: (C, N) bool;
-    counts: (C, ntx·nty) int64 output, zeroed by the caller.
+
+@njit(cache=_CACHE, error_model="numpy")
+def count_tiles(means2d, extents, visible, width, height, tile_size, ntx, counts):  # pragma: no cover - compiled
+    """counts[c, tile] = number of visible Gaussians of camera c whose footprint box touches the tile.
+
+    means2d, extents: (C, N, 2) px; visible: (C, N) bool; counts: (C, ntx·nty) int64, zeroed by the caller.
     """
     C, N = visible.shape
     for c in range(C):
         for n in range(N):
             if visible[c, n]:
-                for ty in range(rects[c, n, 1], rects[c, n, 3] + 1):
-                    for tx in range(rects[c, n, 0], rects[c, n, 2] + 1):
+                tx0, ty0, tx1, ty1 = tile_rect(means2d[c, n, 0], means2d[c, n, 1], extents[c, n, 0], extents[c, n, 1],
+                                               width, height, tile_size)  # fmt: skip
+                for ty in range(ty0, ty1 + 1):
+                    for tx in range(tx0, tx1 + 1):
                         counts[c, ty * ntx + tx] += 1
 
 
-@njit(cache=_CACHE)
-def fill_tiles(rects, visible, order, ntx, offsets, ids):  # pragma: no cover - compiled
-    """Write Gaussian ids into their tiles' ranges of `ids`, front to back.
+@njit(cache=_CACHE, error_model="numpy")
+def fill_tiles(means2d, extents, visible, width, height, tile_size, ntx, order, offsets, ids):  # pragma: no cover
+    """Write Gaussian ids into their tiles' ranges of `ids` (int32 output), front to back.
 
     order: (C, N) stable depth order of every camera's Gaussians, so each tile's list comes out
-    sorted; offsets: (C·ntiles + 1,) start of every (camera, tile) range in ids (int32 output).
+    sorted; offsets: (C·ntiles + 1,) start of every (camera, tile) range in ids.
     """
     C, N = visible.shape
     ntiles = (offsets.shape[0] - 1) // C if C > 0 else 0
@@ -54,8 +68,10 @@ def fill_tiles(rects, visible, order, ntx, offsets, ids):  # pragma: no cover - 
         for k in range(N):
             n = order[c, k]
             if visible[c, n]:
-                for ty in range(rects[c, n, 1], rects[c, n, 3] + 1):
-                    for tx in range(rects[c, n, 0], rects[c, n, 2] + 1):
+                tx0, ty0, tx1, ty1 = tile_rect(means2d[c, n, 0], means2d[c, n, 1], extents[c, n, 0], extents[c, n, 1],
+                                               width, height, tile_size)  # fmt: skip
+                for ty in range(ty0, ty1 + 1):
+                    for tx in range(tx0, tx1 + 1):
                         t = ty * ntx + tx
                         ids[fill[t]] = n
                         fill[t] += 1
@@ -64,7 +80,7 @@ def fill_tiles(rects, visible, order, ntx, offsets, ids):  # pragma: no cover - 
 # ---- compositing ---------------------------------------------------------------------------------
 
 
-@njit(cache=_CACHE)
+@njit(cache=_CACHE, error_model="numpy")
 def reject_sigma(opacity, alpha_min, one):  # pragma: no cover - compiled
     """σ above which opacity·exp(−σ) < alpha_min for sure, so exp need not be evaluated.
 
@@ -75,7 +91,7 @@ def reject_sigma(opacity, alpha_min, one):  # pragma: no cover - compiled
     return t + (one + abs(t)) * (one / 1000)
 
 
-@njit(cache=_CACHE)
+@njit(cache=_CACHE, error_model="numpy")
 def row_span(mx, my, ha, b, hc, thr, py, x0, x1):  # pragma: no cover - compiled
     """Pixel columns [lo, hi] of row `py`, clipped to [x0, x1), where σ ≤ thr (hi < lo: none).
 
@@ -96,12 +112,12 @@ def row_span(mx, my, ha, b, hc, thr, py, x0, x1):  # pragma: no cover - compiled
     return lo, hi
 
 
-@njit(nogil=True, cache=_CACHE)
+@njit(nogil=True, cache=_CACHE, error_model="numpy")
 def composite_forward(
     start_item, stop_item,
     offsets, ids, means2d, conics, colors, depths, opacities, extents, xs, ys, tile_size, ntx,
-    half, one, alpha_min, alpha_max, t_min,
-    out_rgb, out_D, out_T, out_last,
+    half, one, alpha_min, alpha_max, t_min, depth_eps, background,
+    out_rgb, out_alpha, out_depth, out_D, out_T, out_last,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Front-to-back compositing of the (camera, tile) work items [start_item, stop_item).
 
@@ -113,9 +129,10 @@ def composite_forward(
     Inputs (C cameras, N Gaussians): offsets (C·ntiles + 1,) and ids from binning; means2d
     (C, N, 2) px; conics (C, N, 3); colors (C, N, 3); depths (C, N); opacities (N,); extents
     (C, N, 2) footprint half-widths, px; xs (W,), ys (H,) pixel-centre coordinates; scalars of the
-    array dtype (half = 0.5, one = 1). Outputs: out_rgb (C, H, W, 3) Σ w c; out_D (C, H, W) Σ w z;
-    out_T (C, H, W) final transmittance; out_last (C, H, W) int32, one past the last composited
-    entry of the pixel's tile list (0 when none).
+    array dtype (half = 0.5, one = 1); background (C, 3). Outputs (C, H, W[, 3]): out_rgb
+    Σ w c + T·background; out_alpha 1 − T; out_depth Σ w z / max(alpha, depth_eps); and, for the
+    backward, out_D Σ w z, out_T the final transmittance and out_last (int32) one past the last
+    composited entry of the pixel's tile list (0 when none).
     """
     C, H, W = out_T.shape
     ntiles = (offsets.shape[0] - 1) // C
@@ -133,7 +150,10 @@ def composite_forward(
         m = offsets[job + 1] - start
         T = np.empty(npix, dtype=out_T.dtype)
         T[:] = one
-        acc = np.zeros((npix, 4), dtype=out_T.dtype)
+        acc0 = np.zeros(npix, dtype=out_T.dtype)
+        acc1 = np.zeros(npix, dtype=out_T.dtype)
+        acc2 = np.zeros(npix, dtype=out_T.dtype)
+        acc3 = np.zeros(npix, dtype=out_T.dtype)
         last = np.zeros(npix, dtype=np.int32)
         done = np.zeros(npix, dtype=np.bool_)
         n_done = 0
@@ -170,10 +190,10 @@ def composite_forward(
                         n_done += 1
                         continue
                     w = alpha * t_cur
-                    acc[li, 0] += w * f0
-                    acc[li, 1] += w * f1
-                    acc[li, 2] += w * f2
-                    acc[li, 3] += w * f3
+                    acc0[li] += w * f0
+                    acc1[li] += w * f1
+                    acc2[li] += w * f2
+                    acc3[li] += w * f3
                     T[li] = next_T
                     last[li] = j + 1
             if n_done == npix:
@@ -181,20 +201,24 @@ def composite_forward(
         for py in range(y0, y1):
             for px in range(x0, x1):
                 li = (py - y0) * nx + (px - x0)
-                out_rgb[c, py, px, 0] = acc[li, 0]
-                out_rgb[c, py, px, 1] = acc[li, 1]
-                out_rgb[c, py, px, 2] = acc[li, 2]
-                out_D[c, py, px] = acc[li, 3]
-                out_T[c, py, px] = T[li]
+                t_final = T[li]
+                a = one - t_final
+                out_rgb[c, py, px, 0] = acc0[li] + t_final * background[c, 0]
+                out_rgb[c, py, px, 1] = acc1[li] + t_final * background[c, 1]
+                out_rgb[c, py, px, 2] = acc2[li] + t_final * background[c, 2]
+                out_alpha[c, py, px] = a
+                out_depth[c, py, px] = acc3[li] / max(a, depth_eps)
+                out_D[c, py, px] = acc3[li]
+                out_T[c, py, px] = t_final
                 out_last[c, py, px] = last[li]
 
 
-@njit(nogil=True, cache=_CACHE)
+@njit(nogil=True, cache=_CACHE, error_model="numpy")
 def composite_backward(
     start_item, stop_item,
     offsets, ids, means2d, conics, colors, depths, opacities, extents, xs, ys, tile_size, ntx,
-    half, one, alpha_min, alpha_max,
-    out_T, out_last, g_rgb, g_alpha, g_D, grad_isect,
+    half, one, alpha_min, alpha_max, depth_eps, background,
+    out_D, out_T, out_last, g_rgb, g_alpha, g_depth, grad_isect, grad_background,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Gradients per tile-list entry for the work items [start_item, stop_item), back to front.
 
@@ -209,9 +233,12 @@ def composite_backward(
     ∂alpha/∂σ = −alpha, and σ = ½(a dx² + c dy²) + b dx dy with d = mean − pixel. Entries visit the
     same pixels as in the forward, in reverse order.
 
-    g_rgb (C, H, W, 3), g_alpha (C, H, W), g_D (C, H, W): incoming gradients. grad_isect
-    (n_isect, 10) output, zeroed by the caller: per entry d/d(mean x, mean y, conic a, conic b,
-    conic c, opacity, r, g, b, z).
+    The per-pixel prologue turns the gradients of the final outputs (rgb + T·background, alpha,
+    depth = D / max(alpha, depth_eps)) into g for (rgb, D) and g_A for A = alpha.
+
+    g_rgb (C, H, W, 3), g_alpha (C, H, W), g_depth (C, H, W): incoming gradients. Outputs, zeroed
+    by the caller: grad_isect (n_isect, 10), per entry d/d(mean x, mean y, conic a, conic b, conic c,
+    opacity, r, g, b, z); grad_background (C·ntiles, 3), per work item Σ g_rgb·T_final.
     """
     C, H, W = out_T.shape
     ntiles = (offsets.shape[0] - 1) // C
@@ -227,24 +254,41 @@ def composite_backward(
         npix = (y1 - y0) * nx
         start = offsets[job]
         if offsets[job + 1] == start:
+            for py in range(y0, y1):
+                for px in range(x0, x1):
+                    for ch in range(3):
+                        grad_background[job, ch] += g_rgb[c, py, px, ch]  # T_final = 1
             continue
         # Per pixel: running transmittance, the suffix sum S (g is constant per pixel, so the
         # features enter only through g·f and one scalar does), g_A·T_final, g and `last`.
         T = np.empty(npix, dtype=out_T.dtype)
         S = np.zeros(npix, dtype=out_T.dtype)
         GA = np.empty(npix, dtype=out_T.dtype)
-        G = np.empty((npix, 4), dtype=out_T.dtype)
+        G0 = np.empty(npix, dtype=out_T.dtype)
+        G1 = np.empty(npix, dtype=out_T.dtype)
+        G2 = np.empty(npix, dtype=out_T.dtype)
+        G3 = np.empty(npix, dtype=out_T.dtype)
         last = np.empty(npix, dtype=np.int32)
         max_last = 0
         for py in range(y0, y1):
             for px in range(x0, x1):
                 li = (py - y0) * nx + (px - x0)
-                T[li] = out_T[c, py, px]
-                GA[li] = g_alpha[c, py, px] * out_T[c, py, px]
-                G[li, 0] = g_rgb[c, py, px, 0]
-                G[li, 1] = g_rgb[c, py, px, 1]
-                G[li, 2] = g_rgb[c, py, px, 2]
-                G[li, 3] = g_D[c, py, px]
+                t_final = out_T[c, py, px]
+                T[li] = t_final
+                gr0, gr1, gr2 = g_rgb[c, py, px, 0], g_rgb[c, py, px, 1], g_rgb[c, py, px, 2]
+                grad_background[job, 0] += gr0 * t_final
+                grad_background[job, 1] += gr1 * t_final
+                grad_background[job, 2] += gr2 * t_final
+                a = one - t_final
+                den = max(a, depth_eps)
+                g_A = g_alpha[c, py, px] - (gr0 * background[c, 0] + gr1 * background[c, 1] + gr2 * background[c, 2])
+                if a > depth_eps:
+                    g_A -= g_depth[c, py, px] * out_D[c, py, px] / (den * den)
+                GA[li] = g_A * t_final
+                G0[li] = gr0
+                G1[li] = gr1
+                G2[li] = gr2
+                G3[li] = g_depth[c, py, px] / den
                 last[li] = out_last[c, py, px]
                 max_last = max(max_last, last[li])
         for j in range(max_last - 1, -1, -1):
@@ -291,7 +335,7 @@ def composite_backward(
                     t_before = T[li] * inv_one_minus
                     T[li] = t_before
                     w = alpha * t_before
-                    g0, g1, g2, g3 = G[li, 0], G[li, 1], G[li, 2], G[li, 3]
+                    g0, g1, g2, g3 = G0[li], G1[li], G2[li], G3[li]
                     d_f0 += w * g0
                     d_f1 += w * g1
                     d_f2 += w * g2
@@ -321,7 +365,7 @@ def composite_backward(
             grad_isect[k, 9] = d_f3
 
 
-@njit(cache=_CACHE)
+@njit(cache=_CACHE, error_model="numpy")
 def reduce_gradients(offsets, ids, grad_isect, g_means2d, g_conics, g_opac, g_colors, g_depths):  # pragma: no cover
     """Sum per-entry gradients into per-(camera, Gaussian) arrays (zeroed by the caller).
 
@@ -362,7 +406,7 @@ _SH_C3 = (
 )
 
 
-@njit(cache=_CACHE)
+@njit(cache=_CACHE, error_model="numpy")
 def sh_basis_grad(x, y, z, basis, grad):  # pragma: no cover - compiled
     """Fill basis[k] = P_k(x, y, z) and grad[k] = ∇P_k(x, y, z) for k < len(basis) ≤ 16."""
     K = basis.shape[0]
@@ -410,7 +454,7 @@ def sh_basis_grad(x, y, z, basis, grad):  # pragma: no cover - compiled
     grad[15, 0], grad[15, 1], grad[15, 2] = 3.0 * b6 * (xx - yy), -6.0 * b6 * x * y, 0.0
 
 
-@njit(nogil=True, cache=_CACHE)
+@njit(nogil=True, cache=_CACHE, error_model="numpy")
 def project_forward(
     start_item, stop_item,
     means, M, sh, opacities, Rv, tv, campos, intr, limits, width, height, near, far, eps2d, alpha_min,
@@ -493,7 +537,7 @@ def project_forward(
             out_extents[c, n, 1] = ey if vis else 0.0
 
 
-@njit(cache=_CACHE)
+@njit(cache=_CACHE, error_model="numpy")
 def _project_vjp(
     c, n, means, M, sh, Rv, tv, campos, intr, limits, near, far, eps2d,
     g_means2d, g_conics, g_depths, g_colors, basis, grad, W, A, g_raw, gW, g_sh_row,
@@ -598,7 +642,7 @@ def _project_vjp(
     return g_px, g_py, g_pz, gdx / length, gdy / length, gdz / length
 
 
-@njit(nogil=True, cache=_CACHE)
+@njit(nogil=True, cache=_CACHE, error_model="numpy")
 def project_backward_gaussians(
     start_item, stop_item,
     means, M, sh, Rv, tv, campos, intr, limits, near, far, eps2d,
@@ -636,7 +680,7 @@ def project_backward_gaussians(
                 g_sh[n, k, ch] = g_sh_row[k, ch]
 
 
-@njit(nogil=True, cache=_CACHE)
+@njit(nogil=True, cache=_CACHE, error_model="numpy")
 def project_backward_cameras(
     start_item, stop_item,
     means, M, sh, Rv, tv, campos, intr, limits, near, far, eps2d,

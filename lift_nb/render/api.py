@@ -140,7 +140,5 @@ def render(
 
         project = project_gaussians
     proj = project(gaussians, cam_to_world, K, width, height, sh_degree, settings)
-    rgb_acc, alpha, D = rasterize(proj, width, height, settings)
-    rgb = rgb_acc + (1.0 - alpha).unsqueeze(-1) * bg[:, None, None, :]
-    depth = D / alpha.clamp_min(1e-10)
+    rgb, alpha, depth = rasterize(proj, width, height, bg, settings)
     return RenderOutput(rgb, alpha, depth, proj.means2d, proj.visible, name)

@@ -14,6 +14,7 @@ kernels release the GIL and run in chunks on a small thread pool (see :func:`set
 from __future__ import annotations
 
 import os
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -23,11 +24,13 @@ import torch
 from ..gaussians.container import Gaussians
 from ..gaussians.covariance import quat_scale_to_matrix
 from ..gaussians.sh import num_sh_bases
-from .projection import ProjectedGaussians, RasterSettings, num_tiles, rigid_inverse, tile_rects
+from .projection import ProjectedGaussians, RasterSettings, num_tiles, rigid_inverse
 
 _KERNELS = None
+_DEPTH_EPS = 1e-10  # depth = D / max(alpha, _DEPTH_EPS), like gsplat's "ED" mode
 _POOL: ThreadPoolExecutor | None = None
 _NUM_THREADS: int | None = None
+_POOL_LOCK = threading.Lock()
 
 
 def kernels():
@@ -56,10 +59,11 @@ def num_threads() -> int:
 def set_num_threads(n: int | None) -> None:
     """Use `n` worker threads in the cpu backend (None: back to the default, see :func:`num_threads`)."""
     global _NUM_THREADS, _POOL
-    _NUM_THREADS = None if n is None else max(1, int(n))
-    if _POOL is not None:
-        _POOL.shutdown(wait=True)
-        _POOL = None
+    with _POOL_LOCK:
+        _NUM_THREADS = None if n is None else max(1, int(n))
+        if _POOL is not None:
+            _POOL.shutdown(wait=True)
+            _POOL = None
 
 
 def _parallel(kernel, n_items: int, *args) -> None:
@@ -73,11 +77,13 @@ def _parallel(kernel, n_items: int, *args) -> None:
     if threads == 1 or n_items < 2:
         kernel(0, n_items, *args)
         return
-    if _POOL is None:
-        _POOL = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="lift_render")
+    with _POOL_LOCK:
+        if _POOL is None:
+            _POOL = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="lift_render")
+        pool = _POOL
     chunks = min(n_items, 8 * threads)
     bounds = np.linspace(0, n_items, chunks + 1).astype(np.int64)
-    futures = [_POOL.submit(kernel, int(bounds[i]), int(bounds[i + 1]), *args) for i in range(chunks)]
+    futures = [pool.submit(kernel, int(bounds[i]), int(bounds[i + 1]), *args) for i in range(chunks)]
     for f in futures:
         f.result()
 
@@ -174,44 +180,47 @@ def project_cpu(
 
 class _CompositeCPU(torch.autograd.Function):
     @staticmethod
-    def forward(ctx, means2d, conics, colors, depths, opacities, extents, rects, visible, width, height, settings):
+    def forward(ctx, means2d, conics, colors, depths, opacities, background, extents, visible, width, height,
+                settings):  # fmt: skip
         k = kernels()
         npdt = _np_dtype(means2d.dtype)
         ts = settings.tile_size
         ntx, nty = num_tiles(width, height, ts)
         C = means2d.shape[0]
         data = tuple(_np(t) for t in (means2d, conics, colors, depths, opacities, extents))
-        a_rects, a_visible = _np(rects), _np(visible)
+        a_visible, a_bg = _np(visible), _np(background)
         # Binning: per (camera, tile) a front-to-back list of Gaussian ids, as ranges of one array.
+        box = (data[0], data[5], a_visible, width, height, ts, ntx)
         counts = np.zeros((C, ntx * nty), np.int64)
-        k.count_tiles(a_rects, a_visible, ntx, counts)
+        k.count_tiles(*box, counts)
         offsets = np.zeros(C * ntx * nty + 1, np.int64)
         np.cumsum(counts.reshape(-1), out=offsets[1:])
         ids = np.empty(int(offsets[-1]), np.int32)
-        k.fill_tiles(a_rects, a_visible, np.argsort(data[3], axis=1, kind="stable"), ntx, offsets, ids)
+        k.fill_tiles(*box, np.argsort(data[3], axis=1, kind="stable"), offsets, ids)
         pixels = (np.arange(width, dtype=npdt), np.arange(height, dtype=npdt), ts, ntx)
         scalars = (npdt(0.5), npdt(1.0), npdt(settings.alpha_min), npdt(settings.alpha_max))
+        depth_eps = npdt(_DEPTH_EPS)
         out_rgb = np.empty((C, height, width, 3), npdt)
-        out_D = np.empty((C, height, width), npdt)
-        out_T = np.empty((C, height, width), npdt)
+        out_alpha, out_depth, out_D, out_T = (np.empty((C, height, width), npdt) for _ in range(4))
         out_last = np.empty((C, height, width), np.int32)
         _parallel(k.composite_forward, C * ntx * nty, offsets, ids, *data, *pixels, *scalars,
-                  npdt(settings.transmittance_min), out_rgb, out_D, out_T, out_last)  # fmt: skip
-        ctx.state = (offsets, ids, data, pixels, scalars, out_T, out_last)
+                  npdt(settings.transmittance_min), depth_eps, a_bg,
+                  out_rgb, out_alpha, out_depth, out_D, out_T, out_last)  # fmt: skip
+        ctx.state = (offsets, ids, data, pixels, scalars, depth_eps, a_bg, out_D, out_T, out_last)
         ctx.device = means2d.device
-        to = means2d.device
-        return torch.from_numpy(out_rgb).to(to), torch.from_numpy(1.0 - out_T).to(to), torch.from_numpy(out_D).to(to)
+        return tuple(torch.from_numpy(a).to(means2d.device) for a in (out_rgb, out_alpha, out_depth))
 
     @staticmethod
-    def backward(ctx, g_rgb, g_alpha, g_D):
+    def backward(ctx, g_rgb, g_alpha, g_depth):
         k = kernels()
-        offsets, ids, data, pixels, scalars, out_T, out_last = ctx.state
+        offsets, ids, data, pixels, scalars, depth_eps, a_bg, out_D, out_T, out_last = ctx.state
         npdt = data[0].dtype
         C, N = data[3].shape
-        incoming = tuple(_np(g).astype(npdt, copy=False) for g in (g_rgb, g_alpha, g_D))
+        incoming = tuple(_np(g).astype(npdt, copy=False) for g in (g_rgb, g_alpha, g_depth))
         grad_isect = np.zeros((len(ids), 10), npdt)
-        _parallel(k.composite_backward, len(offsets) - 1, offsets, ids, *data, *pixels, *scalars,
-                  out_T, out_last, *incoming, grad_isect)  # fmt: skip
+        grad_bg = np.zeros((len(offsets) - 1, 3), npdt)
+        _parallel(k.composite_backward, len(offsets) - 1, offsets, ids, *data, *pixels, *scalars, depth_eps, a_bg,
+                  out_D, out_T, out_last, *incoming, grad_isect, grad_bg)  # fmt: skip
         g_means2d = np.zeros((C, N, 2), npdt)
         g_conics = np.zeros((C, N, 3), npdt)
         g_opac = np.zeros((C, N), npdt)
@@ -225,20 +234,27 @@ class _CompositeCPU(torch.autograd.Function):
             torch.from_numpy(g_colors).to(to),
             torch.from_numpy(g_depths).to(to),
             torch.from_numpy(g_opac.sum(0)).to(to),
-            None, None, None, None, None, None,
+            torch.from_numpy(grad_bg.reshape(C, -1, 3).sum(1)).to(to),
+            None, None, None, None, None,
         )  # fmt: skip
 
 
-def rasterize_cpu(proj: ProjectedGaussians, width: int, height: int, settings: RasterSettings):
+def rasterize_cpu(proj: ProjectedGaussians, width: int, height: int, background: torch.Tensor,
+                  settings: RasterSettings):  # fmt: skip
     """Composite projected Gaussians with the numba kernels (same contract as ``rasterize_torch``).
 
+    Args:
+        proj: projected Gaussians (C cameras).
+        width, height: image size, pixels.
+        background: (C, 3) colours.
+        settings: thresholds and tile size.
+
     Returns:
-        rgb (C, H, W, 3) without background, alpha (C, H, W) = 1 − final transmittance,
-        D (C, H, W) = Σ w_i z_i, metres.
+        rgb (C, H, W, 3) with the background composited, alpha (C, H, W) = 1 − final transmittance,
+        depth (C, H, W) = Σ w_i z_i / alpha (0 where nothing was drawn), metres.
     """
-    rects = tile_rects(proj, width, height, settings.tile_size)
     return _CompositeCPU.apply(
-        proj.means2d, proj.conics, proj.colors, proj.depths, proj.opacities, proj.extents, rects, proj.visible,
+        proj.means2d, proj.conics, proj.colors, proj.depths, proj.opacities, background, proj.extents, proj.visible,
         width, height, settings,
     )  # fmt: skip
 

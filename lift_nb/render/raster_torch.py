@@ -77,17 +77,19 @@ def _composite_tiles(means2d, conics, colors, depths, opacities, pix, index, s: 
     return rgb, w.sum(-1), D
 
 
-def rasterize_torch(proj: ProjectedGaussians, width: int, height: int, settings: RasterSettings):
+def rasterize_torch(proj: ProjectedGaussians, width: int, height: int, background: torch.Tensor,
+                    settings: RasterSettings):  # fmt: skip
     """Composite projected Gaussians into C images (pure torch, differentiable).
 
     Args:
         proj: output of :func:`lift_nb.render.projection.project_gaussians`.
         width, height: image size, pixels.
+        background: (C, 3) colours, composited as rgb + T_final · background.
         settings: compositing thresholds and tile size.
 
     Returns:
-        rgb (C, H, W, 3) without background, alpha (C, H, W) = 1 − final transmittance,
-        D (C, H, W) = Σ w_i z_i (metres; divide by alpha for the expected depth).
+        rgb (C, H, W, 3), alpha (C, H, W) = Σ w_i = 1 − T_final, depth (C, H, W) = Σ w_i z_i / alpha
+        (metres; 0 where nothing was drawn).
     """
     ts = settings.tile_size
     C = proj.means2d.shape[0]
@@ -119,7 +121,6 @@ def rasterize_torch(proj: ProjectedGaussians, width: int, height: int, settings:
         out_rgb.append(img_rgb.view(height, width, 3))
         out_alpha.append(img_alpha.view(height, width))
         out_D.append(img_D.view(height, width))
-    if C == 0:
-        empty = torch.zeros(0, height, width, dtype=dtype, device=device)
-        return empty.unsqueeze(-1).expand(0, height, width, 3), empty, empty
-    return torch.stack(out_rgb), torch.stack(out_alpha), torch.stack(out_D)
+    rgb, alpha, D = torch.stack(out_rgb), torch.stack(out_alpha), torch.stack(out_D)
+    rgb = rgb + (1.0 - alpha).unsqueeze(-1) * background[:, None, None, :]
+    return rgb, alpha, D / alpha.clamp_min(1e-10)

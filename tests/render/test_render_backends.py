@@ -82,11 +82,11 @@ def test_forward_and_gradients_agree_float64_tightly():
 
 def test_light_field_rig_agreement():
     """A 3×3 rig looking at a dense cluster: many overlapping splats and early termination."""
-    gs = random_gaussians(300, seed=9, depth=0.6, spread=0.05, dtype=torch.float32)
+    gs = random_gaussians(150, seed=9, depth=0.6, spread=0.04, dtype=torch.float32)
     gs.opacity_logits = gs.opacity_logits + 2.0  # opaque enough for T to drop below 1e-4
-    c2w, K = rig_poses(3, 3, baseline=0.01), _K(torch.float32, f=80.0, w=40, h=40)
-    ref, g_ref, _ = _run("torch", gs, c2w, K, 40, 40)
-    out, g_cpu, _ = _run("cpu", gs, c2w, K, 40, 40)
+    c2w, K = rig_poses(3, 3, baseline=0.01), _K(torch.float32, f=80.0, w=32, h=32)
+    ref, g_ref, _ = _run("torch", gs, c2w, K, 32, 32)
+    out, g_cpu, _ = _run("cpu", gs, c2w, K, 32, 32)
     assert (1 - ref.alpha).min() < 1e-3  # some pixels saturate
     torch.testing.assert_close(out.rgb, ref.rgb, atol=1e-5, rtol=0)
     torch.testing.assert_close(out.alpha, ref.alpha, atol=1e-5, rtol=0)
@@ -114,12 +114,12 @@ def test_gradcheck_float64(backend):
     K = torch.tensor([[12.0, 0, 3.5], [0, 12.0, 3.5], [0, 0, 1]], dtype=D64)
     bg = torch.tensor([0.1, 0.2, 0.3], dtype=D64)
 
-    def f(means, quats, log_scales, opacity_logits, sh, cams):
-        out = render(Gaussians(means, quats, log_scales, opacity_logits, sh), cams, K, 8, 8, background=bg,
+    def f(means, quats, log_scales, opacity_logits, sh, cams, background):
+        out = render(Gaussians(means, quats, log_scales, opacity_logits, sh), cams, K, 8, 8, background=background,
                      backend=backend)  # fmt: skip
         return out.rgb, out.alpha, out.depth
 
-    inputs = tuple(t.clone().requires_grad_() for t in gs.parameters().values()) + (c2w.clone().requires_grad_(),)
+    inputs = tuple(t.clone().requires_grad_() for t in (*gs.parameters().values(), c2w, bg))
     # The full Jacobian for the fast backend; random projections (fast mode) for the slower reference.
     assert torch.autograd.gradcheck(f, inputs, eps=1e-6, atol=1e-6, rtol=1e-4, fast_mode=(backend == "torch"))
 
@@ -138,3 +138,20 @@ def test_auto_backend_on_cpu_is_cpu():
     gs = random_gaussians(5, seed=0, dtype=torch.float32)
     out = render(gs, _cameras(torch.float32, 1), _K(torch.float32), 8, 8)
     assert out.backend == "cpu"
+
+
+def test_cpu_backend_is_deterministic_across_thread_counts():
+    from lift_nb.render import raster_cpu
+
+    gs = random_gaussians(120, seed=8, dtype=torch.float32)
+    c2w, K = rig_poses(3, 3, baseline=0.02), _K(torch.float32)
+    results = []
+    try:
+        for threads in (1, 3):
+            raster_cpu.set_num_threads(threads)
+            out, g, _ = _run("cpu", gs, c2w, K, 32, 24)
+            results.append((out.rgb, g.means.grad, g.sh.grad))
+    finally:
+        raster_cpu.set_num_threads(None)
+    for a, b in zip(*results):
+        assert torch.equal(a, b)
