@@ -29,7 +29,7 @@ sys.path.insert(0, str(ROOT))
 
 from lift_nb.disparity import (PlaneSweepConfig, PointCloudConfig, StructureTensorConfig,  # noqa: E402
                                coverage_metrics, estimate_disparity_range, mesh_surface_distance, object_point_cloud,
-                               plane_sweep_disparity, structure_tensor_disparity, badpix, mse_x100)
+                               plane_sweep_disparity, structure_tensor_disparity)
 
 REAL = Path(os.environ.get("LIFT_REAL_DATA", ROOT.parent / "shared" / "data" / "real"))
 COVERAGES = (0.25, 0.5, 0.75, 1.0)
@@ -44,7 +44,8 @@ def hci_section(scenes, quick: bool) -> list[str]:
              "confidence (100 % keeps every pixel, including those without a confident estimate). The "
              "disparity range is estimated from the light field (`estimate_disparity_range`), not taken "
              "from the ground truth.", ""]
-    st_variants = [("reference-style: cross, plain coherence", StructureTensorConfig(views="cross", agreement_scale=None)),
+    st_variants = [("reference-style: cross, plain coherence",
+                    StructureTensorConfig(views="cross", agreement_scale=None)),
                    ("cross, agreement-weighted confidence", StructureTensorConfig(views="cross"))]
     if not quick:
         st_variants.append(("all views, agreement-weighted (default)", StructureTensorConfig(views="all")))
@@ -97,7 +98,7 @@ def _cloud_rows(label, lf, mask, V, F, pose, priors, sparse_cfg) -> list[str]:
         cfg = PointCloudConfig(prior=prior, sparse=sparse_cfg)
         t0 = time.perf_counter()
         try:
-            r = object_point_cloud(lf, mask, cfg, sparse=sparse) if sparse is not None else object_point_cloud(lf, mask, cfg)
+            r = object_point_cloud(lf, mask, cfg, sparse=sparse)
         except Exception as exc:  # report, keep benchmarking the other variants
             rows.append(f"| {label} | {prior} | failed: {exc} |" + " |" * 6)
             continue
@@ -111,7 +112,7 @@ def _cloud_rows(label, lf, mask, V, F, pose, priors, sparse_cfg) -> list[str]:
     return rows
 
 
-def cloud_section(quick: bool) -> list[str]:
+def cloud_section(quick: bool, synth_root: Path) -> list[str]:
     from lift_nb.procedural import ProceduralScene, default_pose, procedural_lightfield
 
     lines = ["## 2. Object point cloud against the mesh", "",
@@ -122,7 +123,6 @@ def cloud_section(quick: bool) -> list[str]:
              "| data | prior | points | median mm | p90 mm | α / β | residual px | inliers | s |",
              "|---|---|---|---|---|---|---|---|---|"]
     # --- hook: the synthetic suite written by lift_nb.synthetic (data/synthetic/<seq>) -------------
-    synth_root = ROOT / "data" / "synthetic"
     seqs = sorted(p for p in synth_root.iterdir() if p.is_dir()) if synth_root.is_dir() else []
     if seqs:
         from lift_nb.io import LiftSequence
@@ -130,7 +130,7 @@ def cloud_section(quick: bool) -> list[str]:
 
         for seq_path in seqs:
             try:
-                seq = LiftSequence(seq_path, depth_source="gt")
+                seq = LiftSequence(seq_path, depth_source="sensor")
             except Exception as exc:
                 lines.append(f"| synthetic/{seq_path.name} | — | not readable: {exc} |" + " |" * 6)
                 continue
@@ -140,10 +140,11 @@ def cloud_section(quick: bool) -> list[str]:
             V, F = read_mesh(seq.mesh_path)
             for i in sorted({0, len(seq) - 1})[: 1 if quick else 2]:
                 lf = seq[i]
-                lines += _cloud_rows(f"synthetic/{seq_path.name} frame {i}", lf, None, V, F, seq.obj_to_cam[i],
-                                     ("plane-sweep", "sensor"), StructureTensorConfig(views="cross" if quick else "all"))
+                lines += _cloud_rows(f"{synth_root.name}/{seq_path.name} frame {i}", lf, None, V, F, seq.obj_to_cam[i],
+                                     ("plane-sweep", "sensor"),
+                                     StructureTensorConfig(views="cross" if quick else "all"))
     else:
-        lines.insert(4, f"The synthetic suite (`{synth_root.relative_to(ROOT)}/<seq>`) is not present on this machine; "
+        lines.insert(4, f"The synthetic suite (`{synth_root}/<seq>`) is not present on this machine; "
                         "when it is, this section reports it first (hook in `cloud_section`). Until then: procedural "
                         "boxes (`lift_nb.procedural`, exact ray-cast views, mask, depth and mesh).\n")
     sizes = [(96, 72)] if quick else [(96, 72), (320, 240)]
@@ -166,13 +167,17 @@ def main() -> int:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--scenes", nargs="*", default=["cotton", "backgammon"])
     ap.add_argument("--out", default=str(ROOT / "reports" / "disparity.md"))
+    ap.add_argument("--synthetic", default=str(ROOT / "data" / "synthetic"),
+                    help="folder of synthetic LiFT sequences (lift_nb.synthetic.suite) for section 2")
+    ap.add_argument("--skip-hci", action="store_true", help="only section 2")
     args = ap.parse_args()
     t0 = time.perf_counter()
     lines = ["# Disparity benchmark (paper §3.1)", "",
              f"Generated by `benchmarks/disparity.py{' --quick' if args.quick else ''}` on {platform.machine()} "
              f"with {os.cpu_count()} CPU cores (shared with other jobs, so seconds are indicative).", ""]
-    lines += hci_section(args.scenes, args.quick)
-    lines += cloud_section(args.quick)
+    if not args.skip_hci:
+        lines += hci_section(args.scenes, args.quick)
+    lines += cloud_section(args.quick, Path(args.synthetic))
     lines.append(f"Total run time {time.perf_counter() - t0:.0f} s.")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -87,10 +87,12 @@ def run(args) -> int:
     line = f"{args.method}: {lf.W}x{lf.H} disparity [{np.nanmin(result.disparity):.3f}, " \
            f"{np.nanmax(result.disparity):.3f}] px/view -> {out}"
     if "alpha" in extra:
-        line += f"  (alpha {extra['alpha']:.4f}, beta {extra['beta']:+.4f}, inliers {100 * extra['inlier_share']:.1f} %)"
+        line += (f"  (alpha {extra['alpha']:.4f}, beta {extra['beta']:+.4f}, "
+                 f"inliers {100 * extra['inlier_share']:.1f} %)")
     gt = lf.meta.get("gt_disparity")
     if gt is not None and not result.info.get("relative", False):
-        line += f"  [vs gt: BadPix(0.07) {100 * badpix(result.disparity, gt):.2f} %, MSEx100 {mse_x100(result.disparity, gt):.3f}]"
+        line += (f"  [vs gt: BadPix(0.07) {100 * badpix(result.disparity, gt):.2f} %, "
+                 f"MSEx100 {mse_x100(result.disparity, gt):.3f}]")
     print(line)
     return 0
 

@@ -52,7 +52,8 @@ def coverage_metrics(result: DisparityResult, gt: np.ndarray, coverages=(0.25, 0
             th = result.confidence_for_coverage(c)
             keep = base & result.valid(th)
         out.append({"coverage": c, "kept": float(keep.mean()), "threshold": th,
-                    "mse_x100": mse_x100(result.disparity, gt, keep), "badpix": badpix(result.disparity, gt, threshold, keep)})
+                    "mse_x100": mse_x100(result.disparity, gt, keep),
+                    "badpix": badpix(result.disparity, gt, threshold, keep)})
     return out
 
 

@@ -12,7 +12,8 @@ top or bottom of the centre), so the per-pixel cost is the smallest of the four 
 (He et al.) guided by the centre view, which smooths inside regions but not across colour edges.
 Winner-take-all picks the disparity, an equiangular (V-shaped) fit through the three costs around
 the minimum refines it below the sampling step (less biased than a parabola for absolute-difference
-costs: median bias ≤ 0.004 px vs ≤ 0.02 px on exact planes at 0.05 px steps), and the confidence is 1 − c_min / c_second (c_second: the best cost
+costs: median bias ≤ 0.004 px vs ≤ 0.005 px on exact planes at 0.05 px steps, ≤ 0.012 vs ≤ 0.021 px
+at 0.1 px steps), and the confidence is 1 − c_min / c_second (c_second: the best cost
 outside ±2 samples of the winner), the peak-ratio measure.
 
 Cost: one warp per view and candidate (cv2), so about S·T·K image warps.
@@ -78,15 +79,19 @@ class PlaneSweepConfig:
         if self.occlusion not in ("halves", "none"):
             raise LiftDataError(f"PlaneSweepConfig.occlusion must be 'halves' or 'none', got {self.occlusion!r}")
         if self.aggregation not in ("guided", "box", "none"):
-            raise LiftDataError(f"PlaneSweepConfig.aggregation must be 'guided', 'box' or 'none', got {self.aggregation!r}")
+            raise LiftDataError("PlaneSweepConfig.aggregation must be 'guided', 'box' or 'none', "
+                                f"got {self.aggregation!r}")
         if not (self.disparity_step > 0 and self.max_candidates >= 3 and self.view_stride >= 1 and self.radius >= 0):
-            raise LiftDataError("PlaneSweepConfig: disparity_step > 0, max_candidates >= 3, view_stride >= 1, radius >= 0")
+            raise LiftDataError("PlaneSweepConfig needs disparity_step > 0, max_candidates >= 3, view_stride >= 1 "
+                                "and radius >= 0")
         if self.subpixel not in ("equiangular", "parabola", "none"):
-            raise LiftDataError(f"PlaneSweepConfig.subpixel must be 'equiangular', 'parabola' or 'none', got {self.subpixel!r}")
+            raise LiftDataError("PlaneSweepConfig.subpixel must be 'equiangular', 'parabola' or 'none', "
+                                f"got {self.subpixel!r}")
         if self.disparity_range is not None:
             lo, hi = self.disparity_range
             if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
-                raise LiftDataError(f"disparity_range must be finite (min, max) with min <= max, got {self.disparity_range}")
+                raise LiftDataError("disparity_range must be finite (min, max) with min <= max, "
+                                    f"got {self.disparity_range}")
         return self
 
 
@@ -125,7 +130,8 @@ class GuidedFilter:
         cov = np.empty(I.shape[:2] + (3, 3), np.float32)
         for i in range(3):
             for j in range(i, 3):
-                cov[..., i, j] = cov[..., j, i] = box_mean(I[..., i] * I[..., j], radius) - self.mean_I[..., i] * self.mean_I[..., j]
+                cov_ij = box_mean(I[..., i] * I[..., j], radius) - self.mean_I[..., i] * self.mean_I[..., j]
+                cov[..., i, j] = cov[..., j, i] = cov_ij
         cov += eps * np.eye(3, dtype=np.float32)
         self.inv = np.linalg.inv(cov.astype(np.float64)).astype(np.float32)  # (H, W, 3, 3)
 
@@ -264,7 +270,8 @@ def matching_cost_volume(images: np.ndarray, candidates: np.ndarray, cfg: PlaneS
     return volume
 
 
-def winner_take_all(volume: np.ndarray, candidates: np.ndarray, subpixel: str = "equiangular") -> tuple[np.ndarray, np.ndarray]:
+def winner_take_all(volume: np.ndarray, candidates: np.ndarray,
+                    subpixel: str = "equiangular") -> tuple[np.ndarray, np.ndarray]:
     """Disparity and peak-ratio confidence from an aggregated (H, W, K) cost volume.
 
     Args:

@@ -108,8 +108,8 @@ def fit_scatter(sparse: DisparityResult, dense: DisparityResult, fit: AffineFit,
     return fig
 
 
-def point_cloud_figure(cloud: PointCloudResult, max_points: int = 6000, seed: int = 0, error_mm: np.ndarray | None = None,
-                       error_label: str = "distance to mesh (mm)"):
+def point_cloud_figure(cloud: PointCloudResult, max_points: int = 6000, seed: int = 0,
+                       error_mm: np.ndarray | None = None, error_label: str = "distance to mesh (mm)"):
     """3D scatter of the cloud in the camera frame (OpenCV axes: y down, z forward), coloured by RGB,
     and, when `error_mm` (N,) is given, a second panel coloured by it."""
     import matplotlib.pyplot as plt

@@ -218,7 +218,8 @@ def resolve_mask(lf: LightField, mask, max_share: float = 0.95) -> np.ndarray:
     H, W = lf.H, lf.W
     if mask is None:
         if lf.masks is None:
-            raise LiftDataError("no object mask: pass mask=(H, W) array or a box prompt, or use a light field with masks")
+            raise LiftDataError("no object mask: pass mask=(H, W) array or a box prompt, "
+                                "or use a light field with masks")
         m = lf.centre_mask()
     elif isinstance(mask, (tuple, list)) and len(mask) == 4 and all(np.isscalar(v) for v in mask):
         x0, y0, x1, y1 = (float(v) for v in mask)
@@ -228,7 +229,9 @@ def resolve_mask(lf: LightField, mask, max_share: float = 0.95) -> np.ndarray:
             raise LiftDataError(f"box prompt {tuple(mask)} lies outside the {W}x{H} image "
                                 f"(pixel centres run from (0, 0) to ({W - 1}, {H - 1}))")
         m = np.zeros((H, W), bool)
-        m[max(0, int(np.ceil(y0))):min(H, int(np.floor(y1)) + 1), max(0, int(np.ceil(x0))):min(W, int(np.floor(x1)) + 1)] = True
+        rows = slice(max(0, int(np.ceil(y0))), min(H, int(np.floor(y1)) + 1))
+        cols = slice(max(0, int(np.ceil(x0))), min(W, int(np.floor(x1)) + 1))
+        m[rows, cols] = True
     else:
         m = np.asarray(mask)
         if m.ndim == 4 and m.shape == (lf.S, lf.T, H, W):
@@ -280,7 +283,8 @@ def _bad_fit_message(fit: AffineFit, cfg: PointCloudConfig, prior: str) -> str:
         why.append(f"the {prior} prior is (nearly) constant over the fit region, so its scale cannot be fitted")
     if "low_inlier_share" in fit.flags:
         why.append(f"only {100 * fit.inlier_share:.1f} % of the fit pixels agree with the affine model "
-                   f"(at least {100 * cfg.fusion.min_inlier_share:.0f} % needed; residual MAD {fit.residual_mad:.3f} px)")
+                   f"(at least {100 * cfg.fusion.min_inlier_share:.0f} % needed; "
+                   f"residual MAD {fit.residual_mad:.3f} px)")
     if "uncorrelated_prior" in fit.flags:
         why.append(f"the {prior} prior does not follow the light-field disparity near the object (correlation "
                    f"{fit.correlation:.2f} over the inliers, at least {cfg.fusion.min_correlation} needed)")

@@ -96,7 +96,8 @@ class StructureTensorConfig:
         if self.disparity_range is not None:
             lo, hi = self.disparity_range
             if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
-                raise LiftDataError(f"disparity_range must be finite (min, max) with min <= max, got {self.disparity_range}")
+                raise LiftDataError("disparity_range must be finite (min, max) with min <= max, "
+                                    f"got {self.disparity_range}")
         return self
 
 
@@ -352,7 +353,8 @@ def single_shear_estimate(images: np.ndarray, d0: float, cfg: StructureTensorCon
             Jv += (Jt if t == tc else _sample_along(Jt, -(t - tc) * r0, axis=1)).reshape(Jv.shape)
         Jh /= S
         Jv /= T
-    residual, conf, (dh, ch), (dv, cv_) = _fused_estimate(Jh, Jv, cfg.min_energy, cfg.agreement_scale, return_parts=True)
+    residual, conf, (dh, ch), (dv, cv_) = _fused_estimate(Jh, Jv, cfg.min_energy, cfg.agreement_scale,
+                                                          return_parts=True)
     # Replicated borders make straight (zero-residual) EPI lines: no estimate where any view sampled outside.
     margin_x = int(np.ceil(abs(d0) * max(tc, T - 1 - tc))) + 1 if d0 else 0
     margin_y = int(np.ceil(abs(d0) * max(sc, S - 1 - sc))) + 1 if d0 else 0
@@ -457,7 +459,8 @@ def estimate_disparity_range(lf: LightField, min_side: int = 48, max_abs: float 
         k *= 2
     gray = lf.images.mean(axis=-1)
     if k > 1:
-        small = np.stack([cv2.resize(v, (W // k, H // k), interpolation=cv2.INTER_AREA) for v in gray.reshape(-1, H, W)])
+        small = np.stack([cv2.resize(v, (W // k, H // k), interpolation=cv2.INTER_AREA)
+                          for v in gray.reshape(-1, H, W)])
         small = small.reshape(lf.S, lf.T, H // k, W // k)
     else:
         small = gray

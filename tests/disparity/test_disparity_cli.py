@@ -61,7 +61,8 @@ def test_hci_folder_plane(make_plane_views, tmp_path):
         write_rgb(scene / f"input_Cam{k:03d}.png", views[k // 9, k % 9])
     (scene / "parameters.cfg").write_text(
         "[intrinsics]\nfocal_length_mm = 100\nimage_resolution_x_px = 64\nimage_resolution_y_px = 48\n"
-        "sensor_size_mm = 35\n[extrinsics]\nnum_cams_x = 9\nnum_cams_y = 9\nbaseline_mm = 25\nfocus_distance_m = 4.25\n")
+        "sensor_size_mm = 35\n[extrinsics]\nnum_cams_x = 9\nnum_cams_y = 9\nbaseline_mm = 25\n"
+        "focus_distance_m = 4.25\n")
     out = tmp_path / "plane.npz"
     assert main(["disparity", str(scene), "--out", str(out), "--method", "plane-sweep"]) == 0
     z = _load(out)
