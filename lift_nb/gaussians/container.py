@@ -57,7 +57,9 @@ class Gaussians:
         if sh.ndim != 3 or sh.shape[0] != n or sh.shape[2] != 3:
             raise LiftDataError(f"Gaussians.sh must have shape (N={n}, (L+1)², 3), got {tuple(sh.shape)}")
         if sh.shape[1] not in tuple(num_sh_bases(d) for d in range(MAX_SH_DEGREE + 1)):
-            raise LiftDataError(f"Gaussians.sh holds {sh.shape[1]} coefficients per Gaussian; must be (L+1)² for L ≤ 3")
+            raise LiftDataError(
+                f"Gaussians.sh holds {sh.shape[1]} coefficients per Gaussian; must be (L+1)² for L ≤ 3"
+            )
         devices = {getattr(self, f.name).device for f in fields(self)}
         dtypes = {getattr(self, f.name).dtype for f in fields(self)}
         if len(devices) > 1 or len(dtypes) > 1:

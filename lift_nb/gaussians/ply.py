@@ -86,7 +86,8 @@ def _read_header(f, path: Path):
             elements.append([words[1], int(words[2]), []])
         elif words[0] == "property" and elements:
             if words[1] == "list":
-                raise LiftDataError(f"PLY element '{elements[-1][0]}' has a list property; not a Gaussian splat file", path)
+                name = elements[-1][0]
+                raise LiftDataError(f"PLY element '{name}' has a list property; not a Gaussian splat file", path)
             if words[1] not in _PLY_TYPES:
                 raise LiftDataError(f"PLY property type '{words[1]}' is not supported", path)
             elements[-1][2].append((words[2], _PLY_TYPES[words[1]]))
@@ -137,7 +138,9 @@ def load_ply(path: str | Path, dtype: torch.dtype = torch.float32, device=None) 
         raise LiftDataError(f"PLY has {n_rest} f_rest_* properties; expected 0, 9, 24 or 45 numbered from 0", path)
 
     def cols(keys):
-        return np.stack([np.asarray(table[k], dtype=np.float64) for k in keys], axis=1) if keys else np.zeros((count, 0))
+        if not keys:
+            return np.zeros((count, 0))
+        return np.stack([np.asarray(table[k], dtype=np.float64) for k in keys], axis=1)
 
     k = num_sh_bases(degree)
     dc = cols(["f_dc_0", "f_dc_1", "f_dc_2"])

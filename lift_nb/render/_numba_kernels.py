@@ -10,10 +10,10 @@ exactly that of :mod:`lift_nb.render.projection` and :mod:`lift_nb.render.raster
   compositing per (camera, tile).
 * ``error_model="numpy"``: divisions follow IEEE (no per-division zero check); every division is by
   a quantity that is positive by construction.
-* Kernels are generic over float32/float64 (numba compiles one specialisation per dtype). In the
-  compositing kernels, whose inner loops run per pixel, the floating constants are passed in as
-  arguments of the array dtype so float32 data stays float32; the projection kernels run per
-  (camera, Gaussian) and simply compute in float64.
+* The compositing kernels are generic over float32/float64 (numba compiles one specialisation per
+  dtype); their floating constants are passed in as arguments of the array dtype so that float32
+  data stays float32 in the per-pixel loops. The projection kernels run per (camera, Gaussian), are
+  cheap, and are always called with float64 arrays (one specialisation, less compile time).
 """
 
 from __future__ import annotations

@@ -52,7 +52,8 @@ def _check_inputs(gaussians, cam_to_world, K, width, height, sh_degree, backgrou
     if not isinstance(gaussians, Gaussians):
         raise LiftDataError(f"gaussians must be a lift_nb.gaussians.Gaussians, got {type(gaussians)}")
     if not isinstance(cam_to_world, torch.Tensor) or cam_to_world.ndim != 3 or cam_to_world.shape[1:] != (4, 4):
-        raise LiftDataError(f"cam_to_world must be a (C, 4, 4) tensor, got {getattr(cam_to_world, 'shape', cam_to_world)}")
+        got = getattr(cam_to_world, "shape", cam_to_world)
+        raise LiftDataError(f"cam_to_world must be a (C, 4, 4) tensor, got {got}")
     if cam_to_world.shape[0] == 0:
         raise LiftDataError("cam_to_world holds no camera (C = 0)")
     if not isinstance(K, torch.Tensor) or K.shape != (3, 3):
@@ -65,11 +66,14 @@ def _check_inputs(gaussians, cam_to_world, K, width, height, sh_degree, backgrou
         if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
             raise LiftDataError(f"{name} must be a positive int, got {v!r}")
     if sh_degree is not None and not 0 <= sh_degree <= gaussians.sh_degree:
-        raise LiftDataError(f"sh_degree must be in 0..{gaussians.sh_degree} (the degree the Gaussians hold), got {sh_degree}")
+        raise LiftDataError(
+            f"sh_degree must be in 0..{gaussians.sh_degree} (the degree the Gaussians hold), got {sh_degree}"
+        )
     C = cam_to_world.shape[0]
     if background is not None:
         if not isinstance(background, torch.Tensor) or background.shape not in ((3,), (C, 3)):
-            raise LiftDataError(f"background must be a (3,) or (C={C}, 3) tensor, got {getattr(background, 'shape', background)}")
+            got = getattr(background, "shape", background)
+            raise LiftDataError(f"background must be a (3,) or (C={C}, 3) tensor, got {got}")
 
 
 def render(

@@ -163,7 +163,9 @@ def project_gaussians(
         hi = means2d + extents
         touches = (hi[..., 0] >= 0) & (lo[..., 0] <= width - 1) & (hi[..., 1] >= 0) & (lo[..., 1] <= height - 1)
         # A box between two pixel centres covers none of them.
-        covers = (torch.floor(hi[..., 0]) >= torch.ceil(lo[..., 0])) & (torch.floor(hi[..., 1]) >= torch.ceil(lo[..., 1]))
+        covers = (torch.floor(hi[..., 0]) >= torch.ceil(lo[..., 0])) & (
+            torch.floor(hi[..., 1]) >= torch.ceil(lo[..., 1])
+        )
         finite = torch.isfinite(means2d).all(-1) & torch.isfinite(conics).all(-1)
         visible = in_depth & (tau > 0)[None, :] & touches & covers & finite
         extents = torch.where(visible[..., None], extents, torch.zeros_like(extents))

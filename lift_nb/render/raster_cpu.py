@@ -97,47 +97,47 @@ def _np_dtype(dtype: torch.dtype):
 
 
 class _ProjectCPU(torch.autograd.Function):
+    # The projection kernels always run in float64 (one compiled specialisation; they are cheap,
+    # per (camera, Gaussian)); outputs are returned in the input dtype.
     @staticmethod
     def forward(ctx, means, M, sh, opacities, Rv, tv, campos, intr, limits, width, height, settings):
         k = kernels()
         npdt = _np_dtype(means.dtype)
-        arrays = tuple(_np(t) for t in (means, M, sh, opacities, Rv, tv, campos))
+        arrays = tuple(_np(t).astype(np.float64, copy=False) for t in (means, M, sh, opacities, Rv, tv, campos))
         a_intr = np.asarray(intr, np.float64)
         a_limits = np.asarray(limits, np.float64)
         C, N = Rv.shape[0], means.shape[0]
         s = settings
-        outs = (
-            np.empty((C, N, 2), npdt),  # means2d
-            np.empty((C, N, 3), npdt),  # conics
-            np.empty((C, N), npdt),  # depths
-            np.empty((C, N, 3), npdt),  # colors
-            np.empty((C, N, 2), npdt),  # extents
-            np.empty((C, N), np.bool_),  # visible
-        )
+        outs = tuple(np.empty(shape, np.float64) for shape in ((C, N, 2), (C, N, 3), (C, N), (C, N, 3), (C, N, 2)))
+        visible = np.empty((C, N), np.bool_)
         _parallel(k.project_forward, C, *arrays, a_intr, a_limits, width, height,
-                  s.near_plane, s.far_plane, s.eps2d, s.alpha_min, *outs)  # fmt: skip
-        ctx.state = (arrays, a_intr, a_limits, settings)
+                  s.near_plane, s.far_plane, s.eps2d, s.alpha_min, *outs, visible)  # fmt: skip
+        ctx.state = (arrays, a_intr, a_limits, settings, means.dtype)
         ctx.device = means.device
-        tensors = tuple(torch.from_numpy(a).to(means.device) for a in outs)
+        tensors = tuple(torch.from_numpy(a.astype(npdt, copy=False)).to(means.device) for a in (*outs, visible))
         ctx.mark_non_differentiable(tensors[4], tensors[5])
         return tensors
 
     @staticmethod
     def backward(ctx, g_means2d, g_conics, g_depths, g_colors, _g_extents, _g_visible):
         k = kernels()
-        (means, M, sh, _opacities, Rv, tv, campos), a_intr, a_limits, s = ctx.state
-        incoming = tuple(_np(g).astype(means.dtype, copy=False) for g in (g_means2d, g_conics, g_depths, g_colors))
+        (means, M, sh, _opacities, Rv, tv, campos), a_intr, a_limits, s, dtype = ctx.state
+        incoming = tuple(_np(g).astype(np.float64, copy=False) for g in (g_means2d, g_conics, g_depths, g_colors))
         common = (means, M, sh, Rv, tv, campos, a_intr, a_limits, s.near_plane, s.far_plane, s.eps2d, *incoming)
         need = ctx.needs_input_grad
+
+        def to_torch(arrays):
+            return (torch.from_numpy(a).to(device=ctx.device, dtype=dtype) for a in arrays)
+
         g_means = g_M = g_sh = g_Rv = g_tv = g_campos = None
         if need[0] or need[1] or need[2]:
             out = (np.zeros_like(means), np.zeros_like(M), np.zeros_like(sh))
             _parallel(k.project_backward_gaussians, len(means), *common, *out)
-            g_means, g_M, g_sh = (torch.from_numpy(a).to(ctx.device) for a in out)
+            g_means, g_M, g_sh = to_torch(out)
         if need[4] or need[5] or need[6]:
             out = (np.zeros_like(Rv), np.zeros_like(tv), np.zeros_like(campos))
             _parallel(k.project_backward_cameras, len(Rv), *common, *out)
-            g_Rv, g_tv, g_campos = (torch.from_numpy(a).to(ctx.device) for a in out)
+            g_Rv, g_tv, g_campos = to_torch(out)
         return g_means, g_M, g_sh, None, g_Rv, g_tv, g_campos, None, None, None, None, None
 
 

@@ -38,7 +38,8 @@ def _tile_lists(proj: ProjectedGaussians, cam: int, width: int, height: int, ts:
     span_y = rect[:, 3] - rect[:, 1] + 1
     counts = span_x * span_y
     owner = torch.repeat_interleave(torch.arange(len(ids), device=device), counts)
-    local = torch.arange(int(counts.sum()), device=device) - torch.repeat_interleave(torch.cumsum(counts, 0) - counts, counts)
+    first = torch.repeat_interleave(torch.cumsum(counts, 0) - counts, counts)
+    local = torch.arange(int(counts.sum()), device=device) - first
     tile_x = rect[owner, 0] + local % span_x[owner]
     tile_y = rect[owner, 1] + torch.div(local, span_x[owner], rounding_mode="floor")
     tile_id = tile_y * ntx + tile_x

@@ -95,11 +95,14 @@ def random_gaussians(
     random (unnormalised) quaternions, opacities in [0.2, 0.9], SH ~ N(0, 0.3²) with DC around 0.
     """
     gen = torch.Generator().manual_seed(seed)
-    means = torch.randn(n, 3, generator=gen, dtype=torch.float64) * spread + torch.tensor([0.0, 0.0, depth], dtype=torch.float64)
+    centre = torch.tensor([0.0, 0.0, depth], dtype=torch.float64)
+    means = torch.randn(n, 3, generator=gen, dtype=torch.float64) * spread + centre
     quats = torch.randn(n, 4, generator=gen, dtype=torch.float64)
     log_scales = math.log(spread / 0.25) + torch.empty(n, 3, dtype=torch.float64).uniform_(
         math.log(0.01), math.log(0.06), generator=gen
     )
     opacity = 0.2 + 0.7 * torch.rand(n, generator=gen, dtype=torch.float64)
     sh = 0.3 * torch.randn(n, num_sh_bases(sh_degree), 3, generator=gen, dtype=torch.float64)
-    return Gaussians(means.to(dtype), quats.to(dtype), log_scales.to(dtype), torch.logit(opacity).to(dtype), sh.to(dtype))
+    return Gaussians(
+        means.to(dtype), quats.to(dtype), log_scales.to(dtype), torch.logit(opacity).to(dtype), sh.to(dtype)
+    )

@@ -101,7 +101,8 @@ def _tiny_scene():
     return Gaussians(
         means=means,
         quats=torch.randn(n, 4, generator=g, dtype=D64),
-        log_scales=torch.log(torch.tensor([0.03, 0.04, 0.05], dtype=D64)) + 0.2 * torch.randn(n, 3, generator=g, dtype=D64),
+        log_scales=torch.log(torch.tensor([0.03, 0.04, 0.05], dtype=D64))
+        + 0.2 * torch.randn(n, 3, generator=g, dtype=D64),
         opacity_logits=torch.tensor([0.5, -0.2, 0.8, 0.1], dtype=D64),
         sh=0.3 * torch.randn(n, 4, 3, generator=g, dtype=D64),
     )
