@@ -1,0 +1,64 @@
+"""`lift generate SCENE --out DIR` (one synthetic sequence) and `lift generate-suite --out DIR`."""
+
+from __future__ import annotations
+
+
+def _list() -> str:
+    from ..synthetic import PRESETS, SUITE
+    from ..synthetic.materials import OBJECT_MATERIALS
+    from ..synthetic.motion import MOTION_HELP
+    from ..synthetic.objects import OBJECTS
+
+    lines = ["scenes are OBJECT_MATERIAL_MOTION:",
+             f"  objects:   {', '.join(sorted(OBJECTS))}",
+             f"  materials: {', '.join(OBJECT_MATERIALS)}",
+             "  motions:"]
+    lines += [f"    {k:8s} {v}" for k, v in sorted(MOTION_HELP.items())]
+    lines.append("presets: " + "; ".join(f"{k}: {v['size'][0]}x{v['size'][1]}, {v['views'][0]}x{v['views'][1]} views, "
+                                         f"{v['frames']} frames" for k, v in PRESETS.items()))
+    lines.append("the named suite (lift generate-suite):")
+    lines += [f"  {n}" for n in SUITE]
+    return "\n".join(lines)
+
+
+def run_generate(args) -> int:
+    import time
+
+    from ..errors import LiftDataError
+    from ..synthetic import SequenceSpec, generate_sequence
+
+    if args.list:
+        print(_list())
+        return 0
+    if not args.scene or not args.out:
+        raise LiftDataError("give a SCENE and --out DIR (or --list)")
+    spec = SequenceSpec.preset(args.scene, args.preset, size=args.size, frames=args.frames, views=args.views,
+                               seed=args.seed)
+    t0 = time.perf_counter()
+    st = generate_sequence(spec, args.out, overwrite=args.overwrite,
+                           progress=lambda i, n, s: print(f"frame {i + 1}/{n}: {s:.1f} s", flush=True))
+    sm = st["summary"]
+    print(f"wrote {args.out}: {spec.frames} frames of {spec.views[0]}x{spec.views[1]} views at "
+          f"{spec.size[0]}x{spec.size[1]} in {time.perf_counter() - t0:.1f} s; object {sm['width_px_median']:.0f} px "
+          f"wide (median); sensor depth valid on {100 * (sm['sensor_valid_on_object_mean'] or 0):.0f} % of the object")
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("generate", help="render a synthetic LiFT sequence with ground truth (lift generate --list)")
+    p.add_argument("scene", nargs="?", help="OBJECT_MATERIAL_MOTION, e.g. box_shiny_slide")
+    p.add_argument("--out", help="output folder")
+    p.add_argument("--list", action="store_true", help="list objects, materials, motions and the suite")
+    p.add_argument("--preset", default="default", choices=["default", "tiny"])
+    p.add_argument("--size", type=int, nargs=2, metavar=("W", "H"), default=None, help="pixels per view")
+    p.add_argument("--frames", type=int, default=None)
+    p.add_argument("--views", type=int, nargs=2, metavar=("S", "T"), default=None, help="view grid")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--overwrite", action="store_true", help="regenerate even if OUT holds this exact spec")
+    p.set_defaults(func=run_generate)
+
+    from ..synthetic import suite
+
+    q = sub.add_parser("generate-suite", help="render the named synthetic suite (see lift generate --list)")
+    suite.add_arguments(q)
+    q.set_defaults(func=suite.run)

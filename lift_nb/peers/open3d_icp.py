@@ -1,0 +1,102 @@
+"""Open3D ICP peers: point-to-plane ICP (`icp`) and colored ICP (`colored-icp`, Park et al. 2017).
+
+Both register the masked frame-t cloud onto the frame-t+1 cloud, coarse to fine over three voxel
+sizes (1/12, 1/25, 1/50 of the object's size), with correspondence distances of 2.5 voxels, a
+Tukey robust kernel of one voxel, and the constant-velocity prediction as the initial transform.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..tracking.registry import register_method
+from .common import Observation, PeerConfig, PeerTracker, scaled_voxels
+
+
+@dataclass
+class IcpConfig(PeerConfig):
+    """PeerConfig plus the ICP schedule.
+
+    Attributes:
+        voxel_fractions: coarse-to-fine voxel sizes as fractions of the object size.
+        iterations: ICP iterations per level.
+        max_corr_voxels: correspondence distance in voxels of the level.
+        kernel_voxels: Tukey kernel width in voxels.
+        min_fitness: share of source points with a correspondence below which the result is rejected.
+        lambda_geometric: colored ICP's weight of the geometric term (Open3D's default 0.968).
+    """
+
+    voxel_fractions: tuple = (1 / 12, 1 / 25, 1 / 50)
+    iterations: tuple = (40, 30, 20)
+    max_corr_voxels: float = 2.5
+    kernel_voxels: float = 1.0
+    min_fitness: float = 0.3
+    lambda_geometric: float = 0.968
+
+
+def _cloud(obs: Observation, voxel: float):
+    """Downsampled cloud with normals (towards the camera) and colours, cached per voxel size."""
+    import open3d as o3d
+
+    key = ("pcd", round(voxel, 7))
+    if key not in obs.cache:
+        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(obs.points))
+        pcd.colors = o3d.utility.Vector3dVector(np.clip(obs.colors, 0, 1))
+        down = pcd.voxel_down_sample(voxel)
+        down.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2.5 * voxel, max_nn=30))
+        down.orient_normals_towards_camera_location(np.zeros(3))
+        obs.cache[key] = down
+    return obs.cache[key]
+
+
+class _Icp(PeerTracker):
+    config_class = IcpConfig
+    colored = False
+
+    def register(self, prev, curr, init):
+        import open3d as o3d
+
+        reg = o3d.pipelines.registration
+        cfg = self.config
+        T = np.asarray(init, dtype=np.float64).copy()
+        levels = []
+        res = None
+        for voxel, iters in zip(scaled_voxels(self.size, cfg.voxel_fractions), cfg.iterations):
+            src, tgt = _cloud(prev, voxel), _cloud(curr, voxel)
+            if len(src.points) < 10 or len(tgt.points) < 10:
+                continue
+            kernel = reg.TukeyLoss(k=cfg.kernel_voxels * voxel)
+            crit = reg.ICPConvergenceCriteria(relative_fitness=1e-6, relative_rmse=1e-6, max_iteration=int(iters))
+            dist = cfg.max_corr_voxels * voxel
+            if self.colored:
+                est = reg.TransformationEstimationForColoredICP(cfg.lambda_geometric, kernel)
+                res = reg.registration_colored_icp(src, tgt, dist, T, est, crit)
+            else:
+                est = reg.TransformationEstimationPointToPlane(kernel)
+                res = reg.registration_icp(src, tgt, dist, T, est, crit)
+            T = np.asarray(res.transformation).copy()
+            levels.append({"voxel_m": voxel, "fitness": float(res.fitness), "inlier_rmse": float(res.inlier_rmse),
+                           "points": [len(src.points), len(tgt.points)]})
+        if res is None:
+            return init, {"levels": levels}, False
+        ok = bool(res.fitness >= cfg.min_fitness and np.all(np.isfinite(T)))
+        return T, {"levels": levels, "fitness": float(res.fitness), "inlier_rmse": float(res.inlier_rmse)}, ok
+
+
+@register_method
+class IcpTracker(_Icp):
+    """Point-to-plane ICP on the masked depth (Open3D `registration_icp`)."""
+
+    name = "icp"
+    help = "Open3D point-to-plane ICP, multi-scale, Tukey kernel, frame to frame"
+
+
+@register_method
+class ColoredIcpTracker(_Icp):
+    """Colored ICP (photometric + geometric) on the masked RGB-D cloud (Open3D `registration_colored_icp`)."""
+
+    name = "colored-icp"
+    help = "Open3D colored ICP (Park 2017), multi-scale, Tukey kernel, frame to frame"
+    colored = True

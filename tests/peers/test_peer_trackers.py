@@ -1,0 +1,209 @@
+"""The peer trackers recover known motions; the run loop logs, resumes and refuses what it should."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from lift_nb.errors import LiftDataError
+from lift_nb.geometry import rotation_angle_deg
+from lift_nb.io import LiftSequence
+from lift_nb.metrics import relative_pose_errors
+from lift_nb.synthetic import SequenceSpec, generate_sequence
+from lift_nb.tracking import Frame, available_methods, get_method, make_method, track_sequence
+from lift_nb.tracking.registry import register_method
+
+PEERS = ("icp", "colored-icp", "rgbd-odometry", "cv-odometry")
+
+
+@pytest.fixture(scope="module")
+def slide(tmp_path_factory):
+    """A matte textured box sliding 7 mm and turning 1.5° per frame; 160x120 centre view only."""
+    root = tmp_path_factory.mktemp("peers") / "box_diffuse_slide"
+    generate_sequence(SequenceSpec("box_diffuse_slide", size=(160, 120), frames=4, views=(1, 1), seed=0), root)
+    return root
+
+
+@pytest.fixture(scope="module")
+def spin(tmp_path_factory):
+    """The printed tea box spinning 8° per frame about the vertical."""
+    root = tmp_path_factory.mktemp("peers") / "teabox_diffuse_rotate"
+    generate_sequence(SequenceSpec("teabox_diffuse_rotate", size=(160, 120), frames=4, views=(1, 1), seed=0), root)
+    return root
+
+
+def _errors(res, seq_path):
+    gt = LiftSequence(seq_path).obj_to_cam
+    dR, dt = relative_pose_errors(res.poses, gt)
+    return float(dR.max()), float(dt.max())
+
+
+def test_the_four_peers_are_registered():
+    assert set(PEERS) <= set(available_methods())
+    for name in PEERS:
+        assert get_method(name).help
+
+
+@pytest.mark.parametrize("method", PEERS)
+def test_peer_recovers_a_known_motion_with_exact_depth(method, slide, tmp_path):
+    res = track_sequence(slide, tmp_path / method, method, depth_source="gt")
+    assert res.complete and res.computed == 4
+    dR, dt = _errors(res, slide)
+    # Standing still would be 1.5° and 7 mm off per frame.
+    assert dR < 0.8 and dt < 0.0015, (method, dR, dt)
+    assert res.metrics["ADD_AUC"] > 0.97
+
+
+@pytest.mark.parametrize("method", ("colored-icp", "rgbd-odometry", "cv-odometry"))
+def test_peer_follows_a_fast_spin_with_exact_depth(method, spin, tmp_path):
+    res = track_sequence(spin, tmp_path / method, method, depth_source="gt")
+    dR, dt = _errors(res, spin)
+    assert dR < 2.0 and dt < 0.003, (method, dR, dt)  # 8° per frame of true motion
+
+
+def test_peers_track_the_matte_box_with_sensor_depth(slide, tmp_path):
+    for method in PEERS:
+        res = track_sequence(slide, tmp_path / method, method, depth_source="sensor")
+        dR, dt = _errors(res, slide)
+        assert dR < 4.0 and dt < 0.004, (method, dR, dt)
+
+
+def test_one_step_is_the_ground_truth_motion_not_its_inverse(slide):
+    """One step of each peer from frame 0 lands on frame 1's pose; the inverse motion would be 3° and
+    14 mm away. Errors are compared in the object frame (as metrics.relative_pose_errors does)."""
+    seq = LiftSequence(slide, depth_source="gt")
+    P0, P1 = seq.obj_to_cam[0], seq.obj_to_cam[1]
+    f0, f1 = Frame.from_sequence(seq, 0, "gt"), Frame.from_sequence(seq, 1, "gt")
+    for name in PEERS:
+        m = make_method(name, {"constant_velocity": False})
+        m.init(f0, P0)
+        pose, info = m.step(f1)
+        d = np.linalg.inv(pose) @ P1
+        assert rotation_angle_deg(d[:3, :3]) < 0.6 and np.linalg.norm(d[:3, 3]) < 0.002, (name, info)
+
+
+def test_run_files_and_bop_csv(slide, tmp_path):
+    from lift_nb.io.results import read_bop_csv, read_poses
+
+    out = tmp_path / "icp"
+    res = track_sequence(slide, out, "icp", depth_source="gt")
+    for f in ("run.json", "frames.jsonl", "poses.npy", "poses.txt", "metrics.json", "results_bop.csv"):
+        assert (out / f).is_file(), f
+    assert np.allclose(read_poses(out / "poses.txt"), res.poses, atol=1e-9)
+    rows = read_bop_csv(out / "results_bop.csv")
+    assert len(rows) == 4 and np.allclose(rows[2]["t"], res.poses[2][:3, 3], atol=1e-6)
+    recs = [json.loads(line) for line in (out / "frames.jsonl").read_text().splitlines()]
+    assert [r["frame"] for r in recs] == [0, 1, 2, 3] and all(r["step_s"] >= 0 for r in recs)
+    assert np.allclose(np.array(recs[0]["pose"]).reshape(4, 4), LiftSequence(slide).obj_to_cam[0])
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["method"] == "icp" and m["depth_source"] == "gt" and m["auc_variant"] == "fp101"
+    assert m["seconds_per_frame"] == pytest.approx(np.mean([r["step_s"] for r in recs[1:]]))
+
+
+class _Crash(Exception):
+    pass
+
+
+@register_method
+class _CountingIcp(get_method("icp")):
+    """ICP that counts its steps and can be made to 'die' after a given frame (a kill between frames)."""
+
+    name = "test-counting-icp"
+    steps = 0
+    die_after: int | None = None
+
+    def step(self, frame):
+        if type(self).die_after is not None and frame.index > type(self).die_after:
+            raise _Crash()
+        type(self).steps += 1
+        return super().step(frame)
+
+
+def test_rerun_resumes_without_recomputing(slide, tmp_path):
+    out = tmp_path / "run"
+    ref = track_sequence(slide, tmp_path / "ref", "icp", depth_source="gt")
+    _CountingIcp.die_after, _CountingIcp.steps = 1, 0
+    with pytest.raises(_Crash):
+        track_sequence(slide, out, "test-counting-icp", depth_source="gt")
+    before = (out / "frames.jsonl").read_text().splitlines()
+    assert len(before) == 2 and _CountingIcp.steps == 1  # frames 0 (init) and 1 are logged
+    assert not (out / "poses.npy").exists()
+    # A kill in the middle of writing frame 2's record leaves half a line behind.
+    with open(out / "frames.jsonl", "a") as fh:
+        fh.write('{"frame": 2, "pose": [1, 0, 0')
+    _CountingIcp.die_after, _CountingIcp.steps = None, 0
+    res = track_sequence(slide, out, "test-counting-icp", depth_source="gt")
+    assert res.complete and res.computed == 2 and _CountingIcp.steps == 2
+    after = (out / "frames.jsonl").read_text().splitlines()
+    assert after[:2] == before and len(after) == 4  # earlier records untouched, the cut one redone
+    # The resumed run continues from the logged pose, motion and state: same result as one go.
+    assert np.allclose(res.poses, ref.poses, atol=1e-7)
+    again = track_sequence(slide, out, "test-counting-icp", depth_source="gt")
+    assert again.computed == 0 and _CountingIcp.steps == 2
+
+
+def test_max_frames_then_rerun(slide, tmp_path):
+    out = tmp_path / "run"
+    part = track_sequence(slide, out, "cv-odometry", depth_source="gt", max_frames=2)
+    assert not part.complete and part.metrics is None and len(part.records) == 2
+    full = track_sequence(slide, out, "cv-odometry", depth_source="gt")
+    assert full.complete and full.computed == 2 and full.metrics["frames"] == 4
+
+
+def test_other_settings_are_refused_unless_overwrite(slide, tmp_path):
+    out = tmp_path / "run"
+    track_sequence(slide, out, "icp", depth_source="gt", max_frames=2)
+    with pytest.raises(LiftDataError, match="other settings"):
+        track_sequence(slide, out, "icp", depth_source="sensor")
+    with pytest.raises(LiftDataError, match="other settings"):
+        track_sequence(slide, out, "icp", {"constant_velocity": False}, depth_source="gt")
+    res = track_sequence(slide, out, "icp", depth_source="sensor", overwrite=True)
+    assert res.complete and res.computed == 4
+
+
+def test_bad_inputs_get_clear_errors(slide, tmp_path):
+    with pytest.raises(LiftDataError, match="unknown method"):
+        track_sequence(slide, tmp_path / "a", "no-such-method")
+    with pytest.raises(LiftDataError, match="unknown options"):
+        track_sequence(slide, tmp_path / "b", "icp", {"voxel": 3})
+    with pytest.raises(LiftDataError, match="depth-source"):
+        track_sequence(slide, tmp_path / "c", "icp", depth_source="lidar")
+    # A sequence without depth maps: the peers say which file is missing.
+    import shutil
+
+    broken = tmp_path / "nodepth"
+    shutil.copytree(slide, broken)
+    shutil.rmtree(broken / "depth")
+    with pytest.raises(LiftDataError, match="depth/0000.png"):
+        track_sequence(broken, tmp_path / "d", "icp", depth_source="sensor")
+
+
+def test_cli_track(slide, tmp_path, capsys):
+    from lift_nb.cli import main
+
+    out = tmp_path / "cli"
+    assert main(["track", str(slide), "--out", str(out), "--method", "colored-icp", "--depth-source", "gt",
+                 "--opt", "constant_velocity=false"]) == 0
+    text = capsys.readouterr().out
+    assert "ADD AUC" in text and (out / "metrics.json").is_file()
+    cfg = json.loads((out / "run.json").read_text())["config"]
+    assert cfg["constant_velocity"] is False
+    assert main(["track", "--list"]) == 0
+    assert "cv-odometry" in capsys.readouterr().out
+    assert main(["track", str(tmp_path / "missing"), "--out", str(out), "--method", "icp"]) == 2
+
+
+def test_peer_falls_back_to_the_prediction_without_points(slide):
+    """A frame whose mask is empty is not registered: the constant-velocity prediction is used."""
+    seq = LiftSequence(slide, depth_source="gt")
+    m = make_method("icp")
+    f0, f1, f2 = (Frame.from_sequence(seq, i, "gt") for i in range(3))
+    m.init(f0, seq.obj_to_cam[0])
+    p1, _ = m.step(f1)
+    f2.mask = np.zeros_like(f2.mask)
+    p2, info = m.step(f2)
+    assert "too_few_points" in info["flags"] and not info["registered"]
+    rel1 = p1 @ np.linalg.inv(seq.obj_to_cam[0])
+    assert np.allclose(p2, rel1 @ p1, atol=1e-9)
