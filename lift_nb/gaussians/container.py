@@ -12,7 +12,7 @@ from .sh import MAX_SH_DEGREE, num_sh_bases, rgb_to_sh_dc, sh_degree_from_bases
 PARAMETER_NAMES = ("means", "quats", "log_scales", "opacity_logits", "sh")
 
 
-@dataclass
+@dataclass(repr=False)
 class Gaussians:
     """N Gaussian splats in the centre-camera frame (docs/conventions.md, "Gaussians and SH").
 
@@ -75,6 +75,10 @@ class Gaussians:
 
     def __len__(self) -> int:
         return int(self.means.shape[0])
+
+    def __repr__(self) -> str:
+        grad = ", requires_grad" if any(getattr(self, f.name).requires_grad for f in fields(self)) else ""
+        return f"Gaussians(N={len(self)}, sh_degree={self.sh_degree}, {self.dtype}, {self.device}{grad})"
 
     @property
     def num_gaussians(self) -> int:

@@ -8,6 +8,10 @@ exactly that of :mod:`lift_nb.render.projection` and :mod:`lift_nb.render.raster
   threads (the GIL is released). Each work item writes only its own outputs, so no atomics:
   projection forward and camera gradients loop per camera, Gaussian gradients per Gaussian,
   compositing per (camera, tile).
+* Along a row of a footprint, exp(−σ) follows a two-term recurrence (σ is quadratic in x:
+  g(x+1) = g(x)·s(x), s(x+1) = s(x)·exp(−a)), so each row costs two exp calls instead of one per
+  pixel (relative error ≲ 1e-6 in float32 over a tile row). Every skip decision still tests σ itself,
+  exactly like the reference, and forward and backward use the same recurrence.
 * ``error_model="numpy"``: divisions follow IEEE (no per-division zero check); every division is by
   a quantity that is positive by construction.
 * The compositing kernels are generic over float32/float64 (numba compiles one specialisation per
@@ -168,11 +172,21 @@ def composite_forward(
             thr = reject_sigma(op, alpha_min, one)
             f0, f1, f2, f3 = colors[c, n, 0], colors[c, n, 1], colors[c, n, 2], depths[c, n]
             ey = extents[c, n, 1]
+            q = np.exp(-(ha + ha))
             for py in range(max(y0, int(np.ceil(my - ey))), min(y1 - 1, int(np.floor(my + ey))) + 1):
                 lo, hi = row_span(mx, my, ha, b, hc, thr, ys[py], x0, x1)
+                if hi < lo:
+                    continue
                 dy = my - ys[py]
                 base = (py - y0) * nx - x0
+                # exp(−σ) along the row: σ(dx − 1) − σ(dx) = −(2ha·dx − ha + b·dy), linear in dx.
+                dx0 = mx - xs[lo]
+                gauss = np.exp(-(ha * dx0 * dx0 + hc * dy * dy + b * dx0 * dy))
+                step = np.exp(ha * (dx0 + dx0) - ha + b * dy)
                 for px in range(lo, hi + 1):
+                    g_cur = gauss
+                    gauss *= step
+                    step *= q
                     li = base + px
                     if done[li]:
                         continue
@@ -180,7 +194,7 @@ def composite_forward(
                     sigma = ha * dx * dx + hc * dy * dy + b * dx * dy
                     if sigma < zero or sigma > thr:
                         continue
-                    alpha = min(alpha_max, op * np.exp(-sigma))
+                    alpha = min(alpha_max, op * g_cur)
                     if alpha < alpha_min:
                         continue
                     t_cur = T[li]
@@ -314,11 +328,20 @@ def composite_backward(
             d_f1 = zero
             d_f2 = zero
             d_f3 = zero
+            q = np.exp(-(ha + ha))
             for py in range(max(y0, int(np.ceil(my - ey))), min(y1 - 1, int(np.floor(my + ey))) + 1):
                 lo, hi = row_span(mx, my, ha, b, hc, thr, ys[py], x0, x1)
+                if hi < lo:
+                    continue
                 dy = my - ys[py]
                 base = (py - y0) * nx - x0
+                dx0 = mx - xs[lo]
+                g_run = np.exp(-(ha * dx0 * dx0 + hc * dy * dy + b * dx0 * dy))
+                step = np.exp(ha * (dx0 + dx0) - ha + b * dy)
                 for px in range(lo, hi + 1):
+                    gauss = g_run
+                    g_run *= step
+                    step *= q
                     li = base + px
                     if j >= last[li]:
                         continue
@@ -326,7 +349,6 @@ def composite_backward(
                     sigma = ha * dx * dx + hc * dy * dy + b * dx * dy
                     if sigma < zero or sigma > thr:
                         continue
-                    gauss = np.exp(-sigma)
                     raw = op * gauss
                     alpha = min(alpha_max, raw)
                     if alpha < alpha_min:

@@ -43,6 +43,7 @@ def _run(backend, gaussians, c2w, K, w, h, **kw):
     g = gaussians.clone().requires_grad_()
     cams = c2w.clone().requires_grad_()
     out = render(g, cams, K, w, h, backend=backend, **kw)
+    out.means2d.retain_grad()  # screen-space gradients, as densification strategies read them
     _loss(out, gaussians.dtype).backward()
     return out, g, cams
 
@@ -66,6 +67,8 @@ def test_forward_and_gradients_agree_float32(seed, sh_degree):
         assert scale > 0, name
         torch.testing.assert_close(getattr(g_cpu, name).grad, t.grad, atol=2e-5 * scale, rtol=1e-3, msg=name)
     torch.testing.assert_close(c_cpu.grad, c_ref.grad, atol=2e-5 * c_ref.grad.abs().max(), rtol=1e-3)
+    m2 = ref.means2d.grad
+    torch.testing.assert_close(out.means2d.grad, m2, atol=2e-5 * m2.abs().max(), rtol=1e-3)
 
 
 def test_forward_and_gradients_agree_float64_tightly():
