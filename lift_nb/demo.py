@@ -1,8 +1,11 @@
 """`make demo`: the main job on an embedded default (nothing downloaded, nothing outside the repo).
 
-Today: build a small procedural light-field sequence in code, print its `lift info`, evaluate a
-trivial constant-pose "tracker" against its ground truth (to show the metrics), and render the
-explorer notebook's figures to reports/demo/.
+1. Generate a small shiny synthetic sequence with ground truth (`lift generate`, reduced size).
+2. Track it with the LiFT method (`fast` preset, light field only: no depth sensor) and with the
+   peers on the simulated sensor depth (the paper's setting), all through `lift track`.
+3. Print the metrics side by side, best peer marked, and write everything under reports/demo/.
+
+A rerun reuses the sequence and every finished run (results persist per frame).
 """
 
 from __future__ import annotations
@@ -13,45 +16,58 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+DEMO_SCENE = "box_shiny_slide"
+PEERS = ("icp", "colored-icp", "rgbd-odometry", "cv-odometry")
+
+
+def _row(name: str, m: dict) -> str:
+    return (f"{name:<30} {m['ADD_AUC']:>7.3f} {m['ADDS_AUC']:>8.3f} {m['R_abs_deg']:>8.2f} "
+            f"{1000 * m['t_abs_m']:>8.2f} {m['R_rel_deg']:>8.2f} {1000 * m['t_rel_m']:>8.2f} "
+            f"{m['seconds_per_frame']:>7.1f}")
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m lift_nb.demo")
-    ap.add_argument("--data", default=str(ROOT / "data" / "demo" / "procedural_box"))
+    ap.add_argument("--data", default=str(ROOT / "data" / "demo"))
     ap.add_argument("--out", default=str(ROOT / "reports" / "demo"))
+    ap.add_argument("--frames", type=int, default=5)
+    ap.add_argument("--size", type=int, nargs=2, default=(160, 120), metavar=("W", "H"))
     args = ap.parse_args(argv)
 
-    import numpy as np
-
-    from .cli.cmd_eval import evaluate_sequence, format_metrics
     from .cli.cmd_info import describe, format_info
-    from .io.results import write_poses
-    from .procedural import write_procedural_sequence
+    from .synthetic.generate import SequenceSpec, generate_sequence
+    from .tracking.run import track_sequence
 
     t0 = time.time()
-    seq_dir = Path(args.data)
-    if not (seq_dir / "metadata.json").is_file():
-        print(f"building a procedural 9x9 light-field sequence in {seq_dir} ...")
-        write_procedural_sequence(seq_dir, n_frames=4)
+    seq_dir = Path(args.data) / DEMO_SCENE
+    spec = SequenceSpec.preset(DEMO_SCENE, "default", frames=args.frames, size=tuple(args.size))
+    print(f"[demo] generating {DEMO_SCENE} ({args.size[0]}x{args.size[1]}, 9x9 views, {args.frames} frames) "
+          f"in {seq_dir} (reused when up to date) ...")
+    generate_sequence(spec, seq_dir, progress=lambda i, n, s: print(f"[demo]   frame {i + 1}/{n} in {s:.1f} s"))
     print(format_info(describe(seq_dir)))
 
-    from .io import LiftSequence
-
-    seq = LiftSequence(seq_dir)
     out = Path(args.out)
-    still = np.repeat(seq.obj_to_cam[:1], len(seq), axis=0)  # a tracker that never moves: a floor
-    write_poses(out / "constant_pose", still)
-    print("\nmetrics of a constant-pose baseline (the floor every tracker must beat):")
-    print(format_metrics(evaluate_sequence(seq_dir, out / "constant_pose" / "poses.npy")))
+    results = {}
+    print("\n[demo] lift (fast preset, light field only) ...")
+    results["lift (light field)"] = track_sequence(seq_dir, out / "runs" / "lift", "lift", {"preset": "fast"},
+                                                   log=lambda s: print("[demo]  ", s)).metrics
+    for peer in PEERS:
+        print(f"[demo] {peer} (sensor depth) ...")
+        results[f"{peer} (sensor)"] = track_sequence(seq_dir, out / "runs" / peer, peer, {}).metrics
 
-    import papermill
-
-    nb = ROOT / "notebooks" / "00_lightfield_explorer.ipynb"
-    papermill.execute_notebook(str(nb), str(out / nb.name),
-                               parameters={"smoke": False, "path": str(seq_dir), "out_dir": str(out / "explorer")},
-                               cwd=str(ROOT), kernel_name="python3", progress_bar=False)
-    print(f"\nexplorer figures: {out / 'explorer'}  (executed notebook: {out / nb.name})")
-    print(f"demo done in {time.time() - t0:.1f} s")
+    peers = {k: v for k, v in results.items() if not k.startswith("lift")}
+    best_peer = max(peers, key=lambda k: (peers[k]["ADDS_AUC"], peers[k]["ADD_AUC"]))
+    print(f"\n{DEMO_SCENE}, {args.frames} frames; AUC = FoundationPose 101-step (fp101), 0-0.1 m; errors mean "
+          "over frames")
+    print(f"{'method':<30} {'ADD AUC':>7} {'ADD-S AUC':>8} {'R_abs°':>8} {'t_abs mm':>8} {'R_rel°':>8} "
+          f"{'t_rel mm':>8} {'s/frame':>7}")
+    print(_row("lift (light field)", results["lift (light field)"]))
+    print(_row(best_peer + " (best peer)", peers[best_peer]))
+    for k in peers:
+        if k != best_peer:
+            print(_row(k, peers[k]))
+    print(f"\n[demo] runs (poses.npy, metrics.json, BOP CSV, frames.jsonl): {out / 'runs'}")
+    print(f"[demo] done in {time.time() - t0:.0f} s")
     return 0
 
 

@@ -4,10 +4,24 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, replace
 
+from ..disparity import PointCloudConfig, StructureTensorConfig
 from ..errors import LiftDataError
 from ..refine import RefineConfig
 from ..register import RegistrationConfig
 from ..splat.config import SplatConfig
+
+
+def _fast_splat() -> SplatConfig:
+    """Per-frame Gaussians for tracking on a CPU: fewer, smaller and shorter than a one-off splat
+    (`lift splat`'s "fast"), since every frame is built from scratch."""
+    cfg = SplatConfig.preset("fast", n_heldout=0, steps=100, views_per_step=8, max_side=96)
+    cfg.init = replace(cfg.init, max_gaussians=2048)
+    return cfg
+
+
+def _fast_points() -> PointCloudConfig:
+    """Structure tensor on the central cross of views: ~4× cheaper than all views (reports/disparity.md)."""
+    return PointCloudConfig(sparse=StructureTensorConfig(views="cross"))
 
 MODES = ("full", "no-online-training", "no-sh-init", "icp-only")
 SEGMENTATIONS = ("gt", "lf-grabcut", "foundation")
@@ -31,8 +45,15 @@ class LiftConfig:
         depth: "lightfield" (structure tensor + dense prior from the light field; the paper's
             setting, no depth sensor) or "sensor" (the sequence's depth maps; see depth_source).
         depth_source: which depth maps "sensor" reads: "sensor" (`depth/`) or "gt" (`depth_gt/`).
+        points: the light-field point cloud (structure tensor, dense prior, fusion) for depth "lightfield".
         splat: Gaussian initialisation + training (its preset follows `preset`).
         registration: FPFH + RANSAC + colored ICP.
+        register_on: which Gaussian centres the coarse registration aligns: "initial" (the
+            SH-initialised ones, i.e. the light-field point cloud with its fitted ambient colour;
+            our default) or "trained" (after online training, as the paper describes). Training
+            moves centres off the surface to explain the images, which costs registration accuracy:
+            on the procedural box, 200 training steps raise the colored-ICP error from 0.13 mm to
+            4.7 mm ADD (notebook 05); refinement still uses the trained Gaussians.
         refine: photometric pose refinement.
         refine_max_side: longest side of the refinement views (object crop), pixels; None: full size.
         constant_velocity: predict each frame's motion from the previous one (the start of both the
@@ -47,10 +68,12 @@ class LiftConfig:
     model_dir: str | None = None
     depth: str = "lightfield"
     depth_source: str = "sensor"
-    splat: SplatConfig = field(default_factory=lambda: SplatConfig.preset("fast", n_heldout=0))
+    points: PointCloudConfig = field(default_factory=_fast_points)
+    splat: SplatConfig = field(default_factory=_fast_splat)
     registration: RegistrationConfig = field(default_factory=lambda: RegistrationConfig(scale_to_object=True))
-    refine: RefineConfig = field(default_factory=RefineConfig.fast)
-    refine_max_side: int | None = 128
+    register_on: str = "initial"
+    refine: RefineConfig = field(default_factory=lambda: RefineConfig(steps=20, views_per_step=6))
+    refine_max_side: int | None = 96
     constant_velocity: bool = True
     seed: int = 0
 
@@ -60,7 +83,7 @@ class LiftConfig:
         if preset not in PRESETS:
             raise LiftDataError(f"preset must be one of {PRESETS}, got {preset!r}")
         if preset == "paper":
-            base = LiftConfig(preset="paper", splat=SplatConfig.preset("paper", n_heldout=0),
+            base = LiftConfig(preset="paper", splat=SplatConfig.preset("paper", n_heldout=0), points=PointCloudConfig(),
                               refine=RefineConfig.paper(), refine_max_side=None,
                               registration=RegistrationConfig(scale_to_object=False))
         else:
@@ -73,7 +96,8 @@ class LiftConfig:
     def validate(self) -> "LiftConfig":
         for name, value, allowed in (("mode", self.mode, MODES), ("segmentation", self.segmentation, SEGMENTATIONS),
                                      ("depth", self.depth, DEPTHS), ("preset", self.preset, PRESETS),
-                                     ("depth_source", self.depth_source, ("sensor", "gt"))):
+                                     ("depth_source", self.depth_source, ("sensor", "gt")),
+                                     ("register_on", self.register_on, ("initial", "trained"))):
             if value not in allowed:
                 raise LiftDataError(f"{name} must be one of {allowed}, got {value!r}")
         self.splat.validate()

@@ -40,18 +40,20 @@ class FrameModel:
     cloud: PointCloud
     gaussians: Gaussians | None
     info: dict = field(default_factory=dict)
+    initial: Gaussians | None = None  # the SH-initialised Gaussians, before training
 
     @property
     def masks(self) -> np.ndarray:
         return self.lf.masks
 
-    def registration_points(self) -> tuple[np.ndarray, np.ndarray]:
+    def registration_points(self, which: str = "trained") -> tuple[np.ndarray, np.ndarray]:
         """(N, 3) points and (N, 3) RGB used for registration: Gaussian centres with their ambient
-        (DC) colour, or the raw cloud in icp-only mode."""
+        (DC) colour — of the trained Gaussians, or of the SH-initialised ones (`which="initial"`) —
+        or the raw cloud in icp-only mode."""
         if self.gaussians is None:
             colors = self.cloud.colors if self.cloud.colors is not None else np.full_like(self.cloud.points, 0.5)
             return self.cloud.points.astype(np.float64), colors.astype(np.float64)
-        g = self.gaussians.detach()
+        g = (self.initial if which == "initial" and self.initial is not None else self.gaussians).detach()
         rgb = sh_dc_to_rgb(g.sh[:, 0]).clamp(0, 1)
         return g.means.double().numpy(), rgb.double().numpy()
 
@@ -83,7 +85,7 @@ def _point_cloud(lf: LightField, cfg: LiftConfig) -> tuple[PointCloud, dict]:
         return depth_point_cloud(lf, mask), {"source": f"sensor:{cfg.depth_source}"}
     from ..disparity import object_point_cloud
 
-    res = object_point_cloud(lf, mask)
+    res = object_point_cloud(lf, mask, cfg.points)
     info = {"source": "lightfield", "alpha": res.alpha, "beta": res.beta, "fit_residual": res.residual,
             "fit_inlier_share": res.inlier_share, "flags": list(res.flags)}
     return PointCloud(res.points, res.colors, res.pixels, "disparity"), info
@@ -122,7 +124,7 @@ def build_frame_model(lf: LightField, config: LiftConfig, previous_masks: np.nda
         info["train"] = {"final_loss": float(res.history["loss"][-1]) if res.history.get("loss") else None}
     info["seconds"]["train"] = time.perf_counter() - t3
     info["n_gaussians"] = len(g)
-    return FrameModel(lf, cloud, g.detach(), info)
+    return FrameModel(lf, cloud, g.detach(), info, initial=init.gaussians.detach())
 
 
 def _better(a: RegistrationResult, b: RegistrationResult) -> bool:
@@ -139,8 +141,8 @@ def coarse_motion(prev: FrameModel, curr: FrameModel, prediction: np.ndarray, co
     then colored ICP (the paper's pipeline). The one with the higher fitness wins, so a fast motion
     falls back to global registration while slow frames keep the stable local solution.
     """
-    src, cs = prev.registration_points()
-    tgt, ct = curr.registration_points()
+    src, cs = prev.registration_points(config.register_on)
+    tgt, ct = curr.registration_points(config.register_on)
     cfg = replace(config.registration, seed=config.seed)
     local = register_point_clouds(src, tgt, cs, ct, cfg, init=prediction, global_stage=False)
     glob = register_point_clouds(src, tgt, cs, ct, cfg, init=prediction, global_stage=True)

@@ -68,6 +68,7 @@ class RefineConfig:
     mask_weight: float = 0.5  # weight of the soft-Dice coverage term
     views_per_step: int | None = None  # random subviews per step (None: all)
     backend: str = "auto"  # rasterizer backend
+    torch_threads: int | None = 1  # torch intra-op threads while refining (None: leave alone); see below
     seed: int = 0
 
     @staticmethod
@@ -125,8 +126,18 @@ def refine_relative_pose(prev: Gaussians, curr: Gaussians, views_prev: ViewSet, 
 
     Returns:
         RefineResult with the minimum-loss motion.
+
+    The tensors are small (thousands of Gaussians, a few crops), so torch runs single-threaded by
+    default (`torch_threads`): with torch's pool on a loaded 2-core machine 5 steps took 7.7 s
+    instead of 1.0 s; the numba rasterizer keeps its own threads.
     """
-    cfg = config or RefineConfig()
+    from ..splat.threads import torch_threads
+
+    with torch_threads((config or RefineConfig()).torch_threads):
+        return _refine(prev, curr, views_prev, views_curr, rel_init, config or RefineConfig(), callback)
+
+
+def _refine(prev, curr, views_prev, views_curr, rel_init, cfg: RefineConfig, callback) -> RefineResult:
     if cfg.supervision not in SUPERVISION:
         raise LiftDataError(f"supervision must be one of {SUPERVISION}, got {cfg.supervision!r}")
     if cfg.supervision in ("t+1", "both") and views_curr is None:

@@ -74,6 +74,7 @@ class RegistrationResult:
     n_target: int
     seconds: dict = field(default_factory=dict)
     config: dict = field(default_factory=dict)
+    icp_kind: str = "colored"  # which refinement produced `transform` (see _refine_icp)
 
 
 def _cloud(points, colors, what: str):
@@ -183,17 +184,41 @@ def _register(source_points, target_points, source_colors, target_colors, cfg: R
     t2 = time.perf_counter()
     criteria = reg.ICPConvergenceCriteria(relative_fitness=1e-6, relative_rmse=1e-6,
                                           max_iteration=cfg.icp_max_iterations)
-    if use_color:
-        icp = reg.registration_colored_icp(src, tgt, cfg.icp_distance, T_global,
-                                           reg.TransformationEstimationForColoredICP(cfg.lambda_geometric), criteria)
-    else:
-        icp = reg.registration_icp(src, tgt, cfg.icp_distance, T_global,
-                                   reg.TransformationEstimationPointToPlane(), criteria)
+    T, fitness, rmse, icp_kind = _refine_icp(reg, src, tgt, cfg, T_global, criteria, use_color)
     seconds["icp"] = time.perf_counter() - t2
-    T = np.asarray(icp.transformation).copy()
-    if icp.fitness == 0:  # ICP found no correspondences: keep the global estimate
-        T = T_global
-    return RegistrationResult(transform=T, fitness=float(icp.fitness), inlier_rmse=float(icp.inlier_rmse),
+    if fitness < 0.5 * ransac_fitness:
+        # ICP walked away from a good global estimate (it can lose every correspondence on a cloud
+        # with repeated texture): the global estimate is the better answer.
+        T, fitness, rmse, icp_kind = T_global, ransac_fitness, ransac_rmse, "none (kept the global estimate)"
+    seconds_info = dict(seconds, icp_kind=icp_kind)
+    return RegistrationResult(transform=T, fitness=float(fitness), inlier_rmse=float(rmse),
                               ransac_transform=T_global, ransac_fitness=ransac_fitness,
                               ransac_inlier_rmse=ransac_rmse, n_source=len(src.points), n_target=len(tgt.points),
-                              seconds=seconds, config=asdict(cfg))
+                              seconds={k: v for k, v in seconds_info.items() if k != "icp_kind"},
+                              config=asdict(cfg), icp_kind=icp_kind)
+
+
+def _refine_icp(reg, src, tgt, cfg: RegistrationConfig, T_init: np.ndarray, criteria, use_color: bool):
+    """Colored ICP (point-to-plane without colours) from T_init → (T, fitness, rmse, kind).
+
+    Open3D's colored ICP raises once it has no correspondence left; then point-to-plane ICP from the
+    same start is tried, and failing that the start is returned with its own fitness.
+    """
+    if use_color:
+        try:
+            icp = reg.registration_colored_icp(src, tgt, cfg.icp_distance, T_init,
+                                               reg.TransformationEstimationForColoredICP(cfg.lambda_geometric),
+                                               criteria)
+            if icp.fitness > 0:
+                return np.asarray(icp.transformation).copy(), icp.fitness, icp.inlier_rmse, "colored"
+        except RuntimeError:
+            pass
+    try:
+        icp = reg.registration_icp(src, tgt, cfg.icp_distance, T_init, reg.TransformationEstimationPointToPlane(),
+                                   criteria)
+        if icp.fitness > 0:
+            return np.asarray(icp.transformation).copy(), icp.fitness, icp.inlier_rmse, "point-to-plane"
+    except RuntimeError:
+        pass
+    ev = reg.evaluate_registration(src, tgt, cfg.icp_distance, T_init)
+    return np.asarray(T_init).copy(), ev.fitness, ev.inlier_rmse, "none (no correspondences)"

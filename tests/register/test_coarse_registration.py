@@ -72,3 +72,13 @@ def test_bad_input():
     with pytest.raises(LiftDataError, match="colours"):
         R = np.random.default_rng(1).normal(size=(20, 3))
         register_point_clouds(R, R, np.zeros((3, 3)), np.zeros((3, 3)))
+
+
+def test_colored_icp_losing_every_correspondence_does_not_crash():
+    """Far apart clouds: colored ICP runs out of correspondences (Open3D raises); the result falls back."""
+    rng = np.random.default_rng(4)
+    P, C = asymmetric_object(rng, 1500)
+    Q = P + [0.5, 0.0, 0.0]  # 50 cm away: nothing within the ICP distance of the start
+    r = register_point_clouds(P, Q, C, C, RegistrationConfig(scale_to_object=True), global_stage=False)
+    assert np.allclose(r.transform, np.eye(4)) and r.fitness == 0.0
+    assert r.icp_kind.startswith("none")
