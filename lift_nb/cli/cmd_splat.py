@@ -13,7 +13,7 @@ def run(args) -> int:
     from ..io import LiftSequence
     from ..splat import SplatConfig, splat_frame
 
-    seq = LiftSequence(args.seq)
+    seq = LiftSequence(args.seq, depth_source=args.depth)
     if not 0 <= args.frame < len(seq):
         raise LiftDataError(f"--frame {args.frame} is out of range: the sequence has {len(seq)} frames", seq.root)
     if not seq.has_masks:
@@ -37,7 +37,7 @@ def run(args) -> int:
         print(f"frame {args.frame} of {seq.root}: {report.n_gaussians} Gaussians ({report.point_source} points, "
               f"preset {report.preset}) -> {out}")
         print(f"held-out PSNR {report.heldout_psnr:.2f} dB over {len(report.heldout_views)} views "
-              f"(initial {report.heldout_psnr_init:.2f} dB)")
+              f"(initial {report.heldout_psnr_init:.2f} dB); at native resolution {report.heldout_psnr_native:.2f} dB")
         print(f"seconds: {report.total_seconds:.1f} total ({report.init_seconds:.1f} init, "
               f"{report.train_seconds:.1f} training)")
     return 0
@@ -49,10 +49,12 @@ def register(sub) -> None:
     p.add_argument("--frame", type=int, default=0, help="frame index (default 0)")
     p.add_argument("--out", required=True, help="output .ply path")
     p.add_argument("--preset", choices=("fast", "paper"), default="fast",
-                   help="fast: CPU default (cropped, <=128 px, 16 views/step); paper: 1000 steps, all views")
+                   help="fast: CPU default (cropped, <=128 px, 8 views/step); paper: 1000 steps, all views")
     p.add_argument("--steps", type=int, default=None, help="override the preset's number of steps")
     p.add_argument("--heldout", type=int, default=None, help="views held out for the PSNR (default 8)")
     p.add_argument("--points", choices=("auto", "depth", "disparity"), default="auto",
                    help="point cloud source: disparity stage when installed (auto), or the sequence's depth/")
+    p.add_argument("--depth", choices=("sensor", "gt"), default="sensor",
+                   help="which depth the 'depth' point source unprojects: depth/ (sensor) or depth_gt/ (synthetic)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=run)

@@ -13,7 +13,7 @@ config docstrings (lift_nb/splat/config.py).
 
 from .config import PRESETS, SHInitConfig, SplatConfig, TrainConfig
 from .pipeline import SplatReport, splat_frame
-from .points import PointCloud, depth_point_cloud, object_points, subsample_indices
+from .points import PointCloud, depth_point_cloud, object_points, stratified_indices, subsample_indices
 from .sh_init import (
     RayObservations,
     SHInitResult,
@@ -59,6 +59,7 @@ __all__ = [
     "ridge_weights",
     "splat_frame",
     "split_views",
+    "stratified_indices",
     "subsample_indices",
     "train_gaussians",
 ]

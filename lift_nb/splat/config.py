@@ -3,7 +3,7 @@
 Nothing here is read at import time; every function takes its config explicitly. The two presets
 (:meth:`SplatConfig.preset`) are ``"paper"`` (the paper's training: 1000 steps, every training view
 each step, full resolution; meant for a GPU) and ``"fast"`` (the CPU default: views cropped to the
-object and capped at 128 px, 16 random views per step, 200 steps, at most 4096 Gaussians).
+object and capped at 128 px, 8 random views per step, 200 steps, at most 4096 Gaussians).
 Where a default departs from the paper or the authors' code, the field's comment says so.
 """
 
@@ -37,9 +37,12 @@ class SHInitConfig:
             a constant colour between DC and those harmonics: only ~1/3 of it lands in DC. 0 leaves
             DC unpenalised, so a Lambertian colour goes entirely into DC (our default, a deliberate
             difference); 1 reproduces the paper's form.
-        max_gaussians: cap on the number of Gaussians; the point cloud is subsampled to it by a
-            seeded uniform draw without replacement (kept in the cloud's order). The authors'
-            config has a 15 000 cap that the code never applies.
+        max_gaussians: cap on the number of Gaussians (the authors' config has a 15 000 cap that
+            the code never applies).
+        subsample: how a larger cloud is cut to the cap: "stratified" keeps one point per square
+            cell of the centre image (cell side sqrt(N / cap) px, seeded random pick inside the
+            cell), so the kept points cover the surface evenly; "random" is a seeded uniform draw
+            without replacement. Either way the kept points stay in the cloud's order.
         init_opacity: opacity of every initial Gaussian (code: 0.1). 0.7 makes the one-per-pixel
             splats a nearly opaque surface from the start; with the paper's small opacity learning
             rate (0.5 × 1e-3 on logits) opacity barely moves in a few hundred steps, so its initial
@@ -74,6 +77,7 @@ class SHInitConfig:
     ridge_lambda: float = 1e-2
     dc_ridge_weight: float = 0.0
     max_gaussians: int = 4096
+    subsample: str = "stratified"
     init_opacity: float = 0.7
     footprint_scale: float = 1.0
     occlusion_rel_tol: float = 0.02
@@ -94,6 +98,8 @@ class SHInitConfig:
         if self.ridge_lambda < 0 or self.dc_ridge_weight < 0:
             raise LiftDataError(f"ridge_lambda and dc_ridge_weight must be >= 0, got {self.ridge_lambda}, "
                                 f"{self.dc_ridge_weight}")
+        if self.subsample not in ("stratified", "random"):
+            raise LiftDataError(f"subsample must be 'stratified' or 'random', got {self.subsample!r}")
         if self.max_gaussians < 1:
             raise LiftDataError(f"max_gaussians must be >= 1, got {self.max_gaussians}")
         if not 0 < self.init_opacity < 1:
@@ -117,7 +123,9 @@ class TrainConfig:
 
     Attributes:
         steps: optimisation steps.
-        views_per_step: random training views rendered per step; None: all training views.
+        views_per_step: random training views rendered per step; None: all training views. 8 by
+            default: half the cost of 16 for −0.2 dB held-out PSNR on the procedural box and none
+            on the synthetic box (reports/training.md).
         n_heldout: views held out for evaluation, spread over the grid (:func:`heldout_views`);
             they are used neither for SH initialisation nor for training. 0: train on all views.
         crop_to_object: crop every view to the bounding box of the union of the object masks.
@@ -134,8 +142,9 @@ class TrainConfig:
             3DGS's values (reports/training.md).
         sh_unfreeze_every: SH degree l is trained from step (l + 1)·every on (degree 0 first);
             before that the coefficients keep their initial values (and still render).
-        lr_schedule: "constant" (paper) or "cosine" (decay to 1 % over the run; the code adds a
-            10-step warm-up and a cosine).
+        lr_schedule: learning rate of the means: "constant" (paper) or "cosine" (from lr_means to
+            1 % of it over the run, like 3DGS's position annealing; the code puts a 10-step warm-up
+            and a cosine on every parameter). The other learning rates stay constant.
         l1_weight, mask_weight: loss weights (code: 0.5, 0.5).
         mask_loss: "dice" or "bce".
         scale_bounds: after every step the scales are clamped to [lo·d, hi·d], d = diagonal of the
@@ -155,7 +164,7 @@ class TrainConfig:
     """
 
     steps: int = 200
-    views_per_step: int | None = 16
+    views_per_step: int | None = 8
     n_heldout: int = 8
     crop_to_object: bool = True
     crop_margin: int = 6

@@ -28,7 +28,8 @@ class SplatReport:
             dropping unseen points; n_gaussians: after training (pruning).
         heldout_views: flat indices of the held-out views.
         heldout_psnr_init, heldout_psnr: masked PSNR (dB) of the held-out views before / after
-            training, native resolution.
+            training, rendered like the training views (cropped, resized to the preset's max_side).
+        heldout_psnr_native_init, heldout_psnr_native: the same at the input's native resolution.
         dc_share_median: median share of a constant colour that the SH fit puts into DC.
         visible_views_median: median number of rays per point with non-zero weight.
         init_seconds, train_seconds, total_seconds: wall clock (train: the steps only).
@@ -43,6 +44,8 @@ class SplatReport:
     heldout_views: list[int]
     heldout_psnr_init: float
     heldout_psnr: float
+    heldout_psnr_native_init: float
+    heldout_psnr_native: float
     dc_share_median: float
     visible_views_median: float
     init_seconds: float
@@ -99,6 +102,8 @@ def splat_frame(
         heldout_views=[int(v) for v in held],
         heldout_psnr_init=float(result.heldout_psnr_init),
         heldout_psnr=float(result.heldout_psnr),
+        heldout_psnr_native_init=float(result.heldout_psnr_native_init),
+        heldout_psnr_native=float(result.heldout_psnr_native),
         dc_share_median=float(np.median(diag["dc_share"])),
         visible_views_median=float(np.median(init.rays.n_visible)),
         init_seconds=t1 - t0,

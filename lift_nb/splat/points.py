@@ -171,3 +171,39 @@ def depth_inliers(z: np.ndarray, k: float) -> np.ndarray:
     if sigma <= 0:
         return np.ones(len(z), bool)
     return np.abs(z - med) <= k * sigma
+
+
+def stratified_indices(pixels: np.ndarray, cap: int, seed: int = 0) -> np.ndarray:
+    """Indices of at most `cap` points spread evenly over the image: one point per square cell of
+    side c = sqrt(N / cap) pixels (a seeded random choice inside each cell), c grown by 2 % until at
+    most `cap` cells are occupied. All points when N ≤ cap.
+
+    Args:
+        pixels: (N, 2) (x, y) centre-view pixel of each point.
+
+    Returns:
+        (≤ cap,) int64 sorted indices.
+    """
+    n = len(pixels)
+    if n <= cap:
+        return np.arange(n, dtype=np.int64)
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(n)
+    px = np.asarray(pixels, dtype=np.float64)[order]
+    c = np.sqrt(n / cap)
+    while True:
+        cells = np.floor(px / c).astype(np.int64)
+        key = cells[:, 1] * (int(cells[:, 0].max()) + 1) + cells[:, 0]
+        _, first = np.unique(key, return_index=True)
+        if len(first) <= cap:
+            return np.sort(order[first]).astype(np.int64)
+        c *= 1.02
+
+
+def centre_pixels(cloud: PointCloud, K: np.ndarray) -> np.ndarray:
+    """(N, 2) centre-view pixel positions of the points: `cloud.pixels` when known, else projected with K."""
+    if cloud.pixels is not None:
+        return cloud.pixels.astype(np.float64)
+    P = cloud.points.astype(np.float64)
+    uv = P @ np.asarray(K, dtype=np.float64).T
+    return uv[:, :2] / uv[:, 2:3]

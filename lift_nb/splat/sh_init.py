@@ -33,7 +33,15 @@ from ..gaussians.container import Gaussians
 from ..gaussians.sh import C0, num_sh_bases, rgb_to_sh_dc, sh_basis
 from ..lightfield import LightField
 from .config import SHInitConfig, SplatConfig
-from .points import PointCloud, as_point_cloud, depth_inliers, object_points, subsample_indices
+from .points import (
+    PointCloud,
+    as_point_cloud,
+    centre_pixels,
+    depth_inliers,
+    object_points,
+    stratified_indices,
+    subsample_indices,
+)
 from .threads import torch_threads
 
 
@@ -475,11 +483,16 @@ def _init(lf, mask, points, cfg: SHInitConfig, views) -> SHInitResult:
     P = cloud.points.astype(np.float64)
     f = 0.5 * (lf.K[0, 0] + lf.K[1, 1])
     footprint = P[:, 2] / f
-    keep = subsample_indices(len(P), cfg.max_gaussians, cfg.seed)
+    if cfg.subsample == "stratified":
+        keep = stratified_indices(centre_pixels(cloud, lf.K), cfg.max_gaussians, cfg.seed)
+    else:
+        keep = subsample_indices(len(P), cfg.max_gaussians, cfg.seed)
     scales = cfg.footprint_scale * footprint[keep] * math.sqrt(len(P) / len(keep))
     used = views_to_mask(views, lf.n_views)
     if not used.any():
         raise LiftDataError("no view selected for the SH fit")
+    # The z-buffers come from the whole (dense, one point per pixel) cloud, not the kept subset, so
+    # occluding surfaces have no holes; the kept points are then tested against them.
     zb = np.full((lf.n_views, lf.H, lf.W), np.inf)
     zb[used] = point_zbuffers(P, footprint, lf.poses.reshape(-1, 4, 4)[used], lf.K, lf.W, lf.H, cfg.zbuffer_radius)
     rays = observe_rays(lf, P[keep], zb, cfg, used)

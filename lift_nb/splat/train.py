@@ -26,7 +26,7 @@ from ..lightfield import LightField
 from ..render import render
 from .config import SplatConfig, TrainConfig
 from .threads import torch_threads
-from .views import ViewSet, prepare_views, split_views
+from .views import ViewSet, object_crop_box, prepare_views, split_views
 
 GEOMETRY_FIELDS = ("means", "quats", "log_scales", "opacity_logits")
 
@@ -169,10 +169,11 @@ class GaussianOptimizer:
             self.params[f"sh{l}"].requires_grad_(l <= degree)
 
     def lr(self, name: str) -> float:
-        """Current learning rate of a parameter (0 for frozen SH degrees)."""
+        """Current learning rate of a parameter (0 for frozen SH degrees); the schedule factor acts
+        on the means only (position annealing, as 3DGS decays only its position learning rate)."""
         if name.startswith("sh") and int(name[2:]) > self.trained_sh_degree:
             return 0.0
-        return self.base_lr[name] * self.lr_factor
+        return self.base_lr[name] * (self.lr_factor if name == "means" else 1.0)
 
     def step(self) -> None:
         """AdamW update of every parameter that has a gradient, then clear the gradients."""
@@ -213,12 +214,20 @@ class TrainResult:
 
     Attributes:
         gaussians: trained Gaussians (float32, CPU, detached).
-        history: per step "step", "loss", "psnr" (masked PSNR of that step's training views), "n";
-            and "eval_step", "eval_psnr": held-out PSNR every `eval_every` steps (step 0 = initial).
-        heldout_psnr: final masked PSNR over the held-out views (dB; nan when none are held out).
+        history: per step "step", "loss", "psnr" (masked PSNR of that step's training views), "n"
+            (Gaussians); and "eval_step", "eval_psnr", "eval_psnr_native": held-out PSNR every
+            `eval_every` steps (step 0 = initial).
+        heldout_psnr: final masked PSNR over the held-out views (dB; nan when none are held out),
+            rendered like the training views (cropped, resized to `max_side`): what this run is
+            trained to reproduce.
+        heldout_psnr_native: the same at the input's native resolution (cropped only), comparable
+            between runs with different training resolutions; below `heldout_psnr` when the
+            training views were downscaled (detail the run never saw).
         seconds: wall-clock seconds of the training steps (excluding held-out evaluations).
+        cpu_seconds: CPU time of this process over the same steps (all threads; on a shared
+            machine a load-independent measure of the work).
         train_views, heldout_views: flat view indices.
-        heldout_psnr_init: held-out PSNR of the initial Gaussians.
+        heldout_psnr_init, heldout_psnr_native_init: the same for the initial Gaussians.
         n_pruned: Gaussians removed by pruning.
     """
 
@@ -230,6 +239,9 @@ class TrainResult:
     heldout_views: np.ndarray | None = None
     heldout_psnr_init: float = float("nan")
     n_pruned: int = 0
+    cpu_seconds: float = 0.0
+    heldout_psnr_native: float = float("nan")
+    heldout_psnr_native_init: float = float("nan")
 
 
 def resolve_device(name: str) -> torch.device:
@@ -304,9 +316,14 @@ def _train(lf: LightField, gaussians: Gaussians, cfg: TrainConfig, callback) -> 
     device = resolve_device(cfg.device)
     train_idx, held_idx = split_views(lf, cfg.n_heldout)
     train_set = prepare_views(lf, train_idx, cfg.crop_to_object, cfg.crop_margin, cfg.max_side).to(device)
-    # Held-out views are scored at native resolution (cropped: the masked pixels are unchanged), so
-    # runs with different training resolutions are compared on the same pixels.
-    eval_set = prepare_views(lf, held_idx, True, cfg.crop_margin, None).to(device) if len(held_idx) else None
+    # Held-out views are scored like the training views and at native resolution (cropped only: the
+    # masked pixels are unchanged), so runs with different training resolutions compare on the same pixels.
+    eval_set = eval_native = None
+    if len(held_idx):
+        eval_set = prepare_views(lf, held_idx, cfg.crop_to_object, cfg.crop_margin, cfg.max_side).to(device)
+        size = object_crop_box(lf.masks, cfg.crop_margin)[2:] if cfg.crop_to_object else (lf.W, lf.H)
+        if cfg.max_side is not None and max(size) > cfg.max_side:  # else both score the same pixels
+            eval_native = prepare_views(lf, held_idx, True, cfg.crop_margin, None).to(device)
 
     trainer = GaussianOptimizer(gaussians, cfg, device)
     log_lo, log_hi = log_scale_bounds(object_diagonal(trainer.params["means"]), cfg.scale_bounds)
@@ -314,20 +331,23 @@ def _train(lf: LightField, gaussians: Gaussians, cfg: TrainConfig, callback) -> 
     rng = np.random.default_rng(cfg.seed)
     n_train = len(train_idx)
     k = n_train if cfg.views_per_step is None else min(cfg.views_per_step, n_train)
-    history = {"step": [], "loss": [], "psnr": [], "n": [], "eval_step": [], "eval_psnr": []}
+    history = {"step": [], "loss": [], "psnr": [], "n": [], "eval_step": [], "eval_psnr": [], "eval_psnr_native": []}
 
     def evaluate(step):
         if eval_set is None:
-            return float("nan")
-        p, _, _ = evaluate_views(trainer.gaussians().detach(), eval_set, cfg.backend)
+            return float("nan"), float("nan")
+        g = trainer.gaussians().detach()
+        p = evaluate_views(g, eval_set, cfg.backend)[0]
+        p_native = p if eval_native is None else evaluate_views(g, eval_native, cfg.backend)[0]
         history["eval_step"].append(step)
         history["eval_psnr"].append(p)
-        return p
+        history["eval_psnr_native"].append(p_native)
+        return p, p_native
 
-    psnr0 = evaluate(0)
-    seconds, n_pruned = 0.0, 0
+    psnr0, psnr0_native = evaluate(0)
+    seconds, cpu_seconds, n_pruned = 0.0, 0.0, 0
     for step in range(cfg.steps):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         degree = sh_degree_trained(step, cfg.sh_unfreeze_every, trainer.sh_degree)
         if degree != trainer.trained_sh_degree:
             trainer.set_trained_sh_degree(degree)
@@ -345,6 +365,7 @@ def _train(lf: LightField, gaussians: Gaussians, cfg: TrainConfig, callback) -> 
             if bool(keep.any()):
                 n_pruned += trainer.prune(keep)
         seconds += time.perf_counter() - t0
+        cpu_seconds += time.process_time() - c0
         psnr = masked_psnr(out.rgb.detach(), images, masks)
         history["step"].append(step)
         history["loss"].append(float(loss.detach()))
@@ -355,7 +376,7 @@ def _train(lf: LightField, gaussians: Gaussians, cfg: TrainConfig, callback) -> 
         if callback is not None:
             callback(step, trainer.gaussians().detach(), {"loss": history["loss"][-1], "psnr": psnr,
                                                           "views": train_idx[rows], "trainer": trainer})
-    final = evaluate(cfg.steps)
+    final, final_native = evaluate(cfg.steps)
     return TrainResult(
         gaussians=trainer.gaussians().detach().to("cpu"),
         history=history,
@@ -365,4 +386,7 @@ def _train(lf: LightField, gaussians: Gaussians, cfg: TrainConfig, callback) -> 
         heldout_views=held_idx,
         heldout_psnr_init=psnr0,
         n_pruned=n_pruned,
+        cpu_seconds=cpu_seconds,
+        heldout_psnr_native=final_native,
+        heldout_psnr_native_init=psnr0_native,
     )

@@ -44,7 +44,8 @@ def test_splat_frame_end_to_end(tiny_seq):
 
 def test_cli_writes_a_ply_and_prints_psnr(tiny_seq, tmp_path, capsys):
     out = tmp_path / "frame0.ply"
-    rc = main(["splat", str(tiny_seq), "--frame", "0", "--out", str(out), "--steps", "5", "--points", "depth"])
+    rc = main(["splat", str(tiny_seq), "--frame", "0", "--out", str(out), "--steps", "5", "--points", "depth",
+               "--depth", "gt"])
     text = capsys.readouterr().out
     assert rc == 0 and "held-out PSNR" in text and "seconds" in text
     g = load_ply(out)

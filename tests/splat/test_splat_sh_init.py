@@ -306,12 +306,31 @@ def test_build_gaussians_on_the_procedural_box(small_lf):
 
 def test_subsampling_cap_and_footprint_rescale(small_lf):
     full = init_gaussians(small_lf, config=SHInitConfig(point_source="depth", drop_unseen=False))
-    capped = init_gaussians(small_lf, config=SHInitConfig(point_source="depth", drop_unseen=False, max_gaussians=100))
-    assert len(capped.gaussians) == 100 and np.all(np.diff(capped.index) > 0)
-    ratio = math.sqrt(len(full.cloud) / 100)
-    np.testing.assert_allclose(capped.scales, full.scales[capped.index] * ratio, rtol=1e-9)
-    again = init_gaussians(small_lf, config=SHInitConfig(point_source="depth", drop_unseen=False, max_gaussians=100))
-    np.testing.assert_array_equal(again.index, capped.index)  # seeded
+    for rule in ("stratified", "random"):
+        cfg = SHInitConfig(point_source="depth", drop_unseen=False, max_gaussians=100, subsample=rule)
+        capped = init_gaussians(small_lf, config=cfg)
+        n = len(capped.gaussians)
+        assert (n == 100) if rule == "random" else (85 <= n <= 100)
+        assert np.all(np.diff(capped.index) > 0)
+        np.testing.assert_allclose(capped.scales, full.scales[capped.index] * math.sqrt(len(full.cloud) / n),
+                                   rtol=1e-9)
+        again = init_gaussians(small_lf, config=cfg)
+        np.testing.assert_array_equal(again.index, capped.index)  # seeded
+
+
+def test_stratified_subsampling_covers_the_image_evenly():
+    from lift_nb.splat.points import stratified_indices, subsample_indices
+
+    ys, xs = np.mgrid[0:100, 0:100]
+    pixels = np.stack([xs.ravel(), ys.ravel()], -1)
+    keep = stratified_indices(pixels, 400, seed=1)
+    assert 360 <= len(keep) <= 400
+    # One point per 5×5 cell: every 10×10 block holds at least 3 of the kept points.
+    def min_block_count(idx):
+        blocks = (pixels[idx] // 10) @ np.array([1, 10])
+        return np.bincount(blocks, minlength=100).min()
+    assert min_block_count(keep) >= 3
+    assert min_block_count(keep) > min_block_count(subsample_indices(len(pixels), 400, seed=1))
 
 
 def test_held_out_views_do_not_enter_the_fit(small_lf):

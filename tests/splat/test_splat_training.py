@@ -214,3 +214,20 @@ def test_training_rejects_bad_input(small_lf, init_g):
         SplatConfig.preset("slow")
     with pytest.raises(LiftDataError, match="unknown TrainConfig"):
         SplatConfig.preset("fast", stepz=3)
+
+
+def test_heldout_psnr_at_training_and_native_resolution(small_lf, init_g):
+    """With downscaled training views the two held-out scores differ, and each is what rendering the
+    returned Gaussians into those views gives."""
+    from lift_nb.render import render
+
+    cfg = _tiny_config(steps=3, max_side=12)
+    res = train_gaussians(small_lf, init_g, cfg)
+    held = res.heldout_views
+    for vs, value in ((prepare_views(small_lf, held, True, cfg.crop_margin, 12), res.heldout_psnr),
+                      (prepare_views(small_lf, held, True, cfg.crop_margin, None), res.heldout_psnr_native)):
+        with torch.no_grad():
+            out = render(res.gaussians, vs.cam_to_centre, vs.K, vs.width, vs.height, backend="cpu")
+        assert value == pytest.approx(masked_psnr(out.rgb, vs.images, vs.masks), abs=1e-4)
+    assert abs(res.heldout_psnr - res.heldout_psnr_native) > 0.1
+    assert len(res.history["eval_psnr_native"]) == len(res.history["eval_psnr"]) == 2
