@@ -42,7 +42,7 @@ PRESETS = {
 
 _OBJECT_SEEDS = {name: 100 + k for k, name in enumerate(sorted(OBJECTS))}
 # Bumped whenever the rendered output changes, so that folders made by older code are regenerated.
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2
 
 
 def parse_scene(name: str) -> tuple[str, str, str]:

@@ -488,15 +488,19 @@ class Camera:
 @dataclass
 class ViewState:
     """Per-pixel state of one rendered view (flat, row-major): linear radiance (H·W, 3), object
-    coverage, and the surface part and ray parameter of the pixel-centre ray (for edge detection)."""
+    coverage, and, of the pixel-centre ray, the radiance, surface part and ray parameter (edges are
+    always detected on these one-sample values, so a re-rendered region decides exactly as a full
+    render would)."""
 
     radiance: np.ndarray
     coverage: np.ndarray
     part: np.ndarray
     t: np.ndarray
+    radiance_1spp: np.ndarray
 
     def copy(self) -> "ViewState":
-        return ViewState(self.radiance.copy(), self.coverage.copy(), self.part.copy(), self.t.copy())
+        return ViewState(self.radiance.copy(), self.coverage.copy(), self.part.copy(), self.t.copy(),
+                         self.radiance_1spp.copy())
 
 
 def _edge_pixels(part: np.ndarray, t: np.ndarray, radiance: np.ndarray, H: int, W: int, colour_edge: float) -> np.ndarray:
@@ -535,14 +539,14 @@ def render_pixels(geom: SceneGeometry, cam: Camera, idx: np.ndarray, cfg: Render
     W, H = cam.size
     n_pix = W * H
     st = ViewState(np.zeros((n_pix, 3), np.float32), np.zeros(n_pix, np.float32), np.full(n_pix, -1, np.int64),
-                   np.full(n_pix, np.inf)) if base is None else base.copy()
+                   np.full(n_pix, np.inf), np.zeros((n_pix, 3), np.float32)) if base is None else base.copy()
     if len(idx) == 0:
         return st, 0
     O, D = cam.origin, cam.dirs()[idx]
     h = geom.cast(O, D)
     f = float(cam.K[0, 0])
     vis, ao = visibility_and_ao(geom, h, cfg, rng, cache)
-    st.radiance[idx] = shade(geom, h, O, D, _footprint(h, D, f), vis, ao, cfg.reflections)
+    st.radiance[idx] = st.radiance_1spp[idx] = shade(geom, h, O, D, _footprint(h, D, f), vis, ao, cfg.reflections)
     st.coverage[idx] = geom.is_object(h)
     st.part[idx] = h.part
     st.t[idx] = h.t
@@ -551,7 +555,7 @@ def render_pixels(geom: SceneGeometry, cam: Camera, idx: np.ndarray, cfg: Render
         return st, 0
     region = np.zeros(n_pix, bool)
     region[idx] = True
-    edge = _edge_pixels(st.part, st.t, st.radiance, H, W, cfg.colour_edge).reshape(-1) & region
+    edge = _edge_pixels(st.part, st.t, st.radiance_1spp, H, W, cfg.colour_edge).reshape(-1) & region
     e = np.nonzero(edge)[0]
     if len(e):
         offs = (np.arange(ss) + 0.5) / ss - 0.5
@@ -692,6 +696,10 @@ class LightFieldRenderer:
         self.cache_cam = Camera(Kc, (W + 2 * self.margin, H + 2 * self.margin), self.rig_poses[sc, tc])
         self._background: list | None = None
         self._bg_cache: LightCache | None = None
+        n_grid = self.cache_cam.size[0] * self.cache_cam.size[1]
+        grid_rng = np.random.default_rng([seed, 3])
+        self._grid_angles = grid_rng.uniform(0, 2 * np.pi, (n_grid, len(self.cfg.lights)))
+        self._grid_rot = grid_rng.uniform(0, 2 * np.pi, n_grid)
         for srf in set_surfaces:
             for p in srf.parts:
                 if p.material.mirror_like and self.cfg.reflections:
@@ -705,6 +713,16 @@ class LightFieldRenderer:
     def T(self) -> int:
         return self.rig_poses.shape[1]
 
+    def _cache_lighting(self, geom: SceneGeometry, h: Hits, idx: np.ndarray):
+        """Shadow and AO rays of cache-grid points idx (rotated by the grid's fixed per-point angles,
+        so a point's rays are the same in every frame): (occ (n, L, k), ao_occ (n, k), vis, ao)."""
+        cfg = self.cfg
+        occ = light_occlusion(geom, h, cfg.shadow_samples, self._grid_angles[idx])
+        ao_occ = ao_occlusion(geom, h, cfg.ao_samples, cfg.ao_radius, self._grid_rot[idx])
+        vis = (1.0 - occ.mean(axis=2)) if cfg.shadow_samples > 0 else np.ones((len(h.t), len(cfg.lights)))
+        ao = (1.0 - ao_occ.mean(axis=1)) if cfg.ao_samples > 0 else np.ones(len(h.t))
+        return occ, ao_occ, np.where(h.hit[:, None], vis, 1.0), np.where(h.hit, ao, 1.0)
+
     def _cache_from_hits(self, h: Hits, vis: np.ndarray, ao: np.ndarray) -> LightCache:
         Wc, Hc = self.cache_cam.size
         P = np.where(h.hit[:, None], h.P, np.nan)
@@ -717,16 +735,9 @@ class LightFieldRenderer:
             geom = object_geometry(None, self.set_surfaces, self.cam_to_base, None, self.room, self.cfg.lights)
             h = geom.cast(self.cache_cam.origin, self.cache_cam.dirs())
             cfg = self.cfg
-            # Keep which shadow / AO rays are blocked, with the rays' rotations, so that a frame only
-            # has to test the same rays against the object.
-            self._bg_angles = rng.uniform(0, 2 * np.pi, (len(h.t), len(cfg.lights)))
-            self._bg_rot = rng.uniform(0, 2 * np.pi, len(h.t))
-            self._bg_occ = light_occlusion(geom, h, cfg.shadow_samples, self._bg_angles)
-            self._bg_ao_occ = ao_occlusion(geom, h, cfg.ao_samples, cfg.ao_radius, self._bg_rot)
-            vis = (1.0 - self._bg_occ.mean(axis=2)) if cfg.shadow_samples > 0 else np.ones((len(h.t), len(cfg.lights)))
-            ao = (1.0 - self._bg_ao_occ.mean(axis=1)) if cfg.ao_samples > 0 else np.ones(len(h.t))
-            vis = np.where(h.hit[:, None], vis, 1.0)
-            ao = np.where(h.hit, ao, 1.0)
+            # Keep which shadow / AO rays are blocked, so that a frame only has to test the same rays
+            # against the object.
+            self._bg_occ, self._bg_ao_occ, vis, ao = self._cache_lighting(geom, h, np.arange(len(h.t)))
             self._bg_cache = self._cache_from_hits(h, vis, ao)
             self._bg_hits = h
             W, H = self.size
@@ -740,10 +751,17 @@ class LightFieldRenderer:
             self._background = states
         return self._background
 
-    def render(self, obj: SceneObject, obj_to_base: np.ndarray, frame: int = 0) -> LightFieldRender:
-        """Render all subviews of one frame with the object at obj_to_base (4, 4)."""
+    def render(self, obj: SceneObject, obj_to_base: np.ndarray, frame: int = 0, full: bool = False) -> LightFieldRender:
+        """Render all subviews of one frame with the object at obj_to_base (4, 4).
+
+        full=True renders every pixel from scratch instead of re-using the empty set (slower; the
+        same images up to the random rotation of shadow and AO samples; used to check and time the
+        re-use).
+        """
         import time
 
+        if full:
+            return self._render_full(obj, obj_to_base, frame)
         t0 = time.perf_counter()
         bg = self.background()
         t_bg = time.perf_counter() - t0
@@ -766,8 +784,8 @@ class LightFieldRenderer:
         sub = bgh.take(cand)
         vis = bgc.vis.copy()
         ao = bgc.ao.copy()
-        occ_o = light_occlusion(geom, sub, cfg.shadow_samples, self._bg_angles[cand], object_only=True)
-        aoo_o = ao_occlusion(geom, sub, cfg.ao_samples, cfg.ao_radius, self._bg_rot[cand], object_only=True)
+        occ_o = light_occlusion(geom, sub, cfg.shadow_samples, self._grid_angles[cand], object_only=True)
+        aoo_o = ao_occlusion(geom, sub, cfg.ao_samples, cfg.ao_radius, self._grid_rot[cand], object_only=True)
         if cfg.shadow_samples > 0:
             vis[cand] = 1.0 - (occ_o | self._bg_occ[cand]).mean(axis=2)
         if cfg.ao_samples > 0:
@@ -775,7 +793,7 @@ class LightFieldRenderer:
         touched = occ_o.reshape(len(cand), -1).any(axis=1) | aoo_o.any(axis=1)
         aidx = cand[touched]
         # Where the object may be seen: everything recomputed.
-        v, a = visibility_and_ao(geom, hr, cfg, rng, None)
+        _, _, v, a = self._cache_lighting(geom, hr, ridx)
         vis[ridx], ao[ridx] = v, a
         # Background points the object now hides from the centre view may still be seen by other
         # views, right beside the object: they are re-rendered too.
@@ -808,4 +826,35 @@ class LightFieldRenderer:
         depth = np.where(np.isfinite(centre_state.t), centre_state.t * Dz, 0.0).reshape(H, W)
         stats = {"background_s": t_bg, "cache_s": t_cache, "frame_s": time.perf_counter() - t0 - t_bg,
                  "rerendered_fraction": n_px / float(S * T * H * W), "edge_fraction": n_edge / float(S * T * H * W)}
+        return LightFieldRender(images, cov >= 0.5, cov, depth.astype(np.float32), geom, stats)
+
+    def _render_full(self, obj: SceneObject, obj_to_base: np.ndarray, frame: int) -> LightFieldRender:
+        import time
+
+        t0 = time.perf_counter()
+        rng = np.random.default_rng([self.seed, frame])
+        cfg = self.cfg
+        geom = object_geometry(obj, self.set_surfaces, self.cam_to_base, obj_to_base, self.room, cfg.lights)
+        h = geom.cast(self.cache_cam.origin, self.cache_cam.dirs())
+        _, _, vis, ao = self._cache_lighting(geom, h, np.arange(len(h.t)))
+        cache = self._cache_from_hits(h, vis, ao)
+        t_cache = time.perf_counter() - t0
+        S, T = self.S, self.T
+        W, H = self.size
+        images = np.zeros((S, T, H, W, 3), np.float32)
+        cov = np.zeros((S, T, H, W), np.float32)
+        n_edge = 0
+        centre_state = None
+        for s in range(S):
+            for t in range(T):
+                st, ne = render_pixels(geom, self.cams[s][t], np.arange(W * H), cfg, rng, cache, None)
+                images[s, t] = to_display(st.radiance.reshape(H, W, 3), cfg, rng)
+                cov[s, t] = st.coverage.reshape(H, W)
+                n_edge += ne
+                if (s, t) == (S // 2, T // 2):
+                    centre_state = st
+        Dz = self.cams[S // 2][T // 2].dirs()[:, 2]
+        depth = np.where(np.isfinite(centre_state.t), centre_state.t * Dz, 0.0).reshape(H, W)
+        stats = {"background_s": 0.0, "cache_s": t_cache, "frame_s": time.perf_counter() - t0,
+                 "rerendered_fraction": 1.0, "edge_fraction": n_edge / float(S * T * H * W)}
         return LightFieldRender(images, cov >= 0.5, cov, depth.astype(np.float32), geom, stats)

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -30,31 +31,66 @@ SUITE = ("box_diffuse_slide", "box_shiny_slide", "jug_glossy_tilt", "jug_glossy_
          "teabox_diffuse_rotate", "car_diffuse_throw", "car_shiny_throw")
 
 
-def generate_suite(out: str | Path, preset: str = "default", names=None, seed: int = 0, overwrite: bool = False,
-                   frames: int | None = None, size=None, views=None, log=print) -> dict:
-    """Generate the suite (or `names` from it) under `out`; returns and writes out/suite.json."""
-    from .generate import SequenceSpec, generate_sequence
+def _one(job) -> tuple[str, dict, bool]:
+    """Generate one sequence (in a worker process when workers > 1)."""
+    from .generate import SequenceSpec, _is_complete, generate_sequence
 
+    name, out, preset, seed, overwrite, frames, size, views, quiet = job
+    spec = SequenceSpec.preset(name, preset, seed=seed, frames=frames, size=size, views=views)
+    reused = not overwrite and _is_complete(Path(out) / name, spec)
+    if not quiet:
+        print(f"[suite] {name}: {spec.size[0]}x{spec.size[1]}, {spec.views[0]}x{spec.views[1]} views, "
+              f"{spec.frames} frames{' (already complete)' if reused else ''}", flush=True)
+
+    def progress(i, n, sec):
+        if not quiet:
+            print(f"[suite]   {name} frame {i + 1}/{n} in {sec:.1f} s", flush=True)
+
+    st = generate_sequence(spec, Path(out) / name, overwrite=overwrite, progress=progress)
+    return name, st, reused
+
+
+def generate_suite(out: str | Path, preset: str = "default", names=None, seed: int = 0, overwrite: bool = False,
+                   frames: int | None = None, size=None, views=None, workers: int = 1, quiet: bool = False) -> dict:
+    """Generate the suite (or `names` from it) under `out`; returns and writes out/suite.json.
+
+    Args:
+        workers: processes generating sequences side by side (each renders its own empty set).
+        quiet: no progress lines.
+
+    The summary holds, per sequence, the wall and CPU seconds of its generation (from its
+    generation.json, so a reused sequence reports the run that made it) and the total.
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     names = list(SUITE if not names else names)
-    summary = {"preset": preset, "seed": seed, "sequences": {}}
+    jobs = [(n, str(out), preset, seed, overwrite, frames, size, views, quiet) for n in names]
     t0 = time.perf_counter()
     c0 = time.process_time()
+    results = {}
+    if workers > 1 and len(jobs) > 1:
+        import multiprocessing as mp
+
+        # spawn: Open3D and numba hold thread pools that must not be forked.
+        with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
+            for name, st, reused in pool.imap_unordered(_one, jobs):
+                results[name] = (st, reused)
+    else:
+        for job in jobs:
+            name, st, reused = _one(job)
+            results[name] = (st, reused)
+    summary = {"preset": preset, "seed": seed, "workers": workers, "sequences": {}}
     for name in names:
-        spec = SequenceSpec.preset(name, preset, seed=seed, frames=frames, size=size, views=views)
-        log(f"[suite] {name}: {spec.size[0]}x{spec.size[1]}, {spec.views[0]}x{spec.views[1]} views, "
-            f"{spec.frames} frames")
-
-        def progress(i, n, sec, name=name):
-            log(f"[suite]   {name} frame {i + 1}/{n} in {sec:.1f} s")
-
-        st = generate_sequence(spec, out / name, overwrite=overwrite, progress=progress)
-        summary["sequences"][name] = {"wall_s": st["wall_s"], "cpu_s": st["cpu_s"], **st["summary"]}
-    summary["wall_s"] = time.perf_counter() - t0
-    summary["cpu_s"] = time.process_time() - c0
+        st, reused = results[name]
+        summary["sequences"][name] = {"wall_s": st["wall_s"], "cpu_s": st["cpu_s"], "reused": reused, **st["summary"]}
+    summary["wall_s_this_run"] = time.perf_counter() - t0
+    summary["cpu_s_sum"] = float(sum(v["cpu_s"] for v in summary["sequences"].values()))
+    summary["wall_s_sum"] = float(sum(v["wall_s"] for v in summary["sequences"].values()))
+    del c0
     (out / "suite.json").write_text(json.dumps(summary, indent=1) + "\n")
-    log(f"[suite] done: {len(names)} sequences in {summary['wall_s']:.0f} s wall ({summary['cpu_s']:.0f} s CPU)")
+    if not quiet:
+        print(f"[suite] done: {len(names)} sequences; this run {summary['wall_s_this_run']:.0f} s wall; "
+              f"generation CPU {summary['cpu_s_sum']:.0f} s in total", flush=True)
     return summary
 
 
@@ -66,6 +102,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--frames", type=int, default=None, help="override the preset's frame count")
     p.add_argument("--overwrite", action="store_true", help="regenerate sequences that are already complete")
+    p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
+                   help="sequences generated side by side (default: 2, or 1 on a one-core machine)")
 
 
 def run(args) -> int:
@@ -77,14 +115,17 @@ def run(args) -> int:
         unknown = [n for n in names if n not in SUITE]
         if unknown:
             raise LiftDataError(f"--only: {unknown} not in the suite {list(SUITE)}")
-    generate_suite(args.out, args.preset, names, args.seed, args.overwrite, args.frames,
-                   log=lambda m: print(m, flush=True))
+    generate_suite(args.out, args.preset, names, args.seed, args.overwrite, args.frames, workers=args.workers)
     return 0
 
 
 def main(argv=None) -> int:
+    import signal
+
     from ..errors import LiftDataError
 
+    # A terminated run stops its worker processes too (the pool is closed on the way out).
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     p = argparse.ArgumentParser(prog="python -m lift_nb.synthetic.suite", description=__doc__.split("\n")[0])
     add_arguments(p)
     args = p.parse_args(argv)

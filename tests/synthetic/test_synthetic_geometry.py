@@ -221,3 +221,17 @@ def test_scene_names_and_errors():
         parse_scene("jug_wooden_tilt")
     with pytest.raises(LiftDataError, match="--size"):
         SequenceSpec("box_diffuse_slide", size=(8, 8))
+
+
+def test_cli_generate(tmp_path, capsys):
+    from lift_nb.cli import main
+
+    assert main(["generate", "--list"]) == 0
+    text = capsys.readouterr().out
+    assert "car_shiny_throw" in text and "zmotion" in text and "tiny" in text
+    out = tmp_path / "seq"
+    assert main(["generate", "teabox_diffuse_rotate", "--out", str(out), "--size", "40", "30", "--frames", "2",
+                 "--views", "1", "1"]) == 0
+    seq = LiftSequence(out)
+    assert len(seq) == 2 and seq.image_size() == (40, 30) and seq.prompt == "tea box"
+    assert main(["generate", "teabox_wooden_rotate", "--out", str(out)]) == 2  # clear error, no traceback
