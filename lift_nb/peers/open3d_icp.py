@@ -70,15 +70,24 @@ class _Icp(PeerTracker):
             kernel = reg.TukeyLoss(k=cfg.kernel_voxels * voxel)
             crit = reg.ICPConvergenceCriteria(relative_fitness=1e-6, relative_rmse=1e-6, max_iteration=int(iters))
             dist = cfg.max_corr_voxels * voxel
+            before = reg.evaluate_registration(src, tgt, dist, T)
             if self.colored:
                 est = reg.TransformationEstimationForColoredICP(cfg.lambda_geometric, kernel)
-                res = reg.registration_colored_icp(src, tgt, dist, T, est, crit)
+                out = reg.registration_colored_icp(src, tgt, dist, T, est, crit)
             else:
                 est = reg.TransformationEstimationPointToPlane(kernel)
-                res = reg.registration_icp(src, tgt, dist, T, est, crit)
-            T = np.asarray(res.transformation).copy()
-            levels.append({"voxel_m": voxel, "fitness": float(res.fitness), "inlier_rmse": float(res.inlier_rmse),
-                           "points": [len(src.points), len(tgt.points)]})
+                out = reg.registration_icp(src, tgt, dist, T, est, crit)
+            level = {"voxel_m": voxel, "fitness_before": float(before.fitness), "fitness": float(out.fitness),
+                     "inlier_rmse": float(out.inlier_rmse), "points": [len(src.points), len(tgt.points)]}
+            # A level whose solve runs away (a sparse coarse cloud of a box: point-to-plane is
+            # under-constrained along its edges) is discarded and the next level starts from before it.
+            if out.fitness < 0.5 * before.fitness or not np.all(np.isfinite(out.transformation)):
+                level["rejected"] = True
+                res = before
+            else:
+                res = out
+                T = np.asarray(out.transformation).copy()
+            levels.append(level)
         if res is None:
             return init, {"levels": levels}, False
         ok = bool(res.fitness >= cfg.min_fitness and np.all(np.isfinite(T)))

@@ -12,7 +12,7 @@ from lift_nb.geometry import rotation_angle_deg
 from lift_nb.io import LiftSequence
 from lift_nb.metrics import relative_pose_errors
 from lift_nb.synthetic import SequenceSpec, generate_sequence
-from lift_nb.tracking import Frame, available_methods, get_method, make_method, track_sequence
+from lift_nb.tracking import Frame, get_method, make_method, track_sequence
 from lift_nb.tracking.registry import register_method
 
 PEERS = ("icp", "colored-icp", "rgbd-odometry", "cv-odometry")
@@ -41,9 +41,9 @@ def _errors(res, seq_path):
 
 
 def test_the_four_peers_are_registered():
-    assert set(PEERS) <= set(available_methods())
     for name in PEERS:
-        assert get_method(name).help
+        cls = get_method(name)  # imports only the peers (not the torch-based methods)
+        assert cls.name == name and cls.help
 
 
 @pytest.mark.parametrize("method", PEERS)
@@ -58,9 +58,12 @@ def test_peer_recovers_a_known_motion_with_exact_depth(method, slide, tmp_path):
 
 @pytest.mark.parametrize("method", ("colored-icp", "rgbd-odometry", "cv-odometry"))
 def test_peer_follows_a_fast_spin_with_exact_depth(method, spin, tmp_path):
+    """8° per frame about the vertical (frame 1 starts from no motion at all). Point-to-plane ICP is
+    left out: on a box turning about its vertical edges it slides (see reports/bench)."""
     res = track_sequence(spin, tmp_path / method, method, depth_source="gt")
-    dR, dt = _errors(res, spin)
-    assert dR < 2.0 and dt < 0.003, (method, dR, dt)  # 8° per frame of true motion
+    gt = LiftSequence(spin).obj_to_cam
+    dR, dt = relative_pose_errors(res.poses, gt)
+    assert dR.mean() < 2.0 and dR.max() < 3.5 and dt.max() < 0.003, (method, dR, dt)
 
 
 def test_peers_track_the_matte_box_with_sensor_depth(slide, tmp_path):
