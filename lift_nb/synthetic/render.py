@@ -1,26 +1,22 @@
-"""CPU ray casting and shading of the set for every subview (Open3D `RaycastingScene`).
+"""The light field of the set with one object, frame by frame (CPU ray casting, Open3D).
 
-Per frame the whole set is placed in the centre camera's frame (docs/conventions.md) and ray cast:
+Per view:
 
 1. one ray per pixel through its centre (OpenCV pixel centres);
 2. pixels on an edge (a change of surface, part or depth among their neighbours, or a strong
-   change of shaded brightness) are re-cast with `supersample`² stratified rays and averaged; the
-   object's anti-aliased coverage is the share of those rays that hit it (mask = coverage ≥ 0.5);
-3. shading = area lights (GGX specular with the light's size widening the lobe, Lambert diffuse,
-   clear coat) × soft shadows, + ambient room light × ambient occlusion, + reflections: ray traced
-   for mirror-like materials, the prefiltered room map otherwise. The specular and reflection terms
-   depend on the viewpoint, so highlights and reflections move across the 81 subviews.
-
-Soft shadows and ambient occlusion depend only on the surface point, not on the viewpoint: they
-are computed once per frame for the centre view's surface points (on a grid a little wider than the
-view) and looked up by the other views (a point is re-projected into the centre view and accepted
-when the centre view sees the same surface within a few footprints; otherwise its rays are cast).
+   change of one-sample brightness) are re-cast with `supersample`² stratified rays and averaged;
+   the object's anti-aliased coverage is the share of those rays that hit it (mask = coverage ≥ 0.5);
+3. shading (shading.py): area lights with GGX highlights and a clear coat × soft shadows, ambient
+   room light × ambient occlusion, reflections (ray traced for mirror-like materials). Specular and
+   reflection terms depend on the viewpoint, so highlights and reflections move across the subviews;
+   shadows and ambient occlusion are shared between the subviews through a cache (lighting.py).
 
 The camera and the set are static, so :class:`LightFieldRenderer` renders the empty set once per
 sequence and, per frame, re-renders only the pixels the object can change: where it may be seen
-(its projected bounding box, widened) and background points whose shadows or ambient occlusion it
-may change (a conservative cone-versus-bounding-sphere test). Background surfaces are not
-mirror-like, so the object cannot appear anywhere else; the result equals a full render.
+(the hull of its projected vertices, widened), background points whose shadow or ambient-occlusion
+rays it blocks (the empty set's rays, re-tested against the object alone), and points it hides from
+the centre view (other subviews see them beside it). Background surfaces are not mirror-like, so the
+object cannot appear anywhere else; the result is the full render's (tests/synthetic).
 """
 
 from __future__ import annotations
@@ -29,12 +25,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import kernels
-from .environment import DEFAULT_LIGHTS, AreaLight, Room
+from .environment import DEFAULT_LIGHTS, Room
+from .lighting import LightCache, ao_occlusion, light_occlusion, visibility_and_ao
 from .objects import SceneObject, Surface
+from .scene import EPS_OFFSET, Hits, SceneGeometry, object_geometry
+from .shading import Lighting, _normalize, shade
 from .textures import linear_to_srgb
 
-EPS_OFFSET = 2e-4  # metres: ray origins are pushed off the surface by this much along the normal
+__all__ = ["RenderConfig", "Camera", "ViewState", "LightFieldRender", "LightFieldRenderer", "render_pixels",
+           "to_display", "object_geometry", "SceneGeometry", "Hits", "Lighting", "shade", "EPS_OFFSET"]
 
 
 @dataclass
@@ -61,390 +60,6 @@ class RenderConfig:
     noise_std: float = 0.004
     colour_edge: float = 0.12
     lights: tuple = DEFAULT_LIGHTS
-
-
-@dataclass
-class Hits:
-    """Ray-cast results for n rays.
-
-    Attributes:
-        t: (n,) ray parameter (inf on a miss); P: (n, 3) hit points, centre-camera frame, metres.
-        geom: (n,) geometry index (-1 on a miss); tri: (n,) global triangle index.
-        part: (n,) global part index (-1 on a miss).
-        Ng, Ns: (n, 3) geometric and shading normals, both facing the ray origin.
-    """
-
-    t: np.ndarray
-    P: np.ndarray
-    geom: np.ndarray
-    tri: np.ndarray
-    part: np.ndarray
-    Ng: np.ndarray
-    Ns: np.ndarray
-
-    @property
-    def hit(self) -> np.ndarray:
-        return self.geom >= 0
-
-    def take(self, sel) -> "Hits":
-        return Hits(self.t[sel], self.P[sel], self.geom[sel], self.tri[sel], self.part[sel], self.Ng[sel], self.Ns[sel])
-
-
-class SceneGeometry:
-    """The set and the object placed in the centre camera frame for one frame, ready to ray cast.
-
-    Args:
-        surfaces: static set surfaces (base frame) followed by the object surfaces.
-        surface_to_cam: one (4, 4) transform per surface (its frame → centre camera).
-        cam_to_base: (4, 4) centre camera → base frame (for the room and the lights).
-        room, lights: lighting (base frame).
-    """
-
-    def __init__(self, surfaces: list[Surface], surface_to_cam: list[np.ndarray], cam_to_base: np.ndarray,
-                 room: Room, lights: tuple[AreaLight, ...]):
-        import open3d as o3d
-
-        self.o3d = o3d
-        self.scene = o3d.t.geometry.RaycastingScene()
-        self.cam_to_base = np.asarray(cam_to_base, dtype=np.float64)
-        self.room = room
-        self.object_scene = None  # the tracked object alone (to find what it shadows)
-        V, N, F, tri_part, part_list, local_from_cam, is_obj = [], [], [], [], [], [], []
-        voff = 0
-        for surf, T in zip(surfaces, surface_to_cam):
-            m = surf.mesh.transformed(T)
-            verts = o3d.core.Tensor(m.vertices.astype(np.float32))
-            tris = o3d.core.Tensor(m.triangles.astype(np.uint32))
-            gid = self.scene.add_triangles(verts, tris)
-            assert gid == len(F), "Open3D geometry ids are expected to count up from 0"
-            if surf.is_object:
-                if self.object_scene is None:
-                    self.object_scene = o3d.t.geometry.RaycastingScene()
-                self.object_scene.add_triangles(verts, tris)
-            V.append(m.vertices)
-            N.append(m.normals)
-            F.append(m.triangles + voff)
-            voff += len(m.vertices)
-            tri_part.append(m.part + len(part_list))
-            cam_to_surface = np.linalg.inv(T)
-            for p in surf.parts:
-                part_list.append(p)
-                local_from_cam.append(p.local_from_surface @ cam_to_surface)
-                is_obj.append(surf.is_object)
-        self.V = np.concatenate(V)
-        self.N = np.concatenate(N)
-        self.N32 = np.ascontiguousarray(self.N, dtype=np.float32)
-        self.F = np.concatenate(F)
-        self.tri_offset = np.cumsum([0] + [len(f) for f in F[:-1]])
-        self.tri_part = np.concatenate(tri_part)
-        self.parts = part_list
-        self.local_from_cam = np.stack(local_from_cam)
-        self.part_is_object = np.asarray(is_obj, dtype=bool)
-        mats = [p.material for p in part_list]
-        self.mat_rough = np.array([m.roughness for m in mats], np.float32)
-        self.mat_metal = np.array([m.metallic for m in mats], np.float32)
-        self.mat_spec = np.array([m.specular for m in mats], np.float32)
-        self.mat_cc = np.array([m.clearcoat for m in mats], np.float32)
-        self.mat_cc_rough = np.array([m.clearcoat_roughness for m in mats], np.float32)
-        self.mat_ir = np.array([m.ir_reflectance for m in mats], np.float32)
-        self.mat_mirror = np.array([m.mirror_like for m in mats], bool)
-        base_to_cam = np.linalg.inv(self.cam_to_base)
-        self.lights = lights
-        self.light_pos = np.array([base_to_cam[:3, :3] @ np.asarray(l.position) + base_to_cam[:3, 3] for l in lights])
-        self.light_rgb = np.array([np.asarray(l.colour) * l.power for l in lights], np.float32)
-        self.light_radius = np.array([l.radius for l in lights], np.float32)
-        self.object_corners: np.ndarray | None = None   # (8, 3) box corners of the object, set by object_geometry
-        self.object_sphere: tuple | None = None         # (centre (3,), radius) bounding the object
-        self.object_vertices: np.ndarray | None = None  # (n, 3) object mesh vertices, centre-camera frame
-
-    # --- ray casting ----------------------------------------------------------------------------
-    def cast(self, O: np.ndarray, D: np.ndarray) -> Hits:
-        """Cast rays O + t·D (O (n, 3) or (3,), D (n, 3)); normals are turned to face the origin."""
-        o3d = self.o3d
-        D = np.asarray(D, dtype=np.float32)
-        O = np.broadcast_to(np.asarray(O, dtype=np.float32), D.shape)
-        r = self.scene.cast_rays(o3d.core.Tensor(np.ascontiguousarray(np.concatenate([O, D], 1))))
-        t = r["t_hit"].numpy().astype(np.float64)
-        gid = r["geometry_ids"].numpy().astype(np.int64)
-        hit = np.isfinite(t) & (gid != int(o3d.t.geometry.RaycastingScene.INVALID_ID))
-        gid = np.where(hit, gid, -1)
-        prim = np.where(hit, r["primitive_ids"].numpy().astype(np.int64), 0)
-        uv = r["primitive_uvs"].numpy()
-        tri = np.where(hit, self.tri_offset[np.maximum(gid, 0)] + prim, 0)
-        P = (O + D * np.where(hit, t, 0.0)[:, None]).astype(np.float64)
-        Ng = np.ascontiguousarray(r["primitive_normals"].numpy(), dtype=np.float32)
-        Ns = np.empty_like(Ng)
-        kernels.interpolate_normals(self.N32, self.F, tri, np.ascontiguousarray(uv, dtype=np.float32), hit, Ng,
-                                    np.ascontiguousarray(D, dtype=np.float32), Ns)
-        part = np.where(hit, self.tri_part[tri], -1)
-        return Hits(np.where(hit, t, np.inf), P, gid, tri, part, Ng, Ns)
-
-    def occluded(self, O: np.ndarray, D: np.ndarray, tfar: float = 0.999, object_only: bool = False) -> np.ndarray:
-        """(n,) bool: is anything (only the object, with object_only) hit along O + t·D for t in (0, tfar)?"""
-        o3d = self.o3d
-        scene = self.object_scene if object_only else self.scene
-        if scene is None:
-            return np.zeros(len(D), bool)
-        rays = np.ascontiguousarray(np.concatenate([np.broadcast_to(O, D.shape), D], 1), dtype=np.float32)
-        return scene.test_occlusions(o3d.core.Tensor(rays), tnear=0.0, tfar=tfar).numpy().astype(bool)
-
-    # --- surface properties ---------------------------------------------------------------------
-    def albedo(self, h: Hits, footprint: np.ndarray) -> np.ndarray:
-        """(n, 3) linear albedo of hits (zeros on misses)."""
-        out = np.zeros((len(h.t), 3), np.float32)
-        order = np.argsort(h.part, kind="stable")
-        parts = h.part[order]
-        bounds = np.searchsorted(parts, np.arange(len(self.parts) + 1))
-        for p in range(len(self.parts)):
-            a, b = bounds[p], bounds[p + 1]
-            if a == b:
-                continue
-            idx = order[a:b]
-            T = self.local_from_cam[p]
-            P = h.P[idx] @ T[:3, :3].T + T[:3, 3]
-            N = h.Ns[idx].astype(np.float64) @ T[:3, :3].T
-            out[idx] = self.parts[p].texture.albedo(P, N, footprint[idx])
-        return out
-
-    def to_base_dir(self, d: np.ndarray) -> np.ndarray:
-        return d @ self.cam_to_base[:3, :3].T
-
-    def to_base_point(self, P: np.ndarray) -> np.ndarray:
-        return P @ self.cam_to_base[:3, :3].T + self.cam_to_base[:3, 3]
-
-    def is_object(self, h: Hits) -> np.ndarray:
-        return np.where(h.part >= 0, self.part_is_object[np.maximum(h.part, 0)], False)
-
-
-# --- light visibility (soft shadows) and ambient occlusion ------------------------------------------
-def light_occlusion(geom: SceneGeometry, h: Hits, n_samples: int, angles: np.ndarray,
-                    object_only: bool = False) -> np.ndarray:
-    """(n, L, k) bool: which of the k shadow rays from each hit to each area light are blocked.
-
-    Each point uses the same stratified disk samples, rotated about its line of sight to the light by
-    its own angle (angles (n, L)), so the penumbra shows neither banding nor a repeated pattern.
-    With object_only, only the tracked object is tested (same rays).
-    """
-    n = len(h.t)
-    L = len(geom.lights)
-    occ = np.zeros((n, L, max(n_samples, 0)), bool)
-    if n == 0 or n_samples <= 0:
-        return occ
-    base_to_cam = np.linalg.inv(geom.cam_to_base)
-    O32 = np.ascontiguousarray(h.P + h.Ng * EPS_OFFSET, dtype=np.float32)
-    D = np.empty((n_samples, n, 3), np.float32)
-    for li, light in enumerate(geom.lights):
-        pts = light.samples(n_samples) @ base_to_cam[:3, :3].T + base_to_cam[:3, 3]  # (k, 3) cam frame
-        c = geom.light_pos[li]
-        axis = c - h.P
-        axis /= np.linalg.norm(axis, axis=1, keepdims=True)
-        kernels.disk_sample_rays(np.ascontiguousarray(pts - c), np.ascontiguousarray(axis, dtype=np.float32),
-                                 np.ascontiguousarray(angles[:, li], dtype=np.float32), c, O32, D)
-        o = geom.occluded(np.broadcast_to(O32, D.shape).reshape(-1, 3), D.reshape(-1, 3), object_only=object_only)
-        occ[:, li, :] = o.reshape(n_samples, n).T
-    return occ
-
-
-def ao_occlusion(geom: SceneGeometry, h: Hits, n_samples: int, radius: float, rot: np.ndarray,
-                 object_only: bool = False) -> np.ndarray:
-    """(n, k) bool: which cosine-distributed rays of length `radius` (rotated by rot (n,)) hit something."""
-    n = len(h.t)
-    if n == 0 or n_samples <= 0:
-        return np.zeros((n, max(n_samples, 0)), bool)
-    N = h.Ng.astype(np.float64)
-    a = np.cross(N, np.where(np.abs(N[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]]))
-    a /= np.linalg.norm(a, axis=1, keepdims=True)
-    b = np.cross(N, a)
-    O = h.P + N * EPS_OFFSET
-    k = np.arange(n_samples)
-    u = (k + 0.5) / n_samples
-    r = np.sqrt(u)[:, None]
-    phi = rot[None, :] + (k * np.pi * (3 - np.sqrt(5)))[:, None]  # (k, n)
-    D = (a[None] * (r * np.cos(phi))[..., None] + b[None] * (r * np.sin(phi))[..., None]
-         + N[None] * np.sqrt(1 - u)[:, None, None]) * radius
-    occ = geom.occluded(np.broadcast_to(O, D.shape).reshape(-1, 3), D.reshape(-1, 3), tfar=1.0,
-                        object_only=object_only)
-    return occ.reshape(n_samples, n).T
-
-
-def light_visibility(geom: SceneGeometry, h: Hits, n_samples: int, rng: np.random.Generator) -> np.ndarray:
-    """(n, L) fraction of each area light's disk visible from the hit points (1 where n_samples = 0)."""
-    if n_samples <= 0:
-        return np.ones((len(h.t), len(geom.lights)), np.float32)
-    occ = light_occlusion(geom, h, n_samples, rng.uniform(0, 2 * np.pi, (len(h.t), len(geom.lights))))
-    return (1.0 - occ.mean(axis=2)).astype(np.float32)
-
-
-def ambient_occlusion(geom: SceneGeometry, h: Hits, n_samples: int, radius: float,
-                      rng: np.random.Generator) -> np.ndarray:
-    """(n,) 1 − fraction of cosine-distributed rays of length `radius` that hit something."""
-    if n_samples <= 0:
-        return np.ones(len(h.t), np.float32)
-    occ = ao_occlusion(geom, h, n_samples, radius, rng.uniform(0, 2 * np.pi, len(h.t)))
-    return (1.0 - occ.mean(axis=1)).astype(np.float32)
-
-
-@dataclass
-class LightCache:
-    """Visibility and ambient occlusion at the centre view's surface points (see module docstring)."""
-
-    K: np.ndarray
-    H: int
-    W: int
-    P: np.ndarray       # (H*W, 3) centre hit points (nan on a miss)
-    geom: np.ndarray    # (H*W,)
-    vis: np.ndarray     # (H*W, L)
-    ao: np.ndarray      # (H*W,)
-
-    def __post_init__(self):
-        self.P32 = np.ascontiguousarray(np.nan_to_num(self.P, nan=1e6), dtype=np.float32)
-        self.vis = np.ascontiguousarray(self.vis, dtype=np.float32)
-        self.ao = np.ascontiguousarray(self.ao, dtype=np.float32)
-
-    def lookup(self, h: Hits) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(found (n,), vis (n, L), ao (n,)) for hits seen from any view."""
-        n = len(h.t)
-        found = np.empty(n, bool)
-        vis = np.empty((n, self.vis.shape[1]), np.float32)
-        ao = np.empty(n, np.float32)
-        kernels.cache_lookup(np.ascontiguousarray(h.P, dtype=np.float32), h.geom, h.hit, float(self.K[0, 0]),
-                             float(self.K[1, 1]), float(self.K[0, 2]), float(self.K[1, 2]), self.W, self.H,
-                             self.P32, self.geom, self.vis, self.ao, found, vis, ao)
-        return found, vis, ao
-
-
-def visibility_and_ao(geom: SceneGeometry, h: Hits, cfg: RenderConfig, rng: np.random.Generator,
-                      cache: LightCache | None) -> tuple[np.ndarray, np.ndarray]:
-    """Per-hit light visibility (n, L) and AO (n,): from the cache where it applies, cast otherwise."""
-    n = len(h.t)
-    vis = np.ones((n, len(geom.lights)), np.float32)
-    ao = np.ones(n, np.float32)
-    todo = h.hit.copy()
-    if cache is not None:
-        found, v, a = cache.lookup(h)
-        vis[found], ao[found] = v[found], a[found]
-        todo &= ~found
-    if np.any(todo):
-        # Points the cache does not know (disocclusions, samples at silhouettes) are few and small:
-        # half the samples are enough for them.
-        k_vis = cfg.shadow_samples if cache is None else max(1, cfg.shadow_samples // 2)
-        k_ao = cfg.ao_samples if cache is None else max(1, cfg.ao_samples // 2)
-        sub = h.take(todo)
-        vis[todo] = light_visibility(geom, sub, k_vis if cfg.shadow_samples else 0, rng)
-        ao[todo] = ambient_occlusion(geom, sub, k_ao if cfg.ao_samples else 0, cfg.ao_radius, rng)
-    return vis, ao
-
-
-# --- shading ------------------------------------------------------------------------------------
-def _normalize(v: np.ndarray) -> np.ndarray:
-    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
-
-
-def _f32(x) -> np.ndarray:
-    return np.ascontiguousarray(x, dtype=np.float32)
-
-
-@dataclass
-class Lighting:
-    """What lights a shading pass: point-like lights (centre-camera frame) and the room around.
-
-    Attributes:
-        pos: (L, 3) light centres, metres; rgb: (L, 3) radiant intensity; radius: (L,) disk radii.
-        room: the environment (RGB for the subviews, a grey copy for the infrared sensor).
-        albedo: optional f(albedo (n, 3), part (n,)) -> (n, 3) applied to every looked-up albedo
-            (the infrared pass turns colours into near-infrared reflectance).
-        secondary_weight: optional f(points (m, 3)) -> (m, L) weights of the lights at the hits of
-            reflected rays (the dot pattern of the projector); 1 when absent.
-    """
-
-    pos: np.ndarray
-    rgb: np.ndarray
-    radius: np.ndarray
-    room: Room
-    albedo: object = None
-    secondary_weight: object = None
-
-    @staticmethod
-    def of(geom: "SceneGeometry") -> "Lighting":
-        return Lighting(geom.light_pos, geom.light_rgb, geom.light_radius, geom.room)
-
-
-def _albedo(geom: SceneGeometry, h: Hits, footprint: np.ndarray, lighting: Lighting) -> np.ndarray:
-    alb = geom.albedo(h, footprint)
-    if lighting.albedo is not None:
-        alb = lighting.albedo(alb, h.part)
-    return alb
-
-
-def _simple_radiance(geom: SceneGeometry, h: Hits, O: np.ndarray, D: np.ndarray, footprint: np.ndarray,
-                     lighting: Lighting) -> np.ndarray:
-    """Cheap radiance for reflected rays: Lambert under the (unshadowed) lights + ambient; room on a miss."""
-    alb = _albedo(geom, h, footprint, lighting)
-    alb *= np.where(h.hit, 1 - geom.mat_metal[np.maximum(h.part, 0)], 0)[:, None]
-    P = np.where(h.hit[:, None], h.P, np.broadcast_to(O, h.P.shape))
-    if lighting.secondary_weight is not None:
-        light_w = lighting.secondary_weight(P)
-    else:
-        light_w = np.ones((len(h.t), len(lighting.pos)), np.float32)
-    lv, rl, irr, lo, hi, c = lighting.room.kernel_args()
-    R = geom.cam_to_base
-    return kernels.simple_kernel(_f32(P), _f32(h.Ns), _f32(alb), h.hit, _f32(D), _f32(lighting.pos),
-                                 _f32(lighting.rgb), _f32(light_w), R[:3, :3].copy(), R[:3, 3].copy(),
-                                 lv, rl, irr, lo, hi, c, 1.0)
-
-
-def shade(geom: SceneGeometry, h: Hits, O: np.ndarray, D: np.ndarray, footprint: np.ndarray,
-          vis: np.ndarray, ao: np.ndarray, reflections: bool = True, lighting: Lighting | None = None) -> np.ndarray:
-    """(n, 3) linear radiance towards the ray origins.
-
-    Model (per hit; kernels.shade_kernel): for each light, irradiance × visibility ×
-    [(Lambert + GGX(α widened by the light's angular radius)·Smith·Schlick)·(1 − F_coat) + coat lobe],
-    + Lambert × ambient room light × AO, + reflection × split-sum BRDF (the coat's share separately).
-    Reflections of mirror-like materials are ray traced once (sharp), others use the prefiltered room.
-
-    Args:
-        h: hits of rays O + t·D; O (n, 3) or (3,), D (n, 3) (any length).
-        footprint: (n,) pixel footprint at the hit, metres (texture filtering).
-        vis: (n, L) light visibility; ao: (n,) ambient occlusion.
-        lighting: default: the scene's area lights and room.
-    """
-    lighting = Lighting.of(geom) if lighting is None else lighting
-    n = len(h.t)
-    out = np.zeros((n, 3), np.float32)
-    miss = ~h.hit
-    Dn = _normalize(np.asarray(D, dtype=np.float64))
-    if np.any(miss):
-        Ob = np.broadcast_to(O, D.shape)[miss]
-        out[miss] = lighting.room.radiance(geom.to_base_point(Ob), geom.to_base_dir(Dn[miss]))
-    if not np.any(h.hit):
-        return out
-    sel = h.hit
-    s = h.take(sel)
-    p = s.part
-    alb = _albedo(geom, s, footprint[sel], lighting)
-    V = -Dn[sel]
-    m = len(p)
-    refl = np.zeros((m, 3), np.float32)
-    ok_base = np.zeros(m, bool)
-    ok_cc = np.zeros(m, bool)
-    mirror = geom.mat_mirror[p] & reflections
-    if np.any(mirror):
-        N = s.Ns[mirror]
-        Vm = V[mirror]
-        R = 2 * np.sum(N * Vm, axis=1, keepdims=True) * N - Vm
-        Om = s.P[mirror] + s.Ng[mirror] * EPS_OFFSET
-        hr = geom.cast(Om, R)
-        refl[mirror] = _simple_radiance(geom, hr, Om, R, footprint[sel][mirror] * 2, lighting)
-        ok_base[mirror] = geom.mat_rough[p[mirror]] < 0.25
-        ok_cc[mirror] = geom.mat_cc_rough[p[mirror]] < 0.25
-    lv, rl, irr, lo, hi, c = lighting.room.kernel_args()
-    T = geom.cam_to_base
-    out[sel] = kernels.shade_kernel(
-        _f32(s.P), _f32(s.Ns), _f32(V), _f32(alb), geom.mat_rough[p], geom.mat_metal[p], geom.mat_spec[p],
-        geom.mat_cc[p], geom.mat_cc_rough[p], _f32(vis[sel]), _f32(ao[sel]), _f32(lighting.pos),
-        _f32(lighting.rgb), _f32(lighting.radius), T[:3, :3].copy(), T[:3, 3].copy(),
-        lv, rl, irr, lo, hi, c, refl, ok_base, ok_cc, 1.0)
-    return out
 
 
 # --- the light field ------------------------------------------------------------------------------
@@ -590,43 +205,6 @@ class LightFieldRender:
     depth_gt: np.ndarray
     geometry: SceneGeometry
     stats: dict
-
-
-def object_geometry(obj: SceneObject | None, set_surfaces: list[Surface], cam_to_base: np.ndarray,
-                    obj_to_base: np.ndarray | None, room: Room, lights=DEFAULT_LIGHTS) -> SceneGeometry:
-    """The SceneGeometry of one frame: the set (base frame) and the object at obj_to_base (or none)."""
-    base_to_cam = np.linalg.inv(cam_to_base)
-    surfaces = list(set_surfaces)
-    transforms = [base_to_cam] * len(set_surfaces)
-    if obj is not None:
-        surfaces.append(Surface(obj.mesh, obj.parts, is_object=True))
-        transforms.append(base_to_cam @ obj_to_base)
-    geom = SceneGeometry(surfaces, transforms, cam_to_base, room, lights)
-    if obj is not None:
-        lo, hi = obj.mesh.bounds()
-        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-        T = base_to_cam @ obj_to_base
-        geom.object_corners = corners @ T[:3, :3].T + T[:3, 3]
-        geom.object_vertices = obj.mesh.vertices @ T[:3, :3].T + T[:3, 3]
-        geom.object_sphere = (0.5 * (lo + hi) @ T[:3, :3].T + T[:3, 3], 0.5 * float(np.linalg.norm(hi - lo)))
-    else:
-        geom.object_corners = None
-        geom.object_sphere = None
-    return geom
-
-
-def _box_region(cam: Camera, corners: np.ndarray, pad: int) -> np.ndarray:
-    """(H·W,) bool: the padded bounding box of the projected corners (everything if any is behind)."""
-    W, H = cam.size
-    uv, z = cam.project(corners)
-    out = np.zeros((H, W), bool)
-    if np.any(z <= 1e-3):
-        out[:] = True
-        return out.reshape(-1)
-    x0, y0 = np.floor(uv.min(axis=0)).astype(int) - pad
-    x1, y1 = np.ceil(uv.max(axis=0)).astype(int) + pad
-    out[max(y0, 0):max(min(y1 + 1, H), 0), max(x0, 0):max(min(x1 + 1, W), 0)] = True
-    return out.reshape(-1)
 
 
 def _hull_region(cam: Camera, vertices: np.ndarray, pad: int) -> np.ndarray:

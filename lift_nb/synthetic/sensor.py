@@ -20,7 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .environment import dot_pattern
-from .render import EPS_OFFSET, Camera, Lighting, SceneGeometry, shade
+from .render import Camera
+from .scene import EPS_OFFSET, SceneGeometry
+from .shading import Lighting, shade
 
 
 @dataclass
