@@ -41,7 +41,7 @@ DIFFERENCES = [
     "* **DC term**: W = diag(e^l) for l ≥ 1 but 0 for the DC coefficient (the paper's e^0 = 1 sends ~1/3 of a "
     "Lambertian colour to DC); λ = 1e-2 instead of 1e-4 (table above); fit degree 2 as in the paper (code: 3), "
     "render degree 3.",
-    "* **Initial Gaussians**: at most 4096 (`fast`; `paper`: 15 000), seeded uniform subsample, scales × √(N/kept); "
+    "* **Initial Gaussians**: at most 4096 (`fast`; `paper`: 15 000), stratified subsample (one point per image cell), scales × √(N/kept); "
     "robust depth-outlier filter (4 robust σ around the median) instead of the code's one-sided mean + 2σ; "
     "opacity 0.7 (code 0.1); identity rotations (code: random unnormalised quaternions).",
     "* **Training**: AdamW as a small function (identical arithmetic to torch.optim.AdamW, tested) so that pruning "

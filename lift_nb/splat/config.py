@@ -46,7 +46,7 @@ class SHInitConfig:
         init_opacity: opacity of every initial Gaussian (code: 0.1). 0.7 makes the one-per-pixel
             splats a nearly opaque surface from the start; with the paper's small opacity learning
             rate (0.5 × 1e-3 on logits) opacity barely moves in a few hundred steps, so its initial
-            value matters (tuning on the procedural box: 0.5 → 0.7 gained 1.3 dB held-out PSNR).
+            value matters (a tuning run on the procedural box: 0.5 → 0.7 gained 1.3 dB held-out PSNR).
         footprint_scale: initial isotropic scale = footprint_scale · Z/f (the back-projected pixel
             footprint) · sqrt(N_cloud / N_kept) (so a subsampled cloud still covers the surface).
             Orientations start as the identity: isotropic Gaussians have no preferred axis, and
@@ -124,8 +124,8 @@ class TrainConfig:
     Attributes:
         steps: optimisation steps.
         views_per_step: random training views rendered per step; None: all training views. 8 by
-            default: half the cost of 16 for −0.2 dB held-out PSNR on the procedural box and none
-            on the synthetic box (reports/training.md).
+            default: half the cost of 16 for −0.24 dB held-out PSNR on the procedural box and
+            −0.06 dB on the synthetic box (reports/training.md).
         n_heldout: views held out for evaluation, spread over the grid (:func:`heldout_views`);
             they are used neither for SH initialisation nor for training. 0: train on all views.
         crop_to_object: crop every view to the bounding box of the union of the object masks.
@@ -138,8 +138,8 @@ class TrainConfig:
         lr_opacity: opacity logits (paper: 0.5 × lr_means).
         lr_sh_dc, lr_sh_rest: DC and degree ≥ 1 coefficients once unfrozen (3DGS: 2.5e-3 and
             2.5e-3 / 20; code: 1e-4 for all). 1e-2 and 5e-4 here: colour trains only from step 50
-            and `fast` has 200 steps; on the procedural box this gained ~2 dB held-out PSNR over
-            3DGS's values (reports/training.md).
+            and `fast` has 200 steps; in a tuning run on the procedural box this gained 1.8 dB
+            held-out PSNR over 3DGS's values.
         sh_unfreeze_every: SH degree l is trained from step (l + 1)·every on (degree 0 first);
             before that the coefficients keep their initial values (and still render).
         lr_schedule: learning rate of the means: "constant" (paper) or "cosine" (from lr_means to

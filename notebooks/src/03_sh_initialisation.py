@@ -102,7 +102,8 @@ nb.savefig(fig, "dc_only_renders")
 # %% [markdown]
 # ## Step 4 · the effect of λ and the degree
 # The same rays refitted for several λ, degrees and both DC weights. Without the ridge the normal
-# equations are numerically singular (condition numbers of $10^{7}$ to $10^{17}$); a tiny λ lets the
+# equations are hopeless: condition numbers of about $10^{7}$ for degree 1 and $10^{14}$ for degree 2,
+# and degree 3 is numerically singular; a tiny λ lets the
 # nearly constant harmonics soak up ray-to-ray noise with large cancelling coefficients, which drags
 # the DC colour away from the rays' mean. λ = 1e-2 keeps the DC within a few thousandths of it for a
 # fit residual only slightly above the best one.
