@@ -139,6 +139,11 @@ def gaussians_3d_image(gaussians: Gaussians, path: str | Path, use_pyvista: bool
     cols = gaussian_colors(gaussians)
     if use_pyvista:
         try:
+            import os
+            import sys
+
+            if "vtkmodules" not in sys.modules:  # headless: EGL, not an X window (as the Makefile sets)
+                os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
             import pyvista as pv
 
             pv.OFF_SCREEN = True
@@ -147,9 +152,7 @@ def gaussians_3d_image(gaussians: Gaussians, path: str | Path, use_pyvista: bool
             plotter = pv.Plotter(off_screen=True, window_size=(640, 480))
             plotter.add_points(cloud, scalars="rgb", rgb=True, point_size=6, render_points_as_spheres=True)
             plotter.set_background("white")
-            plotter.camera_position = "xy"
-            plotter.camera.azimuth = 35
-            plotter.camera.elevation = 20
+            plotter.view_vector((1.0, 0.4, 0.6), viewup=(0.0, 1.0, 0.0))  # oblique, from the rig's right
             plotter.reset_camera()
             plotter.screenshot(str(path))
             plotter.close()
