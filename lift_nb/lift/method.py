@@ -77,3 +77,18 @@ class LiftMethod(Method):
 
     def set_velocity(self, rel: np.ndarray) -> None:
         self.tracker.last_rel = np.asarray(rel, dtype=np.float64)
+
+
+def _ablation(mode: str, help_text: str) -> type[LiftMethod]:
+    """A registered `lift-<mode>` method: the lift method with another default mode, so that
+    `lift bench --methods lift,lift-icp-only,...` runs the paper's ablations side by side."""
+    options_cls = dataclass(type(f"LiftOptions_{mode.replace('-', '_')}", (LiftOptions,),
+                                 {"__annotations__": {"mode": str}, "mode": mode}))
+    cls = type(f"LiftMethod_{mode.replace('-', '_')}", (LiftMethod,),
+               {"name": f"lift-{mode}", "help": help_text, "config_class": options_cls})
+    return register_method(cls)
+
+
+LiftNoOnlineTraining = _ablation("no-online-training", "ablation: SH-initialised Gaussians without online training")
+LiftNoShInit = _ablation("no-sh-init", "ablation: colourless Gaussians trained from scratch (no SH initialisation)")
+LiftIcpOnly = _ablation("icp-only", "ablation: colored ICP on the raw light-field point clouds (no Gaussians)")

@@ -37,3 +37,20 @@ def test_track_writes_results_and_resumes(seq, tmp_path):
     assert m["frames"] == 3 and m["method"] == "lift" and m["ADDS_AUC"] > 0.9
     again = track_sequence(seq, out, "lift", TINY)
     assert again.computed == 0 and np.array_equal(again.poses, second.poses)
+
+
+def test_ablation_variants_are_registered_with_their_mode():
+    from lift_nb.tracking.registry import make_method
+
+    for mode in ("no-online-training", "no-sh-init", "icp-only"):
+        m = make_method(f"lift-{mode}", {"depth": "sensor"})
+        assert m.config.mode == mode and m.config.depth == "sensor"
+        assert m.config.to_config("gt").mode == mode
+    assert make_method("lift").config.mode == "full"
+
+
+def test_icp_only_variant_runs_through_the_loop(seq, tmp_path):
+    res = track_sequence(seq, tmp_path / "icp", "lift-icp-only", {"depth": "sensor"})
+    assert res.complete and res.metrics["ADDS_AUC"] > 0.9
+    rec = json.loads((tmp_path / "icp" / "frames.jsonl").read_text().splitlines()[1])
+    assert "refine" not in rec["info"]
