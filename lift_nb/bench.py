@@ -4,8 +4,8 @@
 ``out/runs/<depth_source>/<method>/<sequence>/`` (finished runs are reused, interrupted ones resume)
 and writes ``out/bench_<depth_source>.md`` and ``.csv``: ADD and ADD-S AUC (FoundationPose's
 101-threshold trapezoid, ``fp101``, over 0–0.1 m; lift_nb.metrics), mean absolute and relative
-rotation / translation errors, and the method's seconds per frame, per sequence and averaged over
-the sequences (each sequence weighs the same).
+rotation / translation errors, and the method's wall and CPU seconds per frame, per sequence and
+averaged over the sequences (each sequence weighs the same).
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ COLUMNS = [  # (csv key, markdown header, metrics.json key, scale, format)
     ("r_rel_deg", "ΔR_rel (°)", "R_rel_deg", 1.0, "{:.2f}"),
     ("t_rel_mm", "Δt_rel (mm)", "t_rel_m", 1000.0, "{:.2f}"),
     ("s_per_frame", "s/frame", "seconds_per_frame", 1.0, "{:.3f}"),
+    ("cpu_s_per_frame", "CPU s/frame", "cpu_seconds_per_frame", 1.0, "{:.3f}"),
 ]
 
 
@@ -84,7 +85,8 @@ def format_table(rows: list, depth_source: str, note: str = "") -> str:
              f"AUC variant: `{HEADLINE_VARIANT}` (FoundationPose: accuracy at 101 thresholds 0…{AUC_MAX} m, "
              "trapezoid, ÷0.1; mesh vertices of `object.ply` as model points). ΔR/Δt: means over frames "
              "(absolute) and over consecutive pairs (relative, object frame), as in the paper's Table 1. "
-             "s/frame: the method's time per tracked frame (frame 0 is the ground-truth start).", ""]
+             "s/frame: the method's wall time per tracked frame (frame 0 is the ground-truth start); CPU "
+             "s/frame: its process time (all threads). The machine may be shared: compare CPU times.", ""]
     if note:
         lines += [note, ""]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]

@@ -5,7 +5,7 @@ and writes the result files of lift_nb.io.results into OUT:
 
     run.json         settings of the run (method, its config, depth source, sequence), state
     frames.jsonl     one record per frame, appended as soon as the frame is done: pose, the motion
-                     into it, seconds (method step, loading), the method's info
+                     into it, seconds (method step: wall and CPU; loading), the method's info
     poses.npy/.txt   (N, 4, 4) obj_to_cam, once every frame is done
     metrics.json     lift_nb.metrics.evaluate against object_poses/ with SEQ/object.ply
     results_bop.csv  BOP format (time = the method's seconds for the frame)
@@ -141,11 +141,11 @@ def track_sequence(seq_path, out, method: str | Method = "icp", options: dict | 
     if k < stop:
         if k == 0:
             fr, t_load = load(0)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             info = m.init(fr, init_pose) or {}
-            dt = time.perf_counter() - t0
-            rec = {"frame": 0, "pose": _pose16(init_pose), "rel": None, "step_s": dt, "load_s": t_load,
-                   "time": time.time(), "info": info}
+            dt, dc = time.perf_counter() - t0, time.process_time() - c0
+            rec = {"frame": 0, "pose": _pose16(init_pose), "rel": None, "step_s": dt, "step_cpu_s": dc,
+                   "load_s": t_load, "time": time.time(), "info": info}
             flog.append(rec)
             records.append(rec)
             computed += 1
@@ -160,14 +160,14 @@ def track_sequence(seq_path, out, method: str | Method = "icp", options: dict | 
             say(f"resuming after frame {k - 1}")
         for i in range(k, stop):
             fr, t_load = load(i)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             pose, info = m.step(fr)
-            dt = time.perf_counter() - t0
+            dt, dc = time.perf_counter() - t0, time.process_time() - c0
             pose = check_rigid(pose, f"pose returned by {m.name} for frame {i}", tol=1e-3)
             prev = np.array(records[-1]["pose"]).reshape(4, 4)
             rel = pose @ np.linalg.inv(prev)
-            rec = {"frame": i, "pose": _pose16(pose), "rel": _pose16(rel), "step_s": dt, "load_s": t_load,
-                   "time": time.time(), "info": info or {}}
+            rec = {"frame": i, "pose": _pose16(pose), "rel": _pose16(rel), "step_s": dt, "step_cpu_s": dc,
+                   "load_s": t_load, "time": time.time(), "info": info or {}}
             flog.append(rec)
             records.append(rec)
             computed += 1
@@ -192,8 +192,10 @@ def _finish(out: Path, seq, poses: np.ndarray, records: list, settings: dict) ->
     points = read_mesh_vertices(seq.mesh_path) if seq.mesh_path is not None else None
     metrics = evaluate(poses, seq.obj_to_cam, points)
     steps = times[1:] if len(times) > 1 else times
+    cpu = [r.get("step_cpu_s") for r in records[1:]]
     metrics.update(method=settings["method"], depth_source=settings["depth_source"], sequence=Path(seq.root).name,
                    seconds_per_frame=float(np.mean(steps)) if len(steps) else None,
+                   cpu_seconds_per_frame=float(np.mean(cpu)) if cpu and None not in cpu else None,
                    seconds_init=float(times[0]) if len(times) else None,
                    mesh=str(seq.mesh_path) if seq.mesh_path is not None else None)
     write_metrics(out, metrics)

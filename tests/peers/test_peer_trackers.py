@@ -103,6 +103,7 @@ def test_run_files_and_bop_csv(slide, tmp_path):
     m = json.loads((out / "metrics.json").read_text())
     assert m["method"] == "icp" and m["depth_source"] == "gt" and m["auc_variant"] == "fp101"
     assert m["seconds_per_frame"] == pytest.approx(np.mean([r["step_s"] for r in recs[1:]]))
+    assert m["cpu_seconds_per_frame"] == pytest.approx(np.mean([r["step_cpu_s"] for r in recs[1:]]))
 
 
 class _Crash(Exception):
