@@ -74,6 +74,28 @@ def jit_times() -> tuple[float, float]:
     return runs[0], runs[1]
 
 
+def summary(by, n0, scaling, load_before, load_after) -> list[str]:
+    """Plain-words verdict on the two targets, from the measured numbers."""
+    f, t, c, _ = by[(n0, "cpu")]
+    out = []
+    if (n0, "torch") in by:
+        _, tt, tc, _ = by[(n0, "torch")]
+        verdict = "met" if min(tt / t, tc / c) >= 20 else "NOT met"
+        out.append(f"* cpu vs torch, fwd+bwd at N={n0}: {tt / t:.0f}× in wall time and {tc / c:.0f}× in CPU time "
+                   f"(target ≥ 20×: {verdict}).")  # fmt: skip
+    verdict = "met" if t < 1.0 else "NOT met on this run"
+    threads = scaling[-1][0]
+    out.append(f"* cpu fwd+bwd over 81 views at N={n0}: {t:.2f} s wall (target < 1 s on 2 cores: {verdict}); the "
+               f"pass costs {c:.2f} CPU-seconds summed over {threads} worker threads.")  # fmt: skip
+    if len(scaling) == 2 and scaling[1][2] > 0.8 * scaling[0][2]:
+        out.append(f"* With the machine loaded ({load_before} before, {load_after} after) the process did not get "
+                   f"{threads} free cores: {threads} threads were no faster than 1, so the wall times above are "
+                   "what a busy shared machine gives, not the 2-core figure; on two free cores it would be about "
+                   f"{c / threads:.2f} s ({c:.2f} CPU-s / {threads}) if the threads scaled perfectly, which this run "
+                   "could not verify.")  # fmt: skip
+    return out
+
+
 def load_average() -> str:
     try:
         return " / ".join(f"{x:.1f}" for x in os.getloadavg())
@@ -171,6 +193,7 @@ def main() -> int:
         lines += ["", f"cpu vs torch at N={n}, all 81 views: median |Δrgb| {median:.1e}, max {worst:.1e}; {n_big} of "
                   f"{n_pix} pixels differ by more than 1e-4 (a contribution right at the alpha = 1/255 skip threshold,"
                   " where float32 rounding decides; a discontinuity every 3DGS rasterizer has)."]  # fmt: skip
+    lines += ["", "## Summary", ""] + summary(by, sizes[0], scaling, load_before, load_after)
     lines += [
         "",
         "## cpu backend: threads and tile size (N = 4096)",
