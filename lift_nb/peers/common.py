@@ -164,7 +164,11 @@ class PeerTracker(Method):
             rel, ok = pred, False
             info["flags"].append("too_few_points")
         else:
-            rel, reg_info, ok = self.register(self.prev, curr, pred)
+            try:
+                rel, reg_info, ok = self.register(self.prev, curr, pred)
+            except _library_errors() as exc:  # degenerate input (no correspondences): a lost frame
+                rel, reg_info, ok = pred, {"error": str(exc).strip()[:200]}, False
+                info["flags"].append("registration_error")
             info.update(reg_info)
             if ok:
                 dr, dt = motion_distance(rel, pred)
@@ -180,6 +184,13 @@ class PeerTracker(Method):
         self.prev = curr
         info["state"] = self.state_dict()
         return self.pose.copy(), info
+
+
+def _library_errors() -> tuple:
+    """The exception types Open3D and OpenCV raise for degenerate registration input."""
+    import cv2
+
+    return (RuntimeError, cv2.error)
 
 
 def scaled_voxels(size: float, fractions=(1 / 12, 1 / 25, 1 / 50)) -> list[float]:

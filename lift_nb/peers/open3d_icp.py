@@ -71,12 +71,18 @@ class _Icp(PeerTracker):
             crit = reg.ICPConvergenceCriteria(relative_fitness=1e-6, relative_rmse=1e-6, max_iteration=int(iters))
             dist = cfg.max_corr_voxels * voxel
             before = reg.evaluate_registration(src, tgt, dist, T)
-            if self.colored:
-                est = reg.TransformationEstimationForColoredICP(cfg.lambda_geometric, kernel)
-                out = reg.registration_colored_icp(src, tgt, dist, T, est, crit)
-            else:
-                est = reg.TransformationEstimationPointToPlane(kernel)
-                out = reg.registration_icp(src, tgt, dist, T, est, crit)
+            try:
+                if self.colored:
+                    est = reg.TransformationEstimationForColoredICP(cfg.lambda_geometric, kernel)
+                    out = reg.registration_colored_icp(src, tgt, dist, T, est, crit)
+                else:
+                    est = reg.TransformationEstimationPointToPlane(kernel)
+                    out = reg.registration_icp(src, tgt, dist, T, est, crit)
+            except RuntimeError:  # Open3D raises when no point has a correspondence at this level
+                levels.append({"voxel_m": voxel, "fitness_before": float(before.fitness), "rejected": True,
+                               "error": "no correspondences"})
+                res = before
+                continue
             level = {"voxel_m": voxel, "fitness_before": float(before.fitness), "fitness": float(out.fitness),
                      "inlier_rmse": float(out.inlier_rmse), "points": [len(src.points), len(tgt.points)]}
             # A level whose solve runs away (a sparse coarse cloud of a box: point-to-plane is

@@ -211,3 +211,25 @@ def test_peer_falls_back_to_the_prediction_without_points(slide):
     assert "too_few_points" in info["flags"] and not info["registered"]
     rel1 = p1 @ np.linalg.inv(seq.obj_to_cam[0])
     assert np.allclose(p2, rel1 @ p1, atol=1e-9)
+
+
+@pytest.mark.parametrize("method", PEERS)
+def test_a_lost_frame_does_not_stop_the_run(method, slide):
+    """The object jumps 30 cm away (no correspondences at all): the libraries fail, the peer logs it
+    and keeps the constant-velocity prediction instead of raising."""
+    seq = LiftSequence(slide, depth_source="gt")
+    m = make_method(method)
+    f0, f1, f2 = (Frame.from_sequence(seq, i, "gt") for i in range(3))
+    m.init(f0, seq.obj_to_cam[0])
+    p1, _ = m.step(f1)
+    f2.depth = np.where(f2.depth > 0, f2.depth + 0.3, 0).astype(np.float32)
+    p2, info = m.step(f2)
+    assert np.all(np.isfinite(p2))
+    if method == "rgbd-odometry":
+        # Open3D's odometry reports success on the jump; the estimate stays near the prediction
+        # (the plausibility check only catches results far from it).
+        d = np.linalg.inv(p2) @ ((p1 @ np.linalg.inv(seq.obj_to_cam[0])) @ p1)
+        assert rotation_angle_deg(d[:3, :3]) < 5 and np.linalg.norm(d[:3, 3]) < 0.05
+        return
+    assert not info["registered"] and "fallback_to_prediction" in info["flags"], info
+    assert np.allclose(p2, (p1 @ np.linalg.inv(seq.obj_to_cam[0])) @ p1, atol=1e-9)
