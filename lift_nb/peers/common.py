@@ -32,7 +32,8 @@ class PeerConfig:
         outlier_neighbours, outlier_std: statistical outlier removal (Open3D) on the masked cloud.
         min_points: fewer valid object points than this and the frame is not registered (the
             prediction is used and the frame flagged).
-        max_jump_deg, max_jump_m: a result this far from the prediction is rejected as a failure.
+        max_jump_deg, max_jump_m: a result this far from the prediction (rotation; displacement of
+            the object's centre) is rejected as a failure.
     """
 
     constant_velocity: bool = True
@@ -109,10 +110,12 @@ def observe(frame: Frame, cfg: PeerConfig, size: float | None) -> Observation:
     return Observation(pts, cols, np.stack([xs, ys], 1), depth, frame.rgb, mask, np.asarray(K, dtype=np.float64))
 
 
-def motion_distance(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
-    """(degrees, metres) between two relative motions."""
+def motion_distance(a: np.ndarray, b: np.ndarray, centre: np.ndarray) -> tuple[float, float]:
+    """How far apart two frame-to-frame motions (camera frame) put the object: (degrees between
+    their rotations, metres between where they move the object's centre `centre` (3,))."""
     d = a @ np.linalg.inv(b)
-    return float(rotation_angle_deg(d[:3, :3])), float(np.linalg.norm(d[:3, 3]))
+    c = np.append(np.asarray(centre, dtype=np.float64), 1.0)
+    return float(rotation_angle_deg(d[:3, :3])), float(np.linalg.norm((a @ c - b @ c)[:3]))
 
 
 class PeerTracker(Method):
@@ -171,7 +174,7 @@ class PeerTracker(Method):
                 info["flags"].append("registration_error")
             info.update(reg_info)
             if ok:
-                dr, dt = motion_distance(rel, pred)
+                dr, dt = motion_distance(rel, pred, self.prev.points.mean(axis=0))
                 if dr > cfg.max_jump_deg or dt > cfg.max_jump_m:
                     ok = False
                     info["flags"].append("implausible_jump")

@@ -32,13 +32,15 @@ class OdometryConfig(PeerConfig):
             4-level schedule; see OpenCvOdometry).
         depth_diff_fraction: largest depth difference of a correspondence, as a fraction of the
             object size.
-        max_rotation_deg, max_translation_m: OpenCV's per-frame motion limits (beyond: failure).
+        max_rotation_deg, max_translation_m: OpenCV's per-frame motion limits (beyond: failure). They
+            bound the camera-frame transform, whose translation includes the lever arm of the
+            object's rotation about the camera (20° at 0.45 m is 0.16 m), hence the loose default.
     """
 
     iterations: tuple = (30, 20, 10)
     depth_diff_fraction: float = 0.25
     max_rotation_deg: float = 60.0
-    max_translation_m: float = 0.15
+    max_translation_m: float = 0.5
 
 
 def _depth_range(obs_a: Observation, obs_b: Observation, margin: float) -> tuple[float, float]:

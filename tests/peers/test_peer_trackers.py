@@ -233,3 +233,14 @@ def test_a_lost_frame_does_not_stop_the_run(method, slide):
         return
     assert not info["registered"] and "fallback_to_prediction" in info["flags"], info
     assert np.allclose(p2, (p1 @ np.linalg.inv(seq.obj_to_cam[0])) @ p1, atol=1e-9)
+
+
+def test_a_tumbling_throw_is_not_rejected_as_implausible(tmp_path):
+    """20° per frame about the object's own centre moves the camera-frame transform's translation by
+    ~15 cm (lever arm to the camera), but the object's centre by only ~1 cm: it must be accepted."""
+    root = tmp_path / "car_diffuse_throw"
+    generate_sequence(SequenceSpec("car_diffuse_throw", size=(160, 120), frames=3, views=(1, 1), seed=0), root)
+    res = track_sequence(root, tmp_path / "run", "cv-odometry", depth_source="gt")
+    flags = [f for r in res.records[1:] for f in r["info"]["flags"]]
+    assert "implausible_jump" not in flags
+    assert sum(r["info"]["registered"] for r in res.records[1:]) >= 1
