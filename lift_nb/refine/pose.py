@@ -30,9 +30,9 @@ base rate the colours absorb the misalignment and the pose gains less: on the te
 box, 24 steps from a 1.68 mm ADD error, pose only → 0.85 mm, appearance at ×0.1 → 0.91 mm, at ×1 →
 1.37 mm, and supervision "t" → 2.13 mm);
 the learning rate really decays ×0.1 every 20 steps (the reference passes the loss as the epoch, so it
-never decays); no per-image standardisation (our colours share one exposure), a per-pixel Dice-free
-L1 on masked images plus a soft-Dice coverage term against the true masks (the reference compares
-against all-ones masks).
+never decays); no per-image standardisation (our colours share one exposure); the loss is L1 against
+the masked images plus a soft-Dice coverage term against the true masks (the reference's alpha term
+compares with all-ones masks).
 """
 
 from __future__ import annotations
