@@ -75,9 +75,14 @@ def main(argv=None) -> int:
     lines.append(f"| empty set (once per sequence) | reuse | {bg_wall:.2f} | {bg_cpu:.2f} | 100 % |")
     lines.append(f"| active-stereo depth | — | {s_wall:.2f} | {s_cpu:.2f} | — |")
     lines.append(f"| write PNGs | — | {wr_wall:.2f} | {wr_cpu:.2f} | — |")
-    ratio = rows["full"][1] / max(rows["reuse"][1], 1e-9)
-    lines += ["", f"Re-using the empty set: **{ratio:.2f}x** less CPU per frame than a full render "
-                  f"(the same images up to shadow-sample noise; tests/synthetic/test_synthetic_render.py).", ""]
+    r_wall = rows["full"][0] / max(rows["reuse"][0], 1e-9)
+    r_cpu = rows["full"][1] / max(rows["reuse"][1], 1e-9)
+    lines += ["", f"Re-using the empty set: **{r_wall:.2f}x** faster per frame than a full render in wall time, "
+                  f"{r_cpu:.2f}x in CPU time (the same images up to shadow-sample noise; "
+                  "tests/synthetic/test_synthetic_render.py). CPU time counts every thread: Open3D's thread pool "
+                  "keeps spinning between its calls, so on an idle machine CPU time exceeds wall time and "
+                  "penalises the variant with more, smaller calls; on a loaded machine wall time is inflated "
+                  "instead. Compare both.", ""]
     text = "\n".join(lines)
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(text)
