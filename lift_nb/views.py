@@ -24,18 +24,14 @@ def object_box(masks: list[np.ndarray], margin: float = 0.1, min_margin: int = 4
         masks: arrays (..., H, W) bool (e.g. each frame's (S, T, H, W) masks).
         margin: extra border as a fraction of the box's longer side; min_margin: at least this many px.
     """
-    union = None
-    for m in masks:
-        m = np.asarray(m, dtype=bool).reshape(-1, *np.shape(m)[-2:]).any(axis=0)
-        union = m if union is None else (union | m)
-    if union is None or not union.any():
+    from .splat.views import object_crop_box
+
+    stack = np.concatenate([np.asarray(m, dtype=bool).reshape(-1, *np.shape(m)[-2:]) for m in masks]) \
+        if masks else np.zeros((0, 1, 1), bool)
+    if not stack.any():
         raise LiftDataError("no object pixel in any mask: cannot choose a crop")
-    ys, xs = np.nonzero(union)
-    H, W = union.shape
-    pad = max(min_margin, int(round(margin * max(np.ptp(xs) + 1, np.ptp(ys) + 1))))
-    x0, x1 = max(0, xs.min() - pad), min(W, xs.max() + 1 + pad)
-    y0, y1 = max(0, ys.min() - pad), min(H, ys.max() + 1 + pad)
-    return int(x0), int(y0), int(x1 - x0), int(y1 - y0)
+    _, _, w, h = object_crop_box(stack, 0)
+    return object_crop_box(stack, max(min_margin, int(round(margin * max(w, h)))))
 
 
 @dataclass
