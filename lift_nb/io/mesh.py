@@ -37,6 +37,15 @@ def read_mesh(path: str | Path):
     return V, np.asarray(mesh.triangles, dtype=np.int64)
 
 
+def read_mesh_vertex_colors(path: str | Path) -> np.ndarray | None:
+    """(N, 3) float64 vertex colours in [0, 1] of a mesh file, or None when it has none."""
+    import open3d as o3d
+
+    read_mesh_vertices(path)  # the same checks and errors
+    mesh = o3d.io.read_triangle_mesh(str(path))
+    return np.asarray(mesh.vertex_colors, dtype=np.float64) if mesh.has_vertex_colors() else None
+
+
 def write_mesh_ply(path: str | Path, vertices: np.ndarray, triangles: np.ndarray,
                    colors: np.ndarray | None = None) -> Path:
     """Write a binary PLY triangle mesh (vertices in metres, optional (N, 3) colours in [0, 1])."""

@@ -112,3 +112,46 @@ class SnapshotRecorder:
     def __call__(self, step, gaussians, info) -> None:
         if step + 1 in self.steps:
             self.record(step + 1, gaussians)
+
+
+def reference_model_renders(gaussians: Gaussians, vertices: np.ndarray, triangles: np.ndarray, obj_to_cam: np.ndarray,
+                            K: np.ndarray, width: int, height: int, angles_deg=(-40.0, -20.0, 0.0, 20.0, 40.0),
+                            vertex_colors: np.ndarray | None = None, backend: str = "auto") -> dict:
+    """Render one frame's Gaussians and the ground-truth mesh from cameras orbiting the object.
+
+    The cameras swing about the vertical (camera y) axis through the mesh's centre, so angle 0 is
+    the rig's centre view and ±40° look at sides the 5 mm rig barely sees (that is where a one-frame
+    reference model is expected to break).
+
+    Args:
+        gaussians: the frame's Gaussians, centre-camera frame.
+        vertices: (V, 3) mesh vertices, metres, object frame; triangles: (F, 3) int.
+        obj_to_cam: (4, 4) the frame's ground-truth object pose.
+        K: (3, 3) pinhole matrix of the subviews; width, height: pixels.
+        angles_deg: (C,) orbit angles.
+        vertex_colors: optional (V, 3) mesh colours in [0, 1].
+
+    Returns:
+        dict: "gaussians" (C, H, W, 3) float32 renders (black background), "alpha" (C, H, W),
+        "mesh" (C, H, W, 3), "mesh_mask" (C, H, W) bool, "angles_deg" (C,), "cam_to_centre" (C, 4, 4),
+        "coverage" (C,) fraction of mesh pixels the Gaussians cover with alpha > 0.5.
+    """
+    from ..geometry import check_rigid
+    from ..render.mesh_view import orbit_poses, render_mesh
+
+    T = check_rigid(obj_to_cam, "obj_to_cam")
+    V = np.asarray(vertices, dtype=np.float64)
+    centre = T[:3, :3] @ (0.5 * (V.min(0) + V.max(0))) + T[:3, 3]
+    poses = orbit_poses(centre, angles_deg)
+    mesh = render_mesh(V, triangles, K, width, height, poses, vertex_colors=vertex_colors, obj_to_cam=T)
+    dtype, device = gaussians.dtype, gaussians.device
+    with torch.no_grad(), torch_threads(1):
+        out = render(gaussians, torch.as_tensor(poses, dtype=dtype, device=device),
+                     torch.as_tensor(np.asarray(K), dtype=dtype, device=device), width, height, backend=backend)
+    rgb = out.rgb.clamp(0, 1).cpu().numpy().astype(np.float32)
+    alpha = out.alpha.cpu().numpy().astype(np.float32)
+    m = mesh["mask"]
+    coverage = np.array([float((alpha[k][m[k]] > 0.5).mean()) if m[k].any() else float("nan") for k in range(len(m))])
+    return {"gaussians": rgb, "alpha": alpha, "mesh": mesh["rgb"], "mesh_mask": m,
+            "angles_deg": np.atleast_1d(np.asarray(angles_deg, dtype=np.float64)), "cam_to_centre": poses,
+            "coverage": coverage}

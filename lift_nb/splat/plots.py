@@ -171,3 +171,36 @@ def gaussians_3d_image(gaussians: Gaussians, path: str | Path, use_pyvista: bool
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path, "matplotlib"
+
+
+def reference_model_figure(renders: dict, crop: bool = True, title: str = ""):
+    """Two rows: the Gaussians (top) and the ground-truth mesh (bottom) from each orbit angle of
+    :func:`lift_nb.splat.analysis.reference_model_renders`, cropped to the mesh's extent."""
+    import matplotlib.pyplot as plt
+
+    top, bottom, mask = renders["gaussians"], renders["mesh"], renders["mesh_mask"]
+    if crop and mask.any():
+        any_mask = mask.any(0) | (renders["alpha"] > 0.5).any(0)
+        rows, cols = np.where(any_mask.any(1))[0], np.where(any_mask.any(0))[0]
+        pad = 6
+        r0, r1 = max(rows[0] - pad, 0), min(rows[-1] + pad + 1, mask.shape[1])
+        c0, c1 = max(cols[0] - pad, 0), min(cols[-1] + pad + 1, mask.shape[2])
+        top, bottom = top[:, r0:r1, c0:c1], bottom[:, r0:r1, c0:c1]
+    C = len(top)
+    aspect = top.shape[1] / top.shape[2]
+    fig, axes = plt.subplots(2, C, figsize=(2.2 * C, 2.2 * 2 * aspect + 0.6), squeeze=False)
+    for k in range(C):
+        for row, (img, name) in enumerate(((top[k], "Gaussians"), (bottom[k], "mesh"))):
+            ax = axes[row, k]
+            ax.imshow(np.clip(img, 0, 1), interpolation="nearest")
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if row == 0:
+                ax.set_title(f"{renders['angles_deg'][k]:+.0f}° (covers {100 * renders['coverage'][k]:.0f}%)",
+                             fontsize=8)
+            if k == 0:
+                ax.set_ylabel(name, fontsize=9)
+    if title:
+        fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    return fig

@@ -103,8 +103,33 @@ if nb.is_interactive():
     display(Image(filename=str(png)))
 
 # %% [markdown]
+# ## Step 5 · the reference model against the object's mesh
+# The paper's reference-model figure: the frame's Gaussians rendered from cameras swung about the
+# object (0° is the rig's centre view) next to the ground-truth mesh ray-cast into the same cameras.
+# The rig spans 4 cm, so from ±40° we look at surfaces it saw only at grazing angles or not at all:
+# the coverage (share of mesh pixels under the splats' alpha > 0.5) says how much of the object one
+# frame's model holds.
+
+# %%
+from lift_nb.io import LiftSequence
+from lift_nb.io.mesh import read_mesh, read_mesh_vertex_colors
+from lift_nb.procedural import ProceduralScene, default_pose
+
+if smoke or not path:
+    (V, F), colors, obj_pose = ProceduralScene().box_mesh(), None, default_pose()
+else:
+    seq = LiftSequence(path)
+    (V, F), colors, obj_pose = read_mesh(seq.mesh_path), read_mesh_vertex_colors(seq.mesh_path), seq.obj_to_cam[frame]
+views = analysis.reference_model_renders(result.gaussians, V, F, obj_pose, lf.K, lf.W, lf.H, vertex_colors=colors)
+print("coverage per angle:", dict(zip(views["angles_deg"].tolist(), np.round(views["coverage"], 3).tolist())))
+fig = plots.reference_model_figure(views)
+nb.savefig(fig, "reference_model", caption="Frame-0 Gaussians (top) and the object mesh (bottom) from cameras "
+           "orbiting the object by -40 to +40 degrees, with the share of the mesh the splats cover")
+
+# %% [markdown]
 # ## What to try
 # * `preset = "paper"` on a GPU (`device = "cuda"`, gsplat backend): 1000 steps on every training view.
 # * `steps = 800` on the CPU: `benchmarks/training.py` compares it with the 200-step default.
 # * `SplatConfig.preset("fast", mask_loss="bce")`, or `lr_schedule="cosine"`.
 # * Set `n_heldout=0` to train on all 81 views, as the tracker does.
+* `path = "data/synthetic/jug_glossy_tilt"`: how much of the handle does one frame's model hold at ±40°?
