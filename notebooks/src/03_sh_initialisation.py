@@ -27,6 +27,7 @@ device = "cpu"  # the fit runs on the CPU (numpy + one batched torch solve)
 out_dir = "reports/03_sh_initialisation"  # figures go here
 path = ""  # LiFT sequence with masks, or empty for the procedural light field
 frame = 0  # frame of a LiFT sequence
+depth_source = "gt"  # sequence only: depth maps read, gt (exact depth_gt) or sensor (the simulated sensor)
 fit_degree = 2  # SH degree of the fit (paper: 2)
 ridge_lambda = 0.01  # lambda of the ridge term
 n_points_shown = 4  # points whose rays are plotted
@@ -41,7 +42,7 @@ from lift_nb.splat import SHInitConfig, init_gaussians, split_views
 from lift_nb.splat import analysis, plots
 
 out = nb.setup(out_dir, seed=seed)
-lf = procedural_lightfield() if (smoke or not path) else lift_nb.load_lightfield(path, frame=frame)
+lf = procedural_lightfield() if (smoke or not path) else lift_nb.load_lightfield(path, frame=frame, depth_source=depth_source)
 print(f"{lf.S}x{lf.T} views of {lf.W}x{lf.H} px, baseline {lf.baseline * 1000:.1f} mm")
 
 # %% [markdown]

@@ -26,6 +26,7 @@ device = "cpu"  # "cpu", "cuda" or "auto"
 out_dir = "reports/04_gaussian_training"  # figures and the PLY go here
 path = ""  # LiFT sequence with masks, or empty for the procedural light field
 frame = 0  # frame of a LiFT sequence
+depth_source = "gt"  # sequence only: depth maps read, gt (exact depth_gt) or sensor (the simulated sensor)
 preset = "fast"  # "fast" (CPU) or "paper" (1000 steps, all views, full resolution)
 steps = 200  # training steps (smoke mode uses 30)
 
@@ -40,7 +41,7 @@ from lift_nb.splat import SplatConfig, build_gaussians, split_views, train_gauss
 from lift_nb.splat import analysis, plots
 
 out = nb.setup(out_dir, seed=seed)
-lf = procedural_lightfield() if (smoke or not path) else lift_nb.load_lightfield(path, frame=frame)
+lf = procedural_lightfield() if (smoke or not path) else lift_nb.load_lightfield(path, frame=frame, depth_source=depth_source)
 cfg = SplatConfig.preset(preset, steps=30 if smoke else steps, device=device, seed=seed,
                          **({"views_per_step": 8, "eval_every": 10} if smoke else {}))
 cfg.init.point_source = "depth" if lf.depth is not None else "auto"
@@ -118,7 +119,7 @@ from lift_nb.procedural import ProceduralScene, default_pose
 if smoke or not path:
     (V, F), colors, obj_pose = ProceduralScene().box_mesh(), None, default_pose()
 else:
-    seq = LiftSequence(path)
+    seq = LiftSequence(path, depth_source=depth_source)
     (V, F), colors, obj_pose = read_mesh(seq.mesh_path), read_mesh_vertex_colors(seq.mesh_path), seq.obj_to_cam[frame]
 views = analysis.reference_model_renders(result.gaussians, V, F, obj_pose, lf.K, lf.W, lf.H, vertex_colors=colors)
 print("coverage per angle:", dict(zip(views["angles_deg"].tolist(), np.round(views["coverage"], 3).tolist())))

@@ -27,6 +27,7 @@ device = "cpu"  # unused here; every notebook takes it
 out_dir = "reports/05_registration"  # figures and tables go here
 path = ""  # LiFT sequence folder with object poses and depth; empty: the procedural box
 frame = 1  # sequence only: source frame t, target t + 1, and t - 1 feeds the prediction
+depth_source = "gt"  # sequence only: depth maps read, gt (exact depth_gt) or sensor (the simulated sensor)
 speed = 3.0  # procedural box only: motion per frame as a multiple of the tracker tests motion
 train_steps = 200  # Gaussian training steps per frame, smoke uses at most 20
 voxel = 0.02  # FPFH voxel in metres at the reference object diagonal of 0.2 m
@@ -63,7 +64,7 @@ if path:
     from lift_nb.io import LiftSequence
     from lift_nb.io.mesh import read_mesh_vertices
 
-    seq = LiftSequence(path)
+    seq = LiftSequence(path, depth_source=depth_source)
     if seq.obj_to_cam is None or seq.mesh_path is None:
         raise lift_nb.LiftDataError("this notebook scores against object_poses/ and object.ply", path)
     lfs = [seq[i] for i in (frame - 1, frame, frame + 1)]

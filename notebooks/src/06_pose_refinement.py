@@ -25,6 +25,7 @@ device = "cpu"  # unused here; every notebook takes it
 out_dir = "reports/06_pose_refinement"  # figures and tables go here
 path = ""  # LiFT sequence folder with object poses and depth; empty: the procedural box
 frame = 0  # sequence only: refine the motion from frame t to t + 1
+depth_source = "gt"  # sequence only: depth maps read, gt (exact depth_gt) or sensor (the simulated sensor)
 start = "perturbed"  # perturbed: the true motion plus the error below; coarse: the coarse_motion estimate
 perturb_deg = 1.0  # rotation error of the start, degrees about the object centre
 perturb_mm = 1.5  # translation error of the start, mm
@@ -70,7 +71,7 @@ if path:
     from lift_nb.io import LiftSequence
     from lift_nb.io.mesh import read_mesh_vertices
 
-    seq = LiftSequence(path)
+    seq = LiftSequence(path, depth_source=depth_source)
     if seq.obj_to_cam is None or seq.mesh_path is None:
         raise lift_nb.LiftDataError("this notebook scores against object_poses/ and object.ply", path)
     lfs = [seq[frame], seq[frame + 1]]

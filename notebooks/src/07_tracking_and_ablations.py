@@ -25,7 +25,7 @@ seed = 0  # seeds segmentation, training, RANSAC and refinement
 device = "cpu"  # the rasterizer picks CUDA by itself when tensors live there
 out_dir = "reports/07_tracking_and_ablations"  # figures and tables
 sequence = "data/synthetic/jug_glossy_tilt"  # LiFT sequence for the full run
-runs_dir = "reports/bench/runs/sensor/ablations"  # run folders; finished runs are reused
+runs_dir = "reports/bench/runs/sensor"  # lift bench run folders METHOD/SEQUENCE; finished runs are reused
 modes = ["full", "no-online-training", "no-sh-init", "icp-only"]  # modes to compare
 depth = "lightfield"  # lightfield (no depth sensor) or sensor
 preset = "fast"  # fast (CPU) or paper
@@ -60,10 +60,18 @@ print(f"{Path(sequence).name}: {len(seq)} frames of {seq.S}x{seq.T} views")
 # (written frame by frame, so an interrupted run resumes where it stopped).
 
 # %%
+def run_folder(mode):
+    """Where lift bench keeps this mode's run (methods lift and lift-MODE), so the bench's runs are
+    reused; other depth or preset settings get folders of their own."""
+    method = "lift" if mode == "full" else f"lift-{mode}"
+    tag = method if (depth, preset) == ("lightfield", "fast") else f"{method}@{depth}-{preset}"
+    return method, Path(runs_dir) / tag / Path(sequence).name
+
+
 results = {}
 for mode in modes:
-    r = track_sequence(sequence, Path(runs_dir) / mode / Path(sequence).name, "lift", {**options, "mode": mode},
-                       log=print if not smoke else None)
+    method, folder = run_folder(mode)
+    r = track_sequence(sequence, folder, method, options, log=print if not smoke else None)
     results[mode] = r
     m = r.metrics
     print(f"{mode:>20}: ADD AUC {m['ADD_AUC']:.3f}  ADD-S AUC {m['ADDS_AUC']:.3f}  "

@@ -18,7 +18,7 @@ device = "cpu"  # unused here
 out_dir = "reports/08_paper_figures"  # figures and tables
 bench_dir = "reports/bench"  # what lift bench wrote
 suite_dir = "data/synthetic"  # the sequences (for the qualitative figure)
-depth_source = "sensor"  # which bench table, sensor or gt
+depth_sources = ["sensor", "gt"]  # bench tables drawn; the first also gives Table 3 and the qualitative figure
 qualitative_sequence = "box_shiny_slide"  # sequence of the qualitative figure
 
 # %%
@@ -42,46 +42,62 @@ if smoke:
         if not Path(suite_dir, name, "metadata.json").is_file():
             write_procedural_sequence(Path(suite_dir) / name, 3, scene, procedural_trajectory(3, step_t=step))
     tiny = {"depth": "sensor", "train_steps": 8, "refine_steps": 3, "max_gaussians": 500}
-    run_bench(suite_dir, ["lift", "lift-icp-only", "icp", "colored-icp"], bench_dir, depth_source,
+    run_bench(suite_dir, ["lift", "lift-icp-only", "icp", "colored-icp"], bench_dir, "sensor",
               options={"lift": tiny, "lift-icp-only": tiny})
+    run_bench(suite_dir, ["lift", "icp"], bench_dir, "gt", options={"lift": tiny})
     qualitative_sequence = "slide"
 
 # %%
-table = Path(bench_dir) / f"bench_{depth_source}.csv"
-with open(table) as fh:
-    rows = [{k: (float(v) if k not in ("sequence", "method", "depth_source", "auc_variant") and v not in ("", "None")
-                 else v) for k, v in r.items()}
-            for r in csv.DictReader(fh)]
+def read_bench(depth_source):
+    """Rows of bench_<depth_source>.csv with the numbers as floats."""
+    with open(Path(bench_dir) / f"bench_{depth_source}.csv") as fh:
+        return [{k: (float(v) if k not in ("sequence", "method", "depth_source", "auc_variant") and v not in ("", "None")
+                     else v) for k, v in r.items()} for r in csv.DictReader(fh)]
+
+
+tables = {d: read_bench(d) for d in depth_sources}
+depth_source = depth_sources[0]
+rows = tables[depth_source]
 methods = list(dict.fromkeys(r["method"] for r in rows))
 sequences = [s for s in dict.fromkeys(r["sequence"] for r in rows) if s != "mean"]
 main_methods = [m for m in methods if not m.startswith("lift-")]
 ablations = [m for m in methods if m == "lift" or m.startswith("lift-")]
-print(f"{len(sequences)} sequences, methods: {', '.join(methods)}")
+for d, t in tables.items():
+    print(f"depth {d}: {len({r['sequence'] for r in t}) - 1} sequences, methods "
+          f"{', '.join(dict.fromkeys(r['method'] for r in t))}")
 
 # %% [markdown]
 # ## Table 1: LiFT against the peers
+# One table per depth setting. `sensor`: the peers get the simulated depth sensor while `lift` sees
+# only the light field (the paper's claim). `gt`: the peers get exact depth, and so does `lift`
+# (`--depth sensor --depth-source gt`), as the paper does for its synthetic sequences.
 
 # %%
 keys = ["add_auc", "adds_auc", "r_abs_deg", "t_abs_cm", "r_rel_deg", "t_rel_mm", "s_per_frame"]
-t1 = [{"sequence": r["sequence"], "method": r["method"], **{k: r.get(k) for k in keys}}
-      for r in rows if r["method"] in main_methods]
-nb.save_table(t1, "table1", caption=f"Table 1 style: every method on every sequence, depth {depth_source}, "
-              "AUC fp101 0-0.1 m")
+what = {"sensor": "lift on the light field only, peers on sensor depth",
+        "gt": "lift and the peers on exact depth"}
+for d, t in tables.items():
+    main = [m for m in dict.fromkeys(r["method"] for r in t) if not m.startswith("lift-")]
+    seqs = [s for s in dict.fromkeys(r["sequence"] for r in t) if s != "mean"]
+    t1 = [{"sequence": r["sequence"], "method": r["method"], **{k: r.get(k) for k in keys}}
+          for r in t if r["method"] in main]
+    nb.save_table(t1, f"table1_{d}", caption=f"Table 1 style, depth {d} ({what.get(d, d)}): every method on every "
+                  "sequence, AUC fp101 0-0.1 m")
 
-fig, axes = plt.subplots(1, 2, figsize=(12, 3.6))
-x = np.arange(len(sequences))
-w = 0.8 / max(len(main_methods), 1)
-for j, m in enumerate(main_methods):
-    for ax, key in zip(axes, ("add_auc", "adds_auc")):
-        vals = [next((r[key] for r in rows if r["sequence"] == s and r["method"] == m), np.nan) for s in sequences]
-        ax.bar(x + j * w, vals, w, label=m)
-for ax, title in zip(axes, ("ADD AUC", "ADD-S AUC")):
-    ax.set_xticks(x + w * (len(main_methods) - 1) / 2, sequences, rotation=30, ha="right", fontsize=8)
-    ax.set_ylim(0, 1)
-    ax.set_title(title)
-axes[0].legend(fontsize=7)
-fig.tight_layout()
-nb.savefig(fig, "table1_auc", caption=f"ADD and ADD-S AUC per sequence and method (depth {depth_source})")
+    fig, axes = plt.subplots(1, 2, figsize=(12, 3.6))
+    x = np.arange(len(seqs))
+    w = 0.8 / max(len(main), 1)
+    for j, m in enumerate(main):
+        for ax, key in zip(axes, ("add_auc", "adds_auc")):
+            vals = [next((r[key] for r in t if r["sequence"] == s and r["method"] == m), np.nan) for s in seqs]
+            ax.bar(x + j * w, vals, w, label=m)
+    for ax, title in zip(axes, ("ADD AUC", "ADD-S AUC")):
+        ax.set_xticks(x + w * (len(main) - 1) / 2, seqs, rotation=30, ha="right", fontsize=8)
+        ax.set_ylim(0, 1)
+        ax.set_title(f"{title}, depth {d}")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    nb.savefig(fig, f"table1_auc_{d}", caption=f"ADD and ADD-S AUC per sequence and method (depth {d})")
 
 # %% [markdown]
 # ## Table 3: ablations
@@ -119,5 +135,5 @@ else:
 
 # %% [markdown]
 # ## What to try
-# * `depth_source = "gt"`: the peers on exact depth (the paper's protocol for synthetic data).
+# * `depth_sources = ["gt"]`: Table 3 and the qualitative figure on exact depth.
 # * Compare shiny and diffuse twins (`box_shiny_slide` / `box_diffuse_slide`) in Table 1.
