@@ -14,7 +14,10 @@ on the mean distance to the nearest neighbours.
 
 Bad input raises LiftDataError with the reason (empty or whole-image mask, a box prompt outside the
 image, no confident texture near the object, a prior without valid pixels, a failed fit); with
-``on_bad_fit="flag"`` a failed fit returns an empty cloud whose ``flags`` say why instead.
+``on_bad_fit="flag"`` a failed fit returns an empty cloud whose ``flags`` say why instead, and with
+``on_bad_fit="fallback"`` (the tracker's choice: one bad frame must not end a sequence) the cloud is
+built without the fit: from D_d as it is when the prior is already in light-field disparity
+("plane-sweep", "sensor"), else from the confident D_s pixels alone; ``flags`` say which.
 """
 
 from __future__ import annotations
@@ -52,7 +55,8 @@ class PointCloudConfig:
         sor_neighbours, sor_std_ratio: stage-2 statistical outlier removal (k neighbours; mean
             neighbour distance above mean + ratio·std is an outlier).
         min_keep_fraction: each stage keeps at least this share of its input (the most inlying).
-        on_bad_fit: "raise" (LiftDataError) or "flag" (empty cloud, flags set).
+        on_bad_fit: "raise" (LiftDataError), "flag" (empty cloud, flags set) or "fallback" (a cloud
+            without the fit, flagged "fit_fallback_prior_as_is" or "fit_fallback_sparse_only").
     """
 
     prior: str = "plane-sweep"
@@ -294,6 +298,21 @@ def _bad_fit_message(fit: AffineFit, cfg: PointCloudConfig, prior: str) -> str:
     return "disparity fusion failed: " + "; ".join(why)
 
 
+BAD_FIT_POLICIES = ("raise", "flag", "fallback")
+PRIORS_IN_DISPARITY = ("plane-sweep", "sensor")  # already px per view step: α = 1, β = 0 is their fallback
+
+
+def _fallback_disparity(sparse: DisparityResult, dense: DisparityResult, cfg: PointCloudConfig):
+    """The disparity map to unproject when the affine fit failed, and the flag that says which."""
+    if cfg.prior in PRIORS_IN_DISPARITY:
+        d = dense.disparity.astype(np.float32, copy=True)
+        return DisparityResult(d, np.isfinite(d).astype(np.float32), {"method": "prior_as_is"}), \
+            "fit_fallback_prior_as_is"
+    ok = sparse.valid(cfg.fusion.min_confidence)
+    d = np.where(ok, sparse.disparity, np.nan).astype(np.float32)
+    return DisparityResult(d, ok.astype(np.float32), {"method": "sparse_only"}), "fit_fallback_sparse_only"
+
+
 def object_point_cloud(lf: LightField, mask=None, config: PointCloudConfig | None = None, *,
                        sparse: DisparityResult | None = None, dense: DisparityResult | None = None) -> PointCloudResult:
     """Coloured point cloud of the masked object: D_s and D_d, affine fit on a band, unprojection.
@@ -312,8 +331,8 @@ def object_point_cloud(lf: LightField, mask=None, config: PointCloudConfig | Non
         LiftDataError: see the module docstring.
     """
     cfg = config or PointCloudConfig()
-    if cfg.on_bad_fit not in ("raise", "flag"):
-        raise LiftDataError(f"PointCloudConfig.on_bad_fit must be 'raise' or 'flag', got {cfg.on_bad_fit!r}")
+    if cfg.on_bad_fit not in BAD_FIT_POLICIES:
+        raise LiftDataError(f"PointCloudConfig.on_bad_fit must be one of {BAD_FIT_POLICIES}, got {cfg.on_bad_fit!r}")
     if not (np.isfinite(lf.baseline) and lf.baseline > 0):
         raise LiftDataError(f"the point cloud needs the light field's baseline (metres), got {lf.baseline!r}")
     t0 = time.perf_counter()
@@ -350,7 +369,12 @@ def object_point_cloud(lf: LightField, mask=None, config: PointCloudConfig | Non
     flags = [f for f in fit.flags if f != "subsampled"]  # informative only; it stays in fit.flags
     info = {"crop": box, "mask": m, "region": region, "sparse": sparse, "dense": dense, "fused": fused,
             "prior": cfg.prior}
-    if not fit.ok:
+    if not fit.ok and cfg.on_bad_fit == "fallback":
+        fused, how = _fallback_disparity(sparse, dense, cfg)
+        flags.append(how)
+        info["fused"] = fused
+        info["fallback_reason"] = _bad_fit_message(fit, cfg, cfg.prior)
+    elif not fit.ok:
         if cfg.on_bad_fit == "raise":
             raise LiftDataError(_bad_fit_message(fit, cfg, cfg.prior))
         empty = np.zeros((0, 3), np.float32)

@@ -21,7 +21,15 @@ def _fast_splat() -> SplatConfig:
 
 def _fast_points() -> PointCloudConfig:
     """Structure tensor on the central cross of views: ~4× cheaper than all views (reports/disparity.md)."""
-    return PointCloudConfig(sparse=StructureTensorConfig(views="cross"))
+    return PointCloudConfig(sparse=StructureTensorConfig(views="cross"), on_bad_fit="fallback")
+
+def _fast_refine() -> RefineConfig:
+    """20 steps of 6 views per frame. Translation at 0.3× the rotation rate (paper: 0.1×): Adam moves
+    each coordinate by about one learning rate per step, so 20 steps at 1e-4 m could correct at most
+    2 mm; on jug_glossy_zmotion frame 0 → 1 (no velocity yet) 0.3× ends at 0.9 mm ADD instead of 2.1 mm
+    from the centroid hypothesis, and within 0.2 mm of 0.1× where the start is already good."""
+    return RefineConfig(steps=20, views_per_step=6, translation_lr_scale=0.3)
+
 
 MODES = ("full", "no-online-training", "no-sh-init", "icp-only")
 SEGMENTATIONS = ("gt", "lf-grabcut", "foundation")
@@ -54,6 +62,13 @@ class LiftConfig:
             moves centres off the surface to explain the images, which costs registration accuracy:
             on the procedural box, 200 training steps raise the colored-ICP error from 0.13 mm to
             4.7 mm ADD (notebook 05); refinement still uses the trained Gaussians.
+        coarse_selection: how the coarse motion is chosen among the hypotheses: "photometric"
+            (default; the constant-velocity prediction, local and global registration ranked by the
+            refinement objective, see :func:`coarse_motion`) or "fitness" (the better registration by
+            point fitness; the prediction is not a candidate).
+        selection_views: subviews per frame used to rank the hypotheses (evenly spread; None: all).
+        photometric_max_deg: the photometric ranking is used only while the predicted rotation per
+            frame is below this (degrees); faster motion is chosen by fitness (see coarse_motion).
         refine: photometric pose refinement.
         refine_max_side: longest side of the refinement views (object crop), pixels; None: full size.
         constant_velocity: predict each frame's motion from the previous one (the start of both the
@@ -72,7 +87,11 @@ class LiftConfig:
     splat: SplatConfig = field(default_factory=_fast_splat)
     registration: RegistrationConfig = field(default_factory=lambda: RegistrationConfig(scale_to_object=True))
     register_on: str = "initial"
-    refine: RefineConfig = field(default_factory=lambda: RefineConfig(steps=20, views_per_step=6))
+    coarse_selection: str = "photometric"
+    selection_views: int | None = 16
+    photometric_max_deg: float = 5.0
+    hypotheses: tuple = ("prediction", "centroid", "local", "global")
+    refine: RefineConfig = field(default_factory=_fast_refine)
     refine_max_side: int | None = 96
     constant_velocity: bool = True
     seed: int = 0
@@ -83,7 +102,8 @@ class LiftConfig:
         if preset not in PRESETS:
             raise LiftDataError(f"preset must be one of {PRESETS}, got {preset!r}")
         if preset == "paper":
-            base = LiftConfig(preset="paper", splat=SplatConfig.preset("paper", n_heldout=0), points=PointCloudConfig(),
+            base = LiftConfig(preset="paper", splat=SplatConfig.preset("paper", n_heldout=0),
+                              points=PointCloudConfig(on_bad_fit="fallback"), selection_views=None,
                               refine=RefineConfig.paper(), refine_max_side=None,
                               registration=RegistrationConfig(scale_to_object=False))
         else:
@@ -97,9 +117,12 @@ class LiftConfig:
         for name, value, allowed in (("mode", self.mode, MODES), ("segmentation", self.segmentation, SEGMENTATIONS),
                                      ("depth", self.depth, DEPTHS), ("preset", self.preset, PRESETS),
                                      ("depth_source", self.depth_source, ("sensor", "gt")),
-                                     ("register_on", self.register_on, ("initial", "trained"))):
+                                     ("register_on", self.register_on, ("initial", "trained")),
+                                     ("coarse_selection", self.coarse_selection, ("photometric", "fitness"))):
             if value not in allowed:
                 raise LiftDataError(f"{name} must be one of {allowed}, got {value!r}")
+        if self.selection_views is not None and self.selection_views < 1:
+            raise LiftDataError(f"selection_views must be >= 1 or None, got {self.selection_views}")
         self.splat.validate()
         return self
 

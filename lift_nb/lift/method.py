@@ -16,8 +16,8 @@ from .tracker import LiftTracker
 class LiftOptions:
     """Command-line options of the lift method (flat, JSON-able; recorded in run.json).
 
-    preset/mode/segmentation/depth: see LiftConfig. train_steps, refine_steps, max_gaussians: None
-    keeps the preset's value.
+    preset/mode/segmentation/depth/coarse_selection: see LiftConfig. train_steps, refine_steps,
+    max_gaussians, coarse_selection: None keeps the preset's value.
     """
 
     preset: str = "fast"
@@ -29,6 +29,7 @@ class LiftOptions:
     train_steps: int | None = None
     refine_steps: int | None = None
     max_gaussians: int | None = None
+    coarse_selection: str | None = None
     seed: int = 0
 
     def to_config(self, depth_source: str) -> LiftConfig:
@@ -41,6 +42,8 @@ class LiftOptions:
             cfg.splat.init = replace(cfg.splat.init, max_gaussians=int(self.max_gaussians))
         if self.refine_steps is not None:
             cfg.refine = replace(cfg.refine, steps=int(self.refine_steps))
+        if self.coarse_selection is not None:
+            cfg.coarse_selection = self.coarse_selection
         return cfg.validate()
 
 
@@ -61,6 +64,9 @@ class LiftMethod(Method):
         Option(("--train-steps",), {"dest": "train_steps", "type": int, "help": "override the preset's training steps"}),
         Option(("--refine-steps",), {"dest": "refine_steps", "type": int, "help": "override the refinement steps"}),
         Option(("--max-gaussians",), {"dest": "max_gaussians", "type": int, "help": "cap on Gaussians per frame"}),
+        Option(("--coarse-selection",), {"dest": "coarse_selection", "choices": ("photometric", "fitness"),
+                                         "help": "rank the coarse hypotheses by the joint render (default) or "
+                                                 "take the registration with the higher fitness"}),
         Option(("--seed",), {"type": int}),
     )
     needs = ()  # the light field itself; masks and depth only for the options that use them

@@ -16,9 +16,10 @@ import numpy as np
 import torch
 
 from ..errors import LiftDataError
+from ..geometry import rotation_angle_deg
 from ..gaussians import Gaussians, sh_dc_to_rgb
 from ..lightfield import LightField
-from ..refine import refine_relative_pose
+from ..refine import joint_loss, refine_relative_pose
 from ..register import RegistrationResult, register_point_clouds
 from ..splat.points import PointCloud
 from ..views import ViewSet, object_box
@@ -134,31 +135,82 @@ def _better(a: RegistrationResult, b: RegistrationResult) -> bool:
     return a.inlier_rmse <= b.inlier_rmse
 
 
-def coarse_motion(prev: FrameModel, curr: FrameModel, prediction: np.ndarray, config: LiftConfig) -> tuple[np.ndarray, dict]:
-    """Frame-t → t+1 motion by registration of the two frames' points.
+def motion_views(prev: FrameModel, curr: FrameModel, config: LiftConfig) -> tuple[ViewSet, ViewSet]:
+    """Both frames' subviews cropped to the union of the two object boxes, at the refinement size."""
+    box = object_box([prev.masks, curr.masks])
+    return (ViewSet.from_lightfield(prev.lf, box, config.refine_max_side),
+            ViewSet.from_lightfield(curr.lf, box, config.refine_max_side))
 
-    Two candidates start from the constant-velocity prediction: colored ICP alone, and FPFH + RANSAC
-    then colored ICP (the paper's pipeline). The one with the higher fitness wins, so a fast motion
-    falls back to global registration while slow frames keep the stable local solution.
+
+def _spread_subset(views: ViewSet, n: int | None) -> ViewSet:
+    """n views evenly spread over the flat view order (all when n is None or ≥ the count)."""
+    if n is None or n >= len(views):
+        return views
+    return views.subset(np.unique(np.linspace(0, len(views) - 1, n).round().astype(np.int64)))
+
+
+def coarse_motion(prev: FrameModel, curr: FrameModel, prediction: np.ndarray, config: LiftConfig,
+                  views: tuple[ViewSet, ViewSet] | None = None) -> tuple[np.ndarray, dict]:
+    """Frame-t → t+1 motion from registration of the two frames' points, checked photometrically.
+
+    Two registrations start from the constant-velocity prediction: colored ICP alone ("local"), and
+    FPFH + RANSAC then colored ICP ("global", the paper's pipeline). With
+    ``config.coarse_selection == "photometric"`` (default, when both frames have Gaussians) two more
+    hypotheses join them: the prediction itself, and the prediction's rotation with the translation
+    that maps the frame-t centroid of the registration points onto the frame-t+1 centroid
+    ("centroid": the first frame has no velocity, and a centroid shift is accurate where noisy
+    clouds make ICP slip); the one with the lowest refinement objective
+    (:func:`lift_nb.refine.joint_loss` on ``config.selection_views`` fixed subviews per frame) wins:
+    point fitness cannot tell a good motion from a 5° slip on noisy light-field clouds of a glossy,
+    near-symmetric object (all score ≈ 1.0), the joint render can. The ranking is used only while the
+    predicted rotation is below ``config.photometric_max_deg``: under large motion much of G_{t+1}
+    was unseen at t and the joint render is biased — on the thrown car (20° per frame) it scores a
+    prediction 4.4° off below the true motion, and ranks a 15°-off local ICP above a 4°-off global
+    one — and a prediction that wins once is the next frame's prediction again, so its error would be
+    locked in. Otherwise (and with "fitness", and always in icp-only mode) the registration with the
+    higher fitness wins, then the lower inlier RMSE.
+
+    Args:
+        views: (frame t, frame t+1) views from :func:`motion_views`; built here when needed and None.
+
+    Returns:
+        ((4, 4) motion, info with "chosen", the fitness and inlier RMSE of the better registration,
+        both candidates' fitness, "candidate_losses" when ranked photometrically, and seconds).
     """
+    t0 = time.perf_counter()
     src, cs = prev.registration_points(config.register_on)
     tgt, ct = curr.registration_points(config.register_on)
     cfg = replace(config.registration, seed=config.seed)
     local = register_point_clouds(src, tgt, cs, ct, cfg, init=prediction, global_stage=False)
     glob = register_point_clouds(src, tgt, cs, ct, cfg, init=prediction, global_stage=True)
-    chosen, name = (local, "local") if _better(local, glob) else (glob, "global")
-    info = {"chosen": name, "fitness": chosen.fitness, "inlier_rmse": chosen.inlier_rmse,
+    best_reg, best_name = (local, "local") if _better(local, glob) else (glob, "global")
+    info = {"chosen": best_name, "fitness": best_reg.fitness, "inlier_rmse": best_reg.inlier_rmse,
             "local_fitness": local.fitness, "global_fitness": glob.fitness,
-            "ransac_fitness": glob.ransac_fitness,
-            "seconds": sum(local.seconds.values()) + sum(glob.seconds.values())}
-    return chosen.transform, info
+            "ransac_fitness": glob.ransac_fitness}
+    motion = best_reg.transform
+    pred = np.asarray(prediction, dtype=np.float64)
+    photometric = (config.coarse_selection == "photometric" and prev.gaussians is not None
+                   and curr.gaussians is not None and rotation_angle_deg(pred[:3, :3]) < config.photometric_max_deg)
+    if photometric:
+        v_prev, v_curr = views if views is not None else motion_views(prev, curr, config)
+        v_prev, v_curr = _spread_subset(v_prev, config.selection_views), _spread_subset(v_curr, config.selection_views)
+        centroid = pred.copy()
+        centroid[:3, 3] = tgt.mean(0) - pred[:3, :3] @ src.mean(0)
+        every = {"prediction": pred, "centroid": centroid, "local": local.transform, "global": glob.transform}
+        candidates = {name: every[name] for name in config.hypotheses}
+        losses = {name: joint_loss(prev.gaussians, curr.gaussians, v_prev, v_curr, rel, config.refine)
+                  for name, rel in candidates.items()}
+        name = min(losses, key=losses.get)
+        motion, info["chosen"], info["candidate_losses"] = candidates[name], name, losses
+    info["seconds"] = time.perf_counter() - t0
+    return motion, info
 
 
-def refine_motion(prev: FrameModel, curr: FrameModel, rel_coarse: np.ndarray, config: LiftConfig) -> tuple[np.ndarray, dict]:
-    """Photometric refinement of the coarse motion on object crops of both frames' subviews."""
-    box = object_box([prev.masks, curr.masks])
-    v_prev = ViewSet.from_lightfield(prev.lf, box, config.refine_max_side)
-    v_curr = ViewSet.from_lightfield(curr.lf, box, config.refine_max_side)
+def refine_motion(prev: FrameModel, curr: FrameModel, rel_coarse: np.ndarray, config: LiftConfig,
+                  views: tuple[ViewSet, ViewSet] | None = None) -> tuple[np.ndarray, dict]:
+    """Photometric refinement of the coarse motion on object crops of both frames' subviews
+    (`views` from :func:`motion_views`, built here when None)."""
+    v_prev, v_curr = views if views is not None else motion_views(prev, curr, config)
     rcfg = replace(config.refine, seed=config.seed)
     r = refine_relative_pose(prev.gaussians, curr.gaussians, v_prev, v_curr, rel_coarse, rcfg)
     return r.rel, {"initial_loss": r.initial_loss, "best_loss": r.best_loss, "best_step": r.best_step,
@@ -194,13 +246,15 @@ class LiftTracker:
         curr = build_frame_model(lf, cfg, previous_masks=self.prev.masks)
         info = dict(curr.info)
         prediction = self.last_rel if cfg.constant_velocity else np.eye(4)
-        rel, info["registration"] = coarse_motion(self.prev, curr, prediction, cfg)
+        uses_views = cfg.mode != "icp-only" and (cfg.refine.steps > 0 or cfg.coarse_selection == "photometric")
+        views = motion_views(self.prev, curr, cfg) if uses_views else None
+        rel, info["registration"] = coarse_motion(self.prev, curr, prediction, cfg, views)
         info["seconds"]["register"] = info["registration"]["seconds"]
-        flags = []
+        flags = [f"points:{f}" for f in info.get("points", {}).get("flags", []) if f.startswith("fit_fallback")]
         if info["registration"]["fitness"] < FITNESS_WARNING:
             flags.append("low_registration_fitness")
         if cfg.mode != "icp-only" and cfg.refine.steps > 0:
-            rel, info["refine"] = refine_motion(self.prev, curr, rel, cfg)
+            rel, info["refine"] = refine_motion(self.prev, curr, rel, cfg, views)
             info["seconds"]["refine"] = info["refine"]["seconds"]
             if self.last_loss is not None and info["refine"]["best_loss"] > LOSS_JUMP * self.last_loss:
                 flags.append("refinement_loss_jump")

@@ -1,6 +1,6 @@
 """Photometric pose refinement: se(3) utilities and joint-rasterisation refinement."""
 
-from .pose import RefineConfig, RefineResult, refine_relative_pose
+from .pose import RefineConfig, RefineResult, joint_loss, refine_relative_pose
 from .se3 import se3_exp, se3_log, so3_exp
 
-__all__ = ["RefineConfig", "RefineResult", "refine_relative_pose", "se3_exp", "se3_log", "so3_exp"]
+__all__ = ["RefineConfig", "RefineResult", "joint_loss", "refine_relative_pose", "se3_exp", "se3_log", "so3_exp"]

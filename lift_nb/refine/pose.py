@@ -110,6 +110,41 @@ def _joint_loss(fixed: Gaussians, moving: Gaussians, A: torch.Tensor, views: Vie
     return l1 + cfg.mask_weight * dice
 
 
+def joint_loss(prev: Gaussians, curr: Gaussians, views_prev: ViewSet | None, views_curr: ViewSet | None,
+               rel: np.ndarray, config: RefineConfig | None = None) -> float:
+    """The refinement objective at one motion, without gradients: how well G_t ∪ inv(rel)·G_{t+1}
+    (and, for supervision "t+1"/"both", rel·G_t ∪ G_{t+1}) reproduce the given subviews.
+
+    Used to rank motion hypotheses (e.g. the constant-velocity prediction against the registration
+    results) by the quantity the refinement minimises. Same arguments as :func:`refine_relative_pose`;
+    every given view is used (pass a fixed subset for speed: the ranking must not depend on sampling).
+
+    Returns:
+        The loss (L1 + w_mask·(1 − Dice)), summed over the supervised frames.
+    """
+    from ..splat.threads import torch_threads
+
+    cfg = config or RefineConfig()
+    if cfg.supervision not in SUPERVISION:
+        raise LiftDataError(f"supervision must be one of {SUPERVISION}, got {cfg.supervision!r}")
+    need_prev, need_curr = cfg.supervision in ("t", "both"), cfg.supervision in ("t+1", "both")
+    if (need_prev and views_prev is None) or (need_curr and views_curr is None):
+        raise LiftDataError(f"supervision {cfg.supervision!r} needs the views of both frames it names")
+    rel = np.asarray(rel, dtype=np.float64)
+    if rel.shape != (4, 4) or not np.all(np.isfinite(rel)):
+        raise LiftDataError(f"rel must be a finite (4, 4) motion, got shape {rel.shape}")
+    dtype = torch.float32
+    fixed, moving = prev.detach().to(dtype=dtype), curr.detach().to(dtype=dtype)
+    A = torch.as_tensor(np.linalg.inv(rel), dtype=dtype)
+    with torch.no_grad(), torch_threads(cfg.torch_threads):
+        loss = 0.0
+        if need_prev:
+            loss += float(_joint_loss(fixed, moving, A, views_prev, cfg))
+        if need_curr:
+            loss += float(_joint_loss(moving, fixed, torch.linalg.inv(A), views_curr, cfg))
+    return loss
+
+
 def refine_relative_pose(prev: Gaussians, curr: Gaussians, views_prev: ViewSet, views_curr: ViewSet | None,
                          rel_init: np.ndarray, config: RefineConfig | None = None,
                          callback=None) -> RefineResult:

@@ -173,3 +173,30 @@ def test_fit_with_too_few_inliers(procedural_lf, box_maps, rng):
         object_point_cloud(lf, sparse=box_maps, dense=half)
     r3 = object_point_cloud(lf, config=PointCloudConfig(on_bad_fit="flag"), sparse=box_maps, dense=half)
     assert len(r3) == 0 and {"low_inlier_share", "uncorrelated_prior"} & set(r3.flags)
+
+
+def test_fallback_after_a_failed_fit(procedural_lf, box_maps, rng):
+    """on_bad_fit="fallback": a prior in disparity units is used as it is; a relative prior gives way
+    to the confident D_s pixels. Either way the cloud's depths are f·b/d of the map it came from."""
+    _, lf = procedural_lf
+    good = sensor_disparity(lf)
+    wrong = rng.random(good.shape) < 0.6  # fails the fit (too few inliers) but is right on 40 %
+    bent = np.where(wrong, good.disparity + rng.choice([-1, 1], good.shape) * rng.uniform(0.3, 1.0, good.shape),
+                    good.disparity).astype(np.float32)
+    half = DisparityResult(bent, good.confidence)
+    cfg = PointCloudConfig(prior="sensor", on_bad_fit="fallback", depth_mad_k=1e9, sor_std_ratio=1e9)
+    r = object_point_cloud(lf, config=cfg, sparse=box_maps, dense=half)
+    assert not r.fit.ok and "fit_fallback_prior_as_is" in r.flags and len(r) > 0
+    d_used = bent[r.pixels[:, 1], r.pixels[:, 0]]
+    np.testing.assert_allclose(r.depth, lf.focal * lf.baseline / d_used, rtol=1e-5)
+    assert "disparity fusion failed" in r.info["fallback_reason"]
+
+    rel = replace(cfg, prior="depth-anything")  # a relative prior cannot be used as it is
+    r2 = object_point_cloud(lf, config=rel, sparse=box_maps, dense=half)
+    assert "fit_fallback_sparse_only" in r2.flags and len(r2) > 0
+    conf = box_maps.confidence[r2.pixels[:, 1], r2.pixels[:, 0]]
+    assert conf.min() >= rel.fusion.min_confidence
+    np.testing.assert_allclose(r2.depth, lf.focal * lf.baseline / box_maps.disparity[r2.pixels[:, 1], r2.pixels[:, 0]],
+                               rtol=1e-5)
+    with pytest.raises(LiftDataError, match="on_bad_fit"):
+        object_point_cloud(lf, config=replace(cfg, on_bad_fit="ignore"), sparse=box_maps, dense=half)

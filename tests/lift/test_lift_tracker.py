@@ -76,3 +76,58 @@ def test_config_rejects_unknown_values():
 def test_step_before_init_is_an_error(sequence):
     with pytest.raises(LiftDataError, match="before init"):
         LiftTracker(_tiny("icp-only")).step(sequence[2][0])
+
+
+def test_photometric_selection_prefers_the_hypothesis_the_joint_render_supports(sequence):
+    """Between an exact prediction and registrations of the same frames, the joint-render ranking
+    keeps the prediction (the registrations cannot beat the exact motion), records every
+    hypothesis' loss, and the fitness rule never offers the prediction at all."""
+    from lift_nb.geometry import invert_rigid, rotvec_to_matrix
+    from lift_nb.lift import build_frame_model, coarse_motion
+
+    _, poses, lfs = sequence
+    cfg = _tiny("full")
+    a, b = build_frame_model(lfs[0], cfg), build_frame_model(lfs[1], cfg)
+    exact = poses[1] @ invert_rigid(poses[0])
+    rel, info = coarse_motion(a, b, exact, cfg)
+    losses = info["candidate_losses"]
+    assert set(losses) == {"prediction", "centroid", "local", "global"}
+    assert info["chosen"] == min(losses, key=losses.get)
+    if info["chosen"] == "prediction":
+        np.testing.assert_allclose(rel, exact)
+    assert losses["prediction"] <= min(losses.values()) + 1e-3
+    # a prediction far off loses against the registrations
+    wrong = exact.copy()
+    wrong[:3, 3] += [0.01, -0.01, 0.0]
+    _, info_wrong = coarse_motion(a, b, wrong, cfg)
+    assert info_wrong["chosen"] != "prediction"
+    assert info_wrong["candidate_losses"]["prediction"] > min(info_wrong["candidate_losses"].values())
+    # fitness rule and fast predicted rotation: no photometric ranking
+    _, info_fit = coarse_motion(a, b, exact, LiftConfig.preset_config(
+        "fast", mode="full", depth="sensor", coarse_selection="fitness"))
+    assert "candidate_losses" not in info_fit and info_fit["chosen"] in ("local", "global")
+    spin = exact.copy()
+    spin[:3, :3] = spin[:3, :3] @ rotvec_to_matrix([0, 0.2, 0])  # 11.5° per frame predicted
+    _, info_spin = coarse_motion(a, b, spin, cfg)
+    assert "candidate_losses" not in info_spin
+
+
+def test_tracker_survives_a_failed_disparity_fit(sequence, monkeypatch):
+    """A frame whose affine fit fails is built from the prior as it is and flagged, not fatal."""
+    from lift_nb.disparity import pointcloud
+
+    _, poses, lfs = sequence
+    real_fit = pointcloud.fuse_disparity
+
+    def failing_fit(sparse, dense, region, cfg):
+        fused, fit = real_fit(sparse, dense, region, cfg)
+        fit.flags.append("uncorrelated_prior")
+        return fused, fit
+
+    monkeypatch.setattr(pointcloud, "fuse_disparity", failing_fit)
+    cfg = LiftConfig.preset_config("fast", mode="icp-only")  # light-field depth, cheap
+    tracker = LiftTracker(cfg)
+    tracker.init(lfs[0], poses[0])
+    _, info = tracker.step(lfs[1])
+    assert "points:fit_fallback_prior_as_is" in info["flags"]
+    assert info["points"]["n"] > 100

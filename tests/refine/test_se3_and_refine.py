@@ -87,3 +87,19 @@ def test_bad_input(two_frames):
         refine_relative_pose(g0, g1, v0, None, rel_true, RefineConfig(supervision="both"))
     with pytest.raises(LiftDataError, match="non-empty"):
         refine_relative_pose(g0[:0], g1, v0, v1, rel_true, RefineConfig(steps=1))
+
+
+def test_joint_loss_is_the_refinement_objective_and_ranks_motions(two_frames):
+    from lift_nb.refine import joint_loss
+
+    g0, g1, v0, v1, rel_true = two_frames
+    for sup in ("t", "t+1", "both"):
+        cfg = RefineConfig(steps=0, supervision=sup)  # all views: the same views as joint_loss
+        r = refine_relative_pose(g0, g1, v0, v1, rel_true, cfg)
+        assert joint_loss(g0, g1, v0, v1, rel_true, cfg) == pytest.approx(r.losses[0], rel=1e-5)
+    off = make_pose(rotvec_to_matrix([0.0, np.radians(3.0), 0.0]), [0.003, 0.0, 0.0]) @ rel_true
+    assert joint_loss(g0, g1, v0, v1, rel_true) < joint_loss(g0, g1, v0, v1, off)
+    with pytest.raises(LiftDataError, match="views"):
+        joint_loss(g0, g1, v0, None, rel_true, RefineConfig(supervision="both"))
+    with pytest.raises(LiftDataError, match="finite"):
+        joint_loss(g0, g1, v0, v1, np.full((4, 4), np.nan))
