@@ -60,7 +60,7 @@ o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
 # `build_frame_model` (sensor depth here, so registration is judged on clean geometry).
 
 # %%
-if path:
+if path and not smoke:  # smoke always runs on the procedural box (CI has no data)
     from lift_nb.io import LiftSequence
     from lift_nb.io.mesh import read_mesh_vertices
 
@@ -257,8 +257,13 @@ nb.savefig(fig, "voxel_variants", caption="Frame t's points left for FPFH at eac
 # ## The constant-velocity prediction
 # Objects move smoothly, so the tracker starts frame `t → t+1` from the previous frame's motion
 # (`LiftConfig.constant_velocity`): `register_point_clouds(..., init=prediction)` moves the source by
-# the prediction first. `coarse_motion` — the tracker's call — then runs two candidates from it,
-# colored ICP alone (local) and RANSAC + ICP (global), and keeps the one with the higher fitness. The
+# the prediction first. `coarse_motion` — the tracker's call — then runs two registrations from it,
+# colored ICP alone (local) and RANSAC + ICP (global), and adds two hypotheses that need no
+# registration: the prediction itself, and the prediction's rotation with the shift that maps one
+# frame's point centroid onto the other's. While the predicted rotation is small (< 5° per frame) it
+# ranks the four by the **refinement objective** (the joint render of both frames' Gaussians, notebook
+# 06) on 16 fixed subviews per frame and keeps the lowest; under faster motion, where that render is
+# biased by surfaces one frame never saw, it keeps the registration with the higher fitness. The
 # prediction here is frame 0 → 1 registered with the same pipeline. (A motion that is constant about
 # the object's own centre is not quite constant in the camera frame, so even a perfect previous
 # motion leaves a small prediction error.)
@@ -281,6 +286,32 @@ rows = motion_errors(estimates, fits)
 nb.save_table(rows, "prediction", caption="Registration from no motion and from the constant-velocity prediction")
 for r in rows:
     print({k: round(v, 3) if isinstance(v, float) else v for k, v in r.items()})
+
+# %% [markdown]
+# The ranking `coarse_motion` made: each hypothesis, its joint-render loss, and its error. On noisy
+# light-field clouds (a glossy object, say) fitness is ≈ 1 for all of them, while the loss follows the
+# error.
+
+# %%
+if "candidate_losses" in info:
+    from dataclasses import replace
+
+    # the hypotheses exactly as coarse_motion made them (its points: config.register_on; its settings)
+    (a, a_rgb), (b, b_rgb) = (m.registration_points(config.register_on) for m in models[1:])
+    tracker_reg = replace(config.registration, seed=config.seed)
+    hyps = {"prediction": prediction,
+            "local": register_point_clouds(a, b, a_rgb, b_rgb, tracker_reg, init=prediction, global_stage=False).transform,
+            "global": register_point_clouds(a, b, a_rgb, b_rgb, tracker_reg, init=prediction).transform}
+    hyps["centroid"] = prediction.copy()
+    hyps["centroid"][:3, 3] = b.mean(0) - prediction[:3, :3] @ a.mean(0)
+    ranked = motion_errors({n: hyps[n] for n in info["candidate_losses"]})
+    for r in ranked:
+        r["joint_loss"] = info["candidate_losses"][r["estimate"]]
+    nb.save_table(ranked, "hypotheses", caption="Coarse hypotheses ranked by the joint-render loss, with their errors")
+    for r in sorted(ranked, key=lambda r: r["joint_loss"]):
+        print(f"{r['estimate']:>10}: loss {r['joint_loss']:.4f}  ADD {r['ADD_mm']:.2f} mm  rot {r['rot_err_deg']:.2f} deg")
+else:
+    print("predicted rotation above photometric_max_deg: chosen by fitness")
 
 # %%
 fig = viz_tracking.registration_overlay_figure(

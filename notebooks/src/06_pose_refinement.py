@@ -67,7 +67,7 @@ if smoke:
 # valid in both frames, as `lift_nb.lift.refine_motion` builds them.
 
 # %%
-if path:
+if path and not smoke:  # smoke always runs on the procedural box (CI has no data)
     from lift_nb.io import LiftSequence
     from lift_nb.io.mesh import read_mesh_vertices
 
