@@ -63,3 +63,17 @@ def test_a_failure_stops_the_run_and_keeps_earlier_reports(project):
     assert (out / "02_b" / "line.png").read_bytes() == before  # untouched
     assert (out / "01_a" / "line.png").is_file()  # the last good 01_a is kept too
     assert "Incomplete run" in (out / "README.md").read_text()
+
+
+def test_index_lists_benchmark_tables_and_says_when_a_run_was_partial(project):
+    out = project / "reports"
+    (out / "bench").mkdir(parents=True)
+    (out / "bench" / "bench_sensor.md").write_text("# Peer trackers on the suite\n\n| a |\n")
+    (out / "rasterizer.md").write_text("intro\n## Rasterizer speed\n")
+    runs = run_reports(out=out, notebooks_dir=project / "notebooks", params_dir=project / "params",
+                       only=["02"], log=lambda *_: None)
+    assert [r.name for r in runs] == ["02_b"]
+    index = (out / "README.md").read_text()
+    assert "the run of 02_b took" in index
+    assert "[bench_sensor.md](bench/bench_sensor.md) — Peer trackers on the suite" in index
+    assert "[rasterizer.md](rasterizer.md) — Rasterizer speed" in index
