@@ -102,7 +102,7 @@ def _translation(c: torch.Tensor) -> torch.Tensor:
 
 def _joint_loss(fixed: Gaussians, moving: Gaussians, A: torch.Tensor, views: ViewSet, cfg: RefineConfig) -> torch.Tensor:
     union = Gaussians.cat([fixed, transform(moving, A)])
-    out = render(union, views.cam_to_world, views.K, views.width, views.height, sh_degree=0, backend=cfg.backend)
+    out = render(union, views.cam_to_centre, views.K, views.width, views.height, sh_degree=0, backend=cfg.backend)
     target = views.images * views.masks[..., None]
     l1 = (out.rgb - target).abs().mean()
     inter = (out.alpha * views.masks).sum()

@@ -1,15 +1,17 @@
-"""Which subviews train and which are held out, and the (cropped, resized) tensors the trainer uses."""
+"""Which subviews train and which are held out, and the (cropped, resized) tensors the trainer uses
+(the tensors themselves: lift_nb.views.ViewSet, shared with pose refinement)."""
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
-import torch
 
 from ..errors import LiftDataError
 from ..lightfield import LightField
+from ..views import ViewSet, object_crop_box
+
+__all__ = ["ViewSet", "heldout_views", "object_crop_box", "prepare_views", "split_views"]
 
 
 def heldout_views(S: int, T: int, n: int) -> np.ndarray:
@@ -58,74 +60,10 @@ def split_views(lf: LightField, n_heldout: int) -> tuple[np.ndarray, np.ndarray]
     return train, held
 
 
-def object_crop_box(masks: np.ndarray, margin: int) -> tuple[int, int, int, int]:
-    """(x0, y0, width, height) of the union of all views' object masks plus a margin, in the image.
-
-    Args:
-        masks: (..., H, W) bool masks.
-        margin: pixels added on every side (clipped at the image border).
-    """
-    union = np.asarray(masks).reshape(-1, *masks.shape[-2:]).any(axis=0)
-    if not union.any():
-        raise LiftDataError("every object mask is empty: nothing to crop to")
-    H, W = union.shape
-    ys, xs = np.nonzero(union)
-    x0, x1 = max(int(xs.min()) - margin, 0), min(int(xs.max()) + margin, W - 1)
-    y0, y1 = max(int(ys.min()) - margin, 0), min(int(ys.max()) + margin, H - 1)
-    return x0, y0, x1 - x0 + 1, y1 - y0 + 1
-
-
-@dataclass
-class ViewSet:
-    """Subviews as tensors for rendering and losses.
-
-    Attributes:
-        images: (V, H, W, 3) float32 RGB in [0, 1].
-        masks: (V, H, W) bool object masks.
-        cam_to_centre: (V, 4, 4) float32 poses.
-        K: (3, 3) float32 intrinsics of these (cropped / resized) views.
-        index: (V,) flat view indices into the light field.
-        width, height: pixels.
-    """
-
-    images: torch.Tensor
-    masks: torch.Tensor
-    cam_to_centre: torch.Tensor
-    K: torch.Tensor
-    index: np.ndarray
-    width: int
-    height: int
-
-    def to(self, device) -> "ViewSet":
-        return ViewSet(self.images.to(device), self.masks.to(device), self.cam_to_centre.to(device),
-                       self.K.to(device), self.index, self.width, self.height)
-
-    def select(self, rows) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """(images, masks, poses) of the given rows of this set."""
-        rows = torch.as_tensor(rows, dtype=torch.long, device=self.images.device)
-        return self.images[rows], self.masks[rows], self.cam_to_centre[rows]
-
-
 def prepare_views(lf: LightField, index: np.ndarray, crop: bool, margin: int, max_side: int | None) -> ViewSet:
-    """The light field's views `index`, optionally cropped to the object and capped in size.
-
-    Cropping (``LightField.crop``) and resizing (``LightField.resize``, area filter, masks nearest)
-    update K, so the Gaussians render into the same rays.
-    """
+    """The light field's views `index`, optionally cropped to the object (plus `margin` px) and capped
+    in size (see :meth:`lift_nb.views.ViewSet.from_lightfield`)."""
     if lf.masks is None:
         raise LiftDataError("training needs object masks for every subview (lf.masks is None)")
-    if crop:
-        lf = lf.crop(*object_crop_box(lf.masks, margin))
-    if max_side is not None and max(lf.W, lf.H) > max_side:
-        s = max_side / max(lf.W, lf.H)
-        lf = lf.resize(max(1, int(round(lf.W * s))), max(1, int(round(lf.H * s))))
-    index = np.asarray(index, dtype=np.int64)
-    return ViewSet(
-        images=torch.from_numpy(np.ascontiguousarray(lf.flat_images()[index])),
-        masks=torch.from_numpy(np.ascontiguousarray(lf.masks.reshape(lf.n_views, lf.H, lf.W)[index])),
-        cam_to_centre=torch.from_numpy(lf.poses.reshape(-1, 4, 4)[index]).float(),
-        K=torch.from_numpy(lf.K).float(),
-        index=index,
-        width=lf.W,
-        height=lf.H,
-    )
+    box = object_crop_box(lf.masks, margin) if crop else None
+    return ViewSet.from_lightfield(lf, box, max_side, views=np.asarray(index, dtype=np.int64))

@@ -192,7 +192,7 @@ target = (v_prev.images[centre_view] * v_prev.masks[centre_view, ..., None]).num
 
 def joint_render(rel):
     union = Gaussians.cat([prev.gaussians, transform(curr.gaussians, torch.as_tensor(invert_rigid(rel)))])
-    out = render(union, v_prev.cam_to_world[centre_view: centre_view + 1], v_prev.K, v_prev.width,
+    out = render(union, v_prev.cam_to_centre[centre_view: centre_view + 1], v_prev.K, v_prev.width,
                  v_prev.height, sh_degree=0)
     return out.rgb[0].detach().numpy()
 
