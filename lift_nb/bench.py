@@ -81,7 +81,7 @@ def _mean_rows(rows: list, methods: list) -> list:
 def format_table(rows: list, depth_source: str, note: str = "") -> str:
     """Markdown table of bench rows (per-sequence rows, then the means)."""
     head = ["Sequence", "Method"] + [c[1] for c in COLUMNS]
-    lines = [f"# Peer trackers on the synthetic suite — depth: `{depth_source}`", "",
+    lines = [f"# Trackers on the synthetic suite — depth: `{depth_source}`", "",
              f"AUC variant: `{HEADLINE_VARIANT}` (FoundationPose: accuracy at 101 thresholds 0…{AUC_MAX} m, "
              "trapezoid, ÷0.1; mesh vertices of `object.ply` as model points). ΔR/Δt: means over frames "
              "(absolute) and over consecutive pairs (relative, object frame), as in the paper's Table 1. "

@@ -59,6 +59,11 @@ def _record_caption(filename: str, caption: str | None) -> None:
     path.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
 
 
+def caption(filename: str, text: str) -> None:
+    """Give a file written into out_dir by other means (e.g. a pyvista screenshot) its index line."""
+    _record_caption(Path(filename).name, text)
+
+
 def savefig(fig, name: str, caption: str | None = None, dpi: int = 110) -> Path:
     """Save a matplotlib figure as out_dir/name(.png); `caption` (one line) goes to the reports index."""
     path = out_dir() / (name if name.endswith(".png") else name + ".png")

@@ -48,3 +48,7 @@ def test_notebook_runs_in_smoke_mode(nb_path, tmp_path):
     params = {**load_params(ROOT / "reports" / "params", nb_path.stem), "smoke": True}
     execute_notebook(nb_path, out_dir, params, timeout=300)
     assert list(out_dir.glob("*.png")), "the notebook saved no figure"
+    # the reports index gives every figure and table one line: each needs a caption
+    captions = json.loads((out_dir / "captions.json").read_text())
+    missing = sorted(p.name for p in out_dir.iterdir() if p.suffix in (".png", ".md") and p.name not in captions)
+    assert not missing, f"figures/tables without a caption: {missing}"

@@ -47,11 +47,11 @@ print(f"{lf.S}x{lf.T} views of {lf.W}x{lf.H} px, f = {lf.focal:.1f} px, baseline
 
 # %%
 fig = viz.subview_grid(lf, mask_overlay=lf.masks is not None)
-nb.savefig(fig, "subviews")
+nb.savefig(fig, "subviews", caption="A grid of subviews across the 2D aperture")
 
 # %%
 fig = viz.parallax_figure(lf)
-nb.savefig(fig, "parallax")
+nb.savefig(fig, "parallax", caption="Parallax: the corner subviews against the centre view")
 
 # %% [markdown]
 # ## EPIs
@@ -66,7 +66,7 @@ if gt_disparity is None and lf.depth is not None and np.isfinite(lf.baseline):
     gt_disparity = lf.depth_to_disparity(lf.depth)
 ys, xs = (np.nonzero(lf.centre_mask()) if lf.masks is not None else ([lf.H // 2], [lf.W // 2]))
 fig = viz.epi_figure(lf, y=int(np.median(ys)), x=int(np.median(xs)), disparity=gt_disparity)
-nb.savefig(fig, "epis")
+nb.savefig(fig, "epis", caption="Horizontal and vertical epipolar-plane images through the centre view")
 
 # %% [markdown]
 # ## Interactive explorer

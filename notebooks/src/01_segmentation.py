@@ -93,7 +93,7 @@ config = segment.LFGrabCutConfig(refine=refine, disparity_source=disparity_sourc
 res = segment.segment_lightfield(lf, "lf-grabcut", prompt=box, config=config, disparity=disparity)
 print("seed:", res.info["seed"], " centre box:", [round(v, 1) for v in res.info["centre_box"]],
       f" time: {res.info['time_s']:.2f} s")
-nb.savefig(plots.layer_figure(lf, disparity, region, res.info["centre_box"]), "prompt")
+nb.savefig(plots.layer_figure(lf, disparity, region, res.info["centre_box"]), "prompt", caption="Automatic prompt: disparity layers, the chosen region and the centre-view box")
 
 # %% [markdown]
 # The propagation on its own: the centre mask forward-warped into the top-left view. Red pixels are
@@ -102,10 +102,10 @@ nb.savefig(plots.layer_figure(lf, disparity, region, res.info["centre_box"]), "p
 
 # %%
 labels = segment.forward_warp_labels(res.centre_mask, disparity, segment.grid_offsets(lf.S, lf.T))
-nb.savefig(plots.propagation_figure(lf, res.centre_mask, labels, (0, 0), res.masks), "propagation")
+nb.savefig(plots.propagation_figure(lf, res.centre_mask, labels, (0, 0), res.masks), "propagation", caption="The centre mask propagated to a corner subview along the disparity")
 
 # %%
-nb.savefig(plots.mask_grid(lf, res.masks, lf.masks, title="lf-grabcut masks"), "masks")
+nb.savefig(plots.mask_grid(lf, res.masks, lf.masks, title="lf-grabcut masks"), "masks", caption="lf-grabcut masks in every subview against the ground truth")
 
 # %% [markdown]
 # ## 5 · Quality
@@ -117,9 +117,9 @@ nb.savefig(plots.mask_grid(lf, res.masks, lf.masks, title="lf-grabcut masks"), "
 if lf.masks is not None:
     iou = segment.iou_per_view(res.masks, lf.masks)
     print("IoU:", {k: v for k, v in segment.summarise(iou).items()})
-    nb.savefig(plots.score_heatmap(iou, "IoU vs ground truth"), "iou")
+    nb.savefig(plots.score_heatmap(iou, "IoU vs ground truth"), "iou", caption="Per-subview IoU of the lf-grabcut masks against the ground truth")
 consistency = segment.cross_view_consistency(res.masks, disparity)
-nb.savefig(plots.score_heatmap(consistency.iou, "cross-view consistency"), "consistency")
+nb.savefig(plots.score_heatmap(consistency.iou, "cross-view consistency"), "consistency", caption="Cross-view consistency: IoU of each mask with the centre mask warped by disparity")
 
 # %% [markdown]
 # ## 6 · A sequence, each frame seeded by the previous one
@@ -139,7 +139,7 @@ for r in segment.segment_sequence(seq, "lf-grabcut", prompt=box, config=config, 
         print(f"frame {r.info['frame']}: seed {r.info['seed']:8s} mean IoU {ious[-1].mean():.4f}  "
               f"min {ious[-1].min():.4f}")
 if ious:
-    nb.savefig(plots.sequence_figure(ious), "sequence")
+    nb.savefig(plots.sequence_figure(ious), "sequence", caption="Mask IoU over the frames of a sequence, each frame seeded by the last")
 
 # %% [markdown]
 # ## The foundation backend (optional)
@@ -151,7 +151,7 @@ if ious:
 if model_dir:
     fcfg = segment.FoundationConfig(model_dir=model_dir, device=device)
     fres = segment.segment_lightfield(lf, "foundation", prompt=text_prompt or None, config=fcfg, disparity=disparity)
-    nb.savefig(plots.mask_grid(lf, fres.masks, lf.masks, title="foundation masks"), "foundation_masks")
+    nb.savefig(plots.mask_grid(lf, fres.masks, lf.masks, title="foundation masks"), "foundation_masks", caption="Grounding DINO + SAM2 masks in every subview")
 else:
     print("no model_dir: foundation backend skipped")
 

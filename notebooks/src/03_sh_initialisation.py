@@ -75,7 +75,7 @@ order = np.argsort(-np.nan_to_num(spread).max(axis=1))
 rng = np.random.default_rng(seed)
 shown = list(order[: max(n_points_shown - 1, 1)]) + [int(rng.integers(len(result.gaussians)))]
 fig = plots.ray_fit_figure(result, shown, lf.S, lf.T)
-nb.savefig(fig, "ray_fits")
+nb.savefig(fig, "ray_fits", caption="Colours along the rays that see a point, with the fitted SH")
 
 # %% [markdown]
 # ## Step 3 · how much of a constant colour lands in DC
@@ -98,7 +98,7 @@ ours_full, _ = analysis.render_views(result.gaussians, centre)
 fig = plots.image_row_figure([centre.images[0].numpy(), ours_full[0], ours_dc[0], paper_dc[0]],
                              ["centre view", "init, full SH", "init, DC only (w0 = 0)", "init, DC only (w0 = 1)"],
                              mask=centre.masks[0].numpy())
-nb.savefig(fig, "dc_only_renders")
+nb.savefig(fig, "dc_only_renders", caption="Renders of the SH-initialised Gaussians, DC only and full SH, against the view")
 
 # %% [markdown]
 # ## Step 4 · the effect of λ and the degree
@@ -117,7 +117,7 @@ for r in rows:
               f"|DC - mean| {r['dc_error']:.4f}, DC share {r['dc_share']:.2f}, cond {r['cond']:.1e}, "
               f"cond without ridge {r['cond_gram']:.1e}")
 fig = plots.ridge_sweep_figure(rows)
-nb.savefig(fig, "ridge_sweep")
+nb.savefig(fig, "ridge_sweep", caption="Fit error, DC share and conditioning against the ridge weight and SH degree")
 
 # %% [markdown]
 # ## What to try

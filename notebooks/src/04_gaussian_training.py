@@ -74,11 +74,11 @@ truth = recorder.views.images[0].numpy()
 fig = plots.image_row_figure([frames[s][0] for s in sorted(frames)] + [truth],
                              [f"step {s}" for s in sorted(frames)] + [f"held-out view {held_views[0]}"],
                              mask=recorder.views.masks[0].numpy())
-nb.savefig(fig, "heldout_renders")
+nb.savefig(fig, "heldout_renders", caption="A held-out subview rendered during training, and the view itself")
 
 # %%
 fig = plots.training_curves_figure(result.history, title=f"preset {cfg.name}")
-nb.savefig(fig, "training_curves")
+nb.savefig(fig, "training_curves", caption="Training loss and masked PSNR on the training and held-out views")
 
 # %% [markdown]
 # ## Step 3 · export
@@ -98,6 +98,7 @@ print(ply, f"{ply.stat().st_size / 1e3:.0f} kB,", len(back), "Gaussians, SH degr
 # %%
 png, how = plots.gaussians_3d_image(result.gaussians, out / "gaussians_3d.png")
 print("3D view rendered with", how, "->", png)
+nb.caption(png, f"Gaussian means coloured by their DC colour ({how})")
 if nb.is_interactive():
     from IPython.display import Image, display
 
