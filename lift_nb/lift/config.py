@@ -31,6 +31,7 @@ def _fast_refine() -> RefineConfig:
     return RefineConfig(steps=20, views_per_step=6, translation_lr_scale=0.3)
 
 
+HYPOTHESES = ("prediction", "centroid", "local", "global")  # coarse motion hypotheses (tracker.coarse_motion)
 MODES = ("full", "no-online-training", "no-sh-init", "icp-only")
 SEGMENTATIONS = ("gt", "lf-grabcut", "foundation")
 DEPTHS = ("lightfield", "sensor")
@@ -69,6 +70,7 @@ class LiftConfig:
         selection_views: subviews per frame used to rank the hypotheses (evenly spread; None: all).
         photometric_max_deg: the photometric ranking is used only while the predicted rotation per
             frame is below this (degrees); faster motion is chosen by fitness (see coarse_motion).
+        hypotheses: which coarse hypotheses the photometric ranking compares (HYPOTHESES).
         refine: photometric pose refinement.
         refine_max_side: longest side of the refinement views (object crop), pixels; None: full size.
         constant_velocity: predict each frame's motion from the previous one (the start of both the
@@ -90,7 +92,7 @@ class LiftConfig:
     coarse_selection: str = "photometric"
     selection_views: int | None = 16
     photometric_max_deg: float = 5.0
-    hypotheses: tuple = ("prediction", "centroid", "local", "global")
+    hypotheses: tuple = HYPOTHESES
     refine: RefineConfig = field(default_factory=_fast_refine)
     refine_max_side: int | None = 96
     constant_velocity: bool = True
@@ -121,6 +123,9 @@ class LiftConfig:
                                      ("coarse_selection", self.coarse_selection, ("photometric", "fitness"))):
             if value not in allowed:
                 raise LiftDataError(f"{name} must be one of {allowed}, got {value!r}")
+        bad = [h for h in self.hypotheses if h not in HYPOTHESES]
+        if bad or not self.hypotheses:
+            raise LiftDataError(f"hypotheses must be a non-empty subset of {HYPOTHESES}, got {self.hypotheses!r}")
         if self.selection_views is not None and self.selection_views < 1:
             raise LiftDataError(f"selection_views must be >= 1 or None, got {self.selection_views}")
         self.splat.validate()

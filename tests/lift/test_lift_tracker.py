@@ -71,6 +71,10 @@ def test_config_rejects_unknown_values():
         LiftConfig.preset_config("fast", colour="red")
     with pytest.raises(LiftDataError, match="preset"):
         LiftConfig.preset_config("slow")
+    with pytest.raises(LiftDataError, match="hypotheses"):
+        LiftConfig.preset_config("fast", hypotheses=("prediction", "guess"))
+    with pytest.raises(LiftDataError, match="coarse_selection"):
+        LiftConfig.preset_config("fast", coarse_selection="best")
 
 
 def test_step_before_init_is_an_error(sequence):
