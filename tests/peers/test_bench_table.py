@@ -62,7 +62,7 @@ def test_cli_bench_sensor_depth(suite, tmp_path, capsys):
     out = tmp_path / "b"
     assert main(["bench", str(suite), "--methods", "colored-icp", "--out", str(out), "--depth-source", "sensor",
                  "--only", "box_shiny_slide"]) == 0
-    assert "Peer trackers" in capsys.readouterr().out
+    assert "Trackers on the synthetic suite" in capsys.readouterr().out
     assert (out / "bench_sensor.md").is_file() and (out / "runs" / "sensor" / "colored-icp" / "box_shiny_slide").is_dir()
     with pytest.raises(LiftDataError, match="not in the suite"):
         run_bench(suite, ["icp"], out, sequences=["nope"])
