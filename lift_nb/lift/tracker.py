@@ -165,9 +165,8 @@ def coarse_motion(prev: FrameModel, curr: FrameModel, prediction: np.ndarray, co
     near-symmetric object (all score ≈ 1.0), the joint render can. The ranking is used only while the
     predicted rotation is below ``config.photometric_max_deg``: under large motion much of G_{t+1}
     was unseen at t and the joint render is biased — on the thrown car (20° per frame) it scores a
-    prediction 4.4° off below the true motion, and ranks a 15°-off local ICP above a 4°-off global
-    one — and a prediction that wins once is the next frame's prediction again, so its error would be
-    locked in. Otherwise (and with "fitness", and always in icp-only mode) the registration with the
+    prediction 4.4° off below the true motion — and a prediction that wins once is the next frame's
+    prediction again, so its error would be locked in (on the car, 4.4° per frame: 22° after 7 frames). Otherwise (and with "fitness", and always in icp-only mode) the registration with the
     higher fitness wins, then the lower inlier RMSE.
 
     Args:
