@@ -23,11 +23,12 @@ def _fast_points() -> PointCloudConfig:
     """Structure tensor on the central cross of views: ~4× cheaper than all views (reports/disparity.md)."""
     return PointCloudConfig(sparse=StructureTensorConfig(views="cross"), on_bad_fit="fallback")
 
+
 def _fast_refine() -> RefineConfig:
     """20 steps of 6 views per frame. Translation at 0.3× the rotation rate (paper: 0.1×): Adam moves
     each coordinate by about one learning rate per step, so 20 steps at 1e-4 m could correct at most
     2 mm; on jug_glossy_zmotion frame 0 → 1 (no velocity yet) 0.3× ends at 0.9 mm ADD instead of 2.1 mm
-    from the centroid hypothesis, and within 0.2 mm of 0.1× where the start is already good."""
+    from the centroid hypothesis, and 0.2 mm worse than 0.1× (0.51 vs 0.30 mm) where the start is already good."""
     return RefineConfig(steps=20, views_per_step=6, translation_lr_scale=0.3)
 
 
