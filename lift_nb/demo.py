@@ -50,10 +50,11 @@ def main(argv: list[str] | None = None) -> int:
     results = {}
     print("\n[demo] lift (fast preset, light field only) ...")
     results["lift (light field)"] = track_sequence(seq_dir, out / "runs" / "lift", "lift", {"preset": "fast"},
-                                                   log=lambda s: print("[demo]  ", s)).metrics
+                                                   restart_on_change=True, log=lambda s: print("[demo]  ", s)).metrics
     for peer in PEERS:
         print(f"[demo] {peer} (sensor depth) ...")
-        results[f"{peer} (sensor)"] = track_sequence(seq_dir, out / "runs" / peer, peer, {}).metrics
+        results[f"{peer} (sensor)"] = track_sequence(seq_dir, out / "runs" / peer, peer, {},
+                                                     restart_on_change=True).metrics
 
     peers = {k: v for k, v in results.items() if not k.startswith("lift")}
     best_peer = max(peers, key=lambda k: (peers[k]["ADDS_AUC"], peers[k]["ADD_AUC"]))

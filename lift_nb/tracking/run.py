@@ -70,7 +70,7 @@ def _valid_prefix(records: list, n: int) -> int:
 
 def track_sequence(seq_path, out, method: str | Method = "icp", options: dict | None = None,
                    depth_source: str = "sensor", init_pose: np.ndarray | None = None, max_frames: int | None = None,
-                   overwrite: bool = False, log=None) -> RunResult:
+                   overwrite: bool = False, restart_on_change: bool = False, log=None) -> RunResult:
     """Track a LiFT sequence with a registered method (see the module docstring).
 
     Args:
@@ -81,6 +81,9 @@ def track_sequence(seq_path, out, method: str | Method = "icp", options: dict | 
         init_pose: (4, 4) obj_to_cam of frame 0; default: the sequence's ground truth.
         max_frames: stop after this many frames in total (the run stays resumable).
         overwrite: discard an existing run in `out` with other settings, or a finished one.
+        restart_on_change: discard an existing run only when its settings differ (e.g. a scratch
+            folder such as the demo's, after the method gained an option); a finished run with the
+            same settings is still reused. Without it (and without overwrite) other settings raise.
         log: optional callable(str) for progress lines.
     """
     from ..io import LiftSequence
@@ -102,7 +105,7 @@ def track_sequence(seq_path, out, method: str | Method = "icp", options: dict | 
             old = {}
         same = {k: v for k, v in old.items() if k not in ("state", "updated")} == json.loads(json.dumps(settings))
         if not same or overwrite:
-            if not overwrite:
+            if not overwrite and not restart_on_change:
                 raise LiftDataError(f"holds a run with other settings ({old.get('method')}, depth "
                                     f"{old.get('depth_source')}, {old.get('sequence')}); use --overwrite or another --out",
                                     out)

@@ -167,6 +167,16 @@ def test_other_settings_are_refused_unless_overwrite(slide, tmp_path):
     assert res.complete and res.computed == 4
 
 
+def test_restart_on_change_reuses_same_settings_and_restarts_other_ones(slide, tmp_path):
+    out = tmp_path / "run"
+    first = track_sequence(slide, out, "icp", depth_source="gt")
+    same = track_sequence(slide, out, "icp", depth_source="gt", restart_on_change=True)
+    assert same.computed == 0 and np.array_equal(same.poses, first.poses)  # finished and unchanged: reused
+    other = track_sequence(slide, out, "icp", {"constant_velocity": False}, depth_source="gt", restart_on_change=True)
+    assert other.complete and other.computed == 4  # other settings: started over, not refused
+    assert '"constant_velocity": false' in (out / "run.json").read_text()
+
+
 def test_bad_inputs_get_clear_errors(slide, tmp_path):
     with pytest.raises(LiftDataError, match="unknown method"):
         track_sequence(slide, tmp_path / "a", "no-such-method")
