@@ -78,7 +78,8 @@ def render_mesh(vertices: np.ndarray, triangles: np.ndarray, K: np.ndarray, widt
     colors = None if vertex_colors is None else np.asarray(vertex_colors, dtype=np.float64)
     rgb = np.zeros((len(poses), height, width, 3), np.float32)
     depth = np.zeros((len(poses), height, width), np.float32)
-    for k, P in enumerate(check_rigid(p, f"cam_to_centre[{k}]") for k, p in enumerate(poses)):
+    poses = check_rigid(poses, "cam_to_centre")
+    for k, P in enumerate(poses):
         dirs = d_cam @ P[:3, :3].T
         rays = np.concatenate([np.broadcast_to(P[:3, 3], dirs.shape), dirs], -1).astype(np.float32)
         hit = scene.cast_rays(o3d.core.Tensor(rays.reshape(-1, 6)))
