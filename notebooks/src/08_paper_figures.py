@@ -94,7 +94,7 @@ for d, t in tables.items():
     for ax, title in zip(axes, ("ADD AUC", "ADD-S AUC")):
         ax.set_xticks(x + w * (len(main) - 1) / 2, seqs, rotation=30, ha="right", fontsize=8)
         ax.set_ylim(0, 1)
-        ax.set_title(f"{title}, depth {d}")
+        ax.set_title(f"{title}: {what.get(d, d)}", fontsize=9)
     axes[0].legend(fontsize=7)
     fig.tight_layout()
     nb.savefig(fig, f"table1_auc_{d}", caption=f"ADD and ADD-S AUC per sequence and method (depth {d})")
