@@ -52,3 +52,4 @@ def test_notebook_runs_in_smoke_mode(nb_path, tmp_path):
     captions = json.loads((out_dir / "captions.json").read_text())
     missing = sorted(p.name for p in out_dir.iterdir() if p.suffix in (".png", ".md") and p.name not in captions)
     assert not missing, f"figures/tables without a caption: {missing}"
+    assert all(text.strip() for text in captions.values()), "an empty caption"

@@ -9,8 +9,9 @@ import numpy as np
 from ..errors import LiftDataError
 
 
-def read_mesh_vertices(path: str | Path) -> np.ndarray:
-    """(N, 3) float64 vertices of a mesh file (PLY, OBJ, ... anything Open3D reads), metres."""
+def _read_checked(path: str | Path):
+    """(Open3D triangle mesh, (N, 3) float64 vertices) of a mesh file, after the checks every reader shares.
+    A file with points but no faces (a point-cloud PLY) gives its points as vertices."""
     import open3d as o3d
 
     path = Path(path)
@@ -19,30 +20,28 @@ def read_mesh_vertices(path: str | Path) -> np.ndarray:
     mesh = o3d.io.read_triangle_mesh(str(path))
     V = np.asarray(mesh.vertices, dtype=np.float64)
     if V.shape[0] == 0:
-        pc = o3d.io.read_point_cloud(str(path))
-        V = np.asarray(pc.points, dtype=np.float64)
+        V = np.asarray(o3d.io.read_point_cloud(str(path)).points, dtype=np.float64)
     if V.shape[0] == 0:
         raise LiftDataError("mesh has no vertices (empty or unreadable file)", path)
     if not np.all(np.isfinite(V)):
         raise LiftDataError("mesh vertices contain NaN or infinite values", path)
-    return V
+    return mesh, V
+
+
+def read_mesh_vertices(path: str | Path) -> np.ndarray:
+    """(N, 3) float64 vertices of a mesh file (PLY, OBJ, ... anything Open3D reads), metres."""
+    return _read_checked(path)[1]
 
 
 def read_mesh(path: str | Path):
     """(vertices (N, 3), triangles (M, 3) int) of a triangle mesh."""
-    import open3d as o3d
-
-    V = read_mesh_vertices(path)
-    mesh = o3d.io.read_triangle_mesh(str(path))
+    mesh, V = _read_checked(path)
     return V, np.asarray(mesh.triangles, dtype=np.int64)
 
 
 def read_mesh_vertex_colors(path: str | Path) -> np.ndarray | None:
     """(N, 3) float64 vertex colours in [0, 1] of a mesh file, or None when it has none."""
-    import open3d as o3d
-
-    read_mesh_vertices(path)  # the same checks and errors
-    mesh = o3d.io.read_triangle_mesh(str(path))
+    mesh, _ = _read_checked(path)
     return np.asarray(mesh.vertex_colors, dtype=np.float64) if mesh.has_vertex_colors() else None
 
 

@@ -1,4 +1,4 @@
-"""One typed config for the LiFT tracker; `LiftConfig.preset(...)` builds the fast/paper variants."""
+"""One typed config for the LiFT tracker; `LiftConfig.preset_config(...)` builds the fast/paper variants."""
 
 from __future__ import annotations
 
@@ -65,9 +65,9 @@ class LiftConfig:
             on the procedural box, 200 training steps raise the colored-ICP error from 0.13 mm to
             4.7 mm ADD (notebook 05); refinement still uses the trained Gaussians.
         coarse_selection: how the coarse motion is chosen among the hypotheses: "photometric"
-            (default; the constant-velocity prediction, local and global registration ranked by the
-            refinement objective, see :func:`coarse_motion`) or "fitness" (the better registration by
-            point fitness; the prediction is not a candidate).
+            (default; the constant-velocity prediction, its rotation with a centroid shift, local and
+            global registration ranked by the refinement objective, see :func:`coarse_motion`) or
+            "fitness" (the better registration by point fitness; the others are not candidates).
         selection_views: subviews per frame used to rank the hypotheses (evenly spread; None: all).
         photometric_max_deg: the photometric ranking is used only while the predicted rotation per
             frame is below this (degrees); faster motion is chosen by fitness (see coarse_motion).

@@ -149,6 +149,26 @@ def _spread_subset(views: ViewSet, n: int | None) -> ViewSet:
     return views.subset(np.unique(np.linspace(0, len(views) - 1, n).round().astype(np.int64)))
 
 
+def motion_hypotheses(prev: FrameModel, curr: FrameModel, prediction: np.ndarray,
+                      config: LiftConfig) -> tuple[dict, RegistrationResult, RegistrationResult]:
+    """The coarse hypotheses of :func:`coarse_motion` and the two registrations behind them.
+
+    Returns:
+        ({name: (4, 4) motion} for the names in ``config.hypotheses``, the local registration, the
+        global one).
+    """
+    src, cs = prev.registration_points(config.register_on)
+    tgt, ct = curr.registration_points(config.register_on)
+    cfg = replace(config.registration, seed=config.seed)
+    local = register_point_clouds(src, tgt, cs, ct, cfg, init=prediction, global_stage=False)
+    glob = register_point_clouds(src, tgt, cs, ct, cfg, init=prediction, global_stage=True)
+    pred = np.asarray(prediction, dtype=np.float64)
+    centroid = pred.copy()
+    centroid[:3, 3] = tgt.mean(0) - pred[:3, :3] @ src.mean(0)
+    every = {"prediction": pred, "centroid": centroid, "local": local.transform, "global": glob.transform}
+    return {name: every[name] for name in config.hypotheses}, local, glob
+
+
 def coarse_motion(prev: FrameModel, curr: FrameModel, prediction: np.ndarray, config: LiftConfig,
                   views: tuple[ViewSet, ViewSet] | None = None) -> tuple[np.ndarray, dict]:
     """Frame-t → t+1 motion from registration of the two frames' points, checked photometrically.
@@ -177,26 +197,18 @@ def coarse_motion(prev: FrameModel, curr: FrameModel, prediction: np.ndarray, co
         both candidates' fitness, "candidate_losses" when ranked photometrically, and seconds).
     """
     t0 = time.perf_counter()
-    src, cs = prev.registration_points(config.register_on)
-    tgt, ct = curr.registration_points(config.register_on)
-    cfg = replace(config.registration, seed=config.seed)
-    local = register_point_clouds(src, tgt, cs, ct, cfg, init=prediction, global_stage=False)
-    glob = register_point_clouds(src, tgt, cs, ct, cfg, init=prediction, global_stage=True)
+    candidates, local, glob = motion_hypotheses(prev, curr, prediction, config)
     best_reg, best_name = (local, "local") if _better(local, glob) else (glob, "global")
     info = {"chosen": best_name, "fitness": best_reg.fitness, "inlier_rmse": best_reg.inlier_rmse,
             "local_fitness": local.fitness, "global_fitness": glob.fitness,
             "ransac_fitness": glob.ransac_fitness}
     motion = best_reg.transform
-    pred = np.asarray(prediction, dtype=np.float64)
+    predicted_deg = rotation_angle_deg(np.asarray(prediction, dtype=np.float64)[:3, :3])
     photometric = (config.coarse_selection == "photometric" and prev.gaussians is not None
-                   and curr.gaussians is not None and rotation_angle_deg(pred[:3, :3]) < config.photometric_max_deg)
+                   and curr.gaussians is not None and predicted_deg < config.photometric_max_deg)
     if photometric:
         v_prev, v_curr = views if views is not None else motion_views(prev, curr, config)
         v_prev, v_curr = _spread_subset(v_prev, config.selection_views), _spread_subset(v_curr, config.selection_views)
-        centroid = pred.copy()
-        centroid[:3, 3] = tgt.mean(0) - pred[:3, :3] @ src.mean(0)
-        every = {"prediction": pred, "centroid": centroid, "local": local.transform, "global": glob.transform}
-        candidates = {name: every[name] for name in config.hypotheses}
         losses = {name: joint_loss(prev.gaussians, curr.gaussians, v_prev, v_curr, rel, config.refine)
                   for name, rel in candidates.items()}
         name = min(losses, key=losses.get)
@@ -233,7 +245,7 @@ class LiftTracker:
         self.prev = build_frame_model(lf, self.config)
         self.pose = np.asarray(pose0, dtype=np.float64)
         self.last_rel = np.eye(4)
-        info = dict(self.prev.info)
+        info = {**self.prev.info, "seconds": dict(self.prev.info["seconds"])}  # not the model's own dict
         info["seconds"]["total"] = time.perf_counter() - t0
         return info
 
@@ -243,7 +255,7 @@ class LiftTracker:
         cfg = self.config
         t0 = time.perf_counter()
         curr = build_frame_model(lf, cfg, previous_masks=self.prev.masks)
-        info = dict(curr.info)
+        info = {**curr.info, "seconds": dict(curr.info["seconds"])}
         prediction = self.last_rel if cfg.constant_velocity else np.eye(4)
         uses_views = cfg.mode != "icp-only" and (cfg.refine.steps > 0 or cfg.coarse_selection == "photometric")
         views = motion_views(self.prev, curr, cfg) if uses_views else None

@@ -12,7 +12,7 @@ and writes the result files of lift_nb.io.results into OUT:
 
 A rerun of the same command resumes after the last logged frame: earlier frames are not recomputed;
 the method restarts from the logged pose and motion (Method.resume). A rerun with different settings
-is refused unless `overwrite`.
+is refused unless `overwrite` (start over in any case) or `restart_on_change` (start over only then).
 """
 
 from __future__ import annotations

@@ -294,16 +294,9 @@ for r in rows:
 
 # %%
 if "candidate_losses" in info:
-    from dataclasses import replace
+    from lift_nb.lift import motion_hypotheses
 
-    # the hypotheses exactly as coarse_motion made them (its points: config.register_on; its settings)
-    (a, a_rgb), (b, b_rgb) = (m.registration_points(config.register_on) for m in models[1:])
-    tracker_reg = replace(config.registration, seed=config.seed)
-    hyps = {"prediction": prediction,
-            "local": register_point_clouds(a, b, a_rgb, b_rgb, tracker_reg, init=prediction, global_stage=False).transform,
-            "global": register_point_clouds(a, b, a_rgb, b_rgb, tracker_reg, init=prediction).transform}
-    hyps["centroid"] = prediction.copy()
-    hyps["centroid"][:3, 3] = b.mean(0) - prediction[:3, :3] @ a.mean(0)
+    hyps, _, _ = motion_hypotheses(models[1], models[2], prediction, config)  # exactly what coarse_motion ranked
     ranked = motion_errors({n: hyps[n] for n in info["candidate_losses"]})
     for r in ranked:
         r["joint_loss"] = info["candidate_losses"][r["estimate"]]

@@ -175,6 +175,11 @@ def test_restart_on_change_reuses_same_settings_and_restarts_other_ones(slide, t
     other = track_sequence(slide, out, "icp", {"constant_velocity": False}, depth_source="gt", restart_on_change=True)
     assert other.complete and other.computed == 4  # other settings: started over, not refused
     assert '"constant_velocity": false' in (out / "run.json").read_text()
+    assert len((out / "frames.jsonl").read_text().splitlines()) == 4  # the old records were discarded
+    part = tmp_path / "part"
+    track_sequence(slide, part, "icp", depth_source="gt", max_frames=2)
+    resumed = track_sequence(slide, part, "icp", depth_source="gt", restart_on_change=True)
+    assert resumed.complete and resumed.computed == 2  # same settings, unfinished: resumed, not restarted
 
 
 def test_bad_inputs_get_clear_errors(slide, tmp_path):

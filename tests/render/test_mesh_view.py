@@ -87,25 +87,45 @@ def test_render_mesh_bad_input():
         render_mesh(V, F, K, W, H, np.full((4, 4), np.nan))
 
 
-def _sphere_gaussians(centre, radius=0.05, n=6000, seed=0):
+def _sphere_points(centre, radius, n, seed=0):
     rng = np.random.default_rng(seed)
     d = rng.normal(size=(n, 3))
     d /= np.linalg.norm(d, axis=1, keepdims=True)
-    return Gaussians.from_points(torch.tensor(d * radius + centre, dtype=torch.float32), scale=0.003, opacity=0.9)
+    return d * radius + centre
+
+
+def _sphere_gaussians(centre, radius=0.05, n=6000, seed=0):
+    return Gaussians.from_points(torch.tensor(_sphere_points(centre, radius, n, seed), dtype=torch.float32),
+                                 scale=0.003, opacity=0.9)
+
+
+def _snowman():
+    """A big and a small sphere side by side (object frame): no view of it looks like another."""
+    import open3d as o3d
+
+    big = o3d.geometry.TriangleMesh.create_sphere(0.04, 30)
+    small = o3d.geometry.TriangleMesh.create_sphere(0.02, 20).translate((0.06, 0.0, 0.0))
+    m = big + small
+    return np.asarray(m.vertices), np.asarray(m.triangles)
 
 
 def test_reference_model_renders_align_gaussians_and_mesh_in_every_orbit_view():
-    V, F = _sphere(0.05)
+    V, F = _snowman()
     T = make_pose(rotvec_to_matrix([0.3, -0.2, 0.1]), [0.02, 0.01, 0.45])  # off-axis, rotated object
-    g = _sphere_gaussians(T[:3, 3])
+    surface = np.vstack([_sphere_points([0, 0, 0], 0.04, 5000), _sphere_points([0.06, 0, 0], 0.02, 1500, 1)])
+    g = Gaussians.from_points(torch.tensor(surface @ T[:3, :3].T + T[:3, 3], dtype=torch.float32), scale=0.003,
+                              opacity=0.9)
     r = reference_model_renders(g, V, F, T, K, W, H, angles_deg=(-40, 0, 40), backend="cpu")
     assert r["gaussians"].shape == (3, H, W, 3) and r["mesh"].shape == (3, H, W, 3)
     for k in range(3):  # same place in every view (splats overhang the silhouette by ~2 px: compare centroids)
         covered = np.argwhere(r["alpha"][k] > 0.5).mean(0)
-        np.testing.assert_allclose(covered, np.argwhere(r["mesh_mask"][k]).mean(0), atol=0.5)
+        np.testing.assert_allclose(covered, np.argwhere(r["mesh_mask"][k]).mean(0), atol=0.7)
     assert np.all(r["coverage"] > 0.95)
-    # Gaussians of the wrong place are caught: shifted by one radius, the coverage drops
-    off = _sphere_gaussians(T[:3, 3] + [0.05, 0, 0])
+    # the views really differ (the small sphere swings round the big one), so a wrong orbit would show
+    m0, m2 = r["mesh_mask"][0], r["mesh_mask"][2]
+    assert (m0 & m2).sum() / (m0 | m2).sum() < 0.9
+    # Gaussians of the wrong place are caught: shifted by one big radius, the coverage drops
+    off = Gaussians.from_points(g.means + torch.tensor([0.04, 0.0, 0.0]), scale=0.003, opacity=0.9)
     r_off = reference_model_renders(off, V, F, T, K, W, H, angles_deg=(0,), backend="cpu")
     assert r_off["coverage"][0] < 0.7
 
