@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 
 from lift_nb.errors import LiftDataError
-from lift_nb.procedural import procedural_lightfield
+from lift_nb.synthetic.procedural import procedural_lightfield
 from lift_nb.segment import (LFGrabCutConfig, cross_view_consistency, harmonise_disparity, iou_per_view,
                              propagate_mask, segment_lightfield)
 

@@ -7,7 +7,7 @@
    per scene. Metrics over all 512×512 pixels, disparity ranges estimated (not taken from the GT).
 2. Point-cloud error against the mesh (median / 90th percentile distance, mm) on the synthetic
    suite `data/synthetic/<seq>` when it exists, else (and always) on procedural box light fields
-   with exact ground truth (`lift_nb.procedural`), for the plane-sweep and sensor priors.
+   with exact ground truth (`lift_nb.synthetic.procedural`), for the plane-sweep and sensor priors.
 
     .venv/bin/python benchmarks/disparity.py            # everything (≈ 5 min on 2 cores)
     .venv/bin/python benchmarks/disparity.py --quick    # cross views only, procedural 96×72 only
@@ -113,7 +113,7 @@ def _cloud_rows(label, lf, mask, V, F, pose, priors, sparse_cfg) -> list[str]:
 
 
 def cloud_section(quick: bool, synth_root: Path) -> list[str]:
-    from lift_nb.procedural import ProceduralScene, default_pose, procedural_lightfield
+    from lift_nb.synthetic.procedural import ProceduralScene, default_pose, procedural_lightfield
 
     lines = ["## 2. Object point cloud against the mesh", "",
              "Distance of every cloud point to the object's mesh surface (Open3D raycasting scene), after the "
@@ -146,7 +146,7 @@ def cloud_section(quick: bool, synth_root: Path) -> list[str]:
     else:
         lines.insert(4, f"The synthetic suite (`{synth_root}/<seq>`) is not present on this machine; "
                         "when it is, this section reports it first (hook in `cloud_section`). Until then: procedural "
-                        "boxes (`lift_nb.procedural`, exact ray-cast views, mask, depth and mesh).\n")
+                        "boxes (`lift_nb.synthetic.procedural`, exact ray-cast views, mask, depth and mesh).\n")
     sizes = [(96, 72)] if quick else [(96, 72), (320, 240)]
     for size in sizes:
         scene = ProceduralScene(size=size)

@@ -1,7 +1,7 @@
 """Rasterizer speed: one pass over all 81 subviews of a 9×9 light field, every available backend
 side by side. Writes reports/rasterizer.md.
 
-Scene (lift_nb.render.synthetic): N Gaussians on the surface of a bumpy 10 cm object 0.5 m in
+Scene (lift_nb.testing): N Gaussians on the surface of a bumpy 10 cm object 0.5 m in
 front of an ideal 9×9 rig with 5 mm baseline; SH degree 3; 128×128 px per view with f = 480 px
 (a 128 px crop of a ~600 px focal length camera, scaled so the object's 96 px footprint stays in
 the crop across the rig's ±19 px parallax). Times exclude warm-up; numba's compile time and cache
@@ -30,7 +30,7 @@ sys.path.insert(0, str(ROOT))
 
 from lift_nb.render import RasterSettings, render  # noqa: E402
 from lift_nb.render import raster_cpu  # noqa: E402
-from lift_nb.render.synthetic import object_gaussians, pinhole, rig_poses  # noqa: E402
+from lift_nb.testing import object_gaussians, pinhole, rig_poses  # noqa: E402
 
 SIZE = 128
 FOCAL = 480.0

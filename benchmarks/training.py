@@ -3,6 +3,9 @@ longer `fast` run as the reference (the `paper` preset does not fit on 2 CPU cor
 measured on a few steps and extrapolated), plus the SH-initialisation numbers (conditioning, DC
 share). Writes reports/training.md.
 
+Settings are the method's config tree (`lift_nb.method.build_config(preset)`, node `gaussians`), with
+8 held-out views for the evaluation (the tracker trains on all views) and the CPU renderer.
+
     .venv/bin/python benchmarks/training.py            # procedural scenes (+ data/synthetic/* frame 0)
     .venv/bin/python benchmarks/training.py --quick    # a smoke run of the script itself
 
@@ -24,10 +27,13 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from lift_nb.procedural import ProceduralScene, default_pose  # noqa: E402
+from lift_nb.synthetic.procedural import ProceduralScene, default_pose  # noqa: E402
 from lift_nb.render.raster_cpu import warmup  # noqa: E402
-from lift_nb.splat import SplatConfig, init_gaussians, split_views, train_gaussians  # noqa: E402
-from lift_nb.splat.analysis import ray_cone_half_angle_deg, ridge_sweep  # noqa: E402
+from lift_nb.fitting import init_gaussians, split_views, train_gaussians  # noqa: E402
+from lift_nb.fitting.analysis import ray_cone_half_angle_deg, ridge_sweep  # noqa: E402
+from lift_nb.method import build_config  # noqa: E402
+
+N_HELDOUT = 8  # evaluation views, left out of the SH fit and of training
 
 
 DIFFERENCES = [
@@ -41,7 +47,8 @@ DIFFERENCES = [
     "* **DC term**: W = diag(e^l) for l ≥ 1 but 0 for the DC coefficient (the paper's e^0 = 1 sends ~1/3 of a "
     "Lambertian colour to DC); λ = 1e-2 instead of 1e-4 (table above); fit degree 2 as in the paper (code: 3), "
     "render degree 3.",
-    "* **Initial Gaussians**: at most 4096 (`fast`; `paper`: 15 000), stratified subsample (one point per image cell), scales × √(N/kept); "
+    f"* **Initial Gaussians**: at most {build_config('fast').gaussians.init.max_gaussians} (`fast`; `paper`: "
+    f"{build_config('paper').gaussians.init.max_gaussians}), stratified subsample (one point per image cell), scales × √(N/kept); "
     "robust depth-outlier filter (4 robust σ around the median) instead of the code's one-sided mean + 2σ; "
     "opacity 0.7 (code 0.1); identity rotations (code: random unnormalised quaternions).",
     "* **Training**: AdamW as a small function (identical arithmetic to torch.optim.AdamW, tested) so that pruning "
@@ -71,9 +78,17 @@ def scenes(quick: bool, max_synthetic: int):
     return out
 
 
+def gaussians_config(preset: str, point_source: str, **train_overrides):
+    """The preset's `gaussians` node on the CPU renderer, with N_HELDOUT evaluation views and
+    `train_overrides` (TrainConfig fields)."""
+    overrides = {"gaussians.init.point_source": point_source, "gaussians.train.device": "cpu",
+                 "gaussians.train.backend": "cpu", "gaussians.train.n_heldout": N_HELDOUT,
+                 **{f"gaussians.train.{k}": v for k, v in train_overrides.items()}}
+    return build_config(preset, overrides=overrides).resolved().gaussians
+
+
 def run_variant(lf, preset: str, point_source: str, **overrides):
-    cfg = SplatConfig.preset(preset, device="cpu", backend="cpu", **overrides)
-    cfg.init.point_source = point_source
+    cfg = gaussians_config(preset, point_source, **overrides)
     train, _ = split_views(lf, cfg.train.n_heldout)
     t0 = time.perf_counter()
     init = init_gaussians(lf, config=cfg, views=train)
@@ -83,9 +98,8 @@ def run_variant(lf, preset: str, point_source: str, **overrides):
 
 
 def sh_init_section(lf, point_source: str) -> list[str]:
-    cfg = SplatConfig.preset("fast").init
-    cfg.point_source = point_source
-    train, _ = split_views(lf, 8)
+    cfg = gaussians_config("fast", point_source).init
+    train, _ = split_views(lf, N_HELDOUT)
     init = init_gaussians(lf, config=cfg, views=train)
     rows = ridge_sweep(init.rays, degrees=(1, 2, 3), lambdas=(1e-6, 1e-4, 1e-2, 1.0))
     cone = np.median(ray_cone_half_angle_deg(init.rays))
@@ -118,7 +132,7 @@ def main() -> int:
     t0 = time.perf_counter()
     jit = warmup()
     load_before = os.getloadavg()
-    fast_steps = 20 if args.quick else 200
+    fast_steps = 20 if args.quick else build_config("fast").gaussians.train.steps
     eval_every = 10 if args.quick else 25
     lines = ["# Splat stage: SH initialisation and online training", "",
              f"`benchmarks/training.py`{' --quick' if args.quick else ''}, {os.cpu_count()} CPU cores, torch "

@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from .cli.cmd_info import describe, format_info
     from .synthetic.generate import SequenceSpec, generate_sequence
-    from .tracking.run import track_sequence
+    from .harness.run import track_sequence
 
     t0 = time.time()
     seq_dir = Path(args.data) / DEMO_SCENE

@@ -91,3 +91,75 @@ def make_pose(R: np.ndarray | None = None, t=None) -> np.ndarray:
     if t is not None:
         T[:3, 3] = t
     return T
+
+
+def unproject(pixels: np.ndarray, depth, K: np.ndarray) -> np.ndarray:
+    """Back-project pixels with depth into their camera's frame: X = Z · K⁻¹ [u, v, 1]ᵀ.
+
+    The package's one unprojection (depth maps, the disparity stage's cloud, the peers' RGB-D
+    points, the synthetic renderers' pixel rays). K is inverted by back substitution,
+    y = (v − c_y) / f_y, x = (u − c_x − s·y) / f_x (s = K[0, 1], the skew), then scaled by Z.
+
+    Args:
+        pixels: (..., 2) (u, v) = (x, y) pixel coordinates in the OpenCV convention: integer (x, y)
+            is the centre of pixel column x, row y (docs/conventions.md, "Light fields").
+        depth: (...,) camera z of each pixel (not the ray length), metres; anything that broadcasts
+            to pixels.shape[:-1] (the scalar 1.0 gives the ray directions with unit z).
+        K: (3, 3) pinhole intrinsics, pixels: upper triangular with last row [0, 0, 1] (checked
+            with np.allclose, then taken as exact).
+
+    Returns:
+        (..., 3) float64 points in that camera's frame (OpenCV axes: x right, y down, z forward),
+        metres; the z column is `depth` exactly.
+
+    Raises:
+        LiftDataError: when pixels is not (..., 2), depth does not broadcast to pixels.shape[:-1],
+            or K is not an upper-triangular (3, 3) pinhole matrix with K[2, 2] = 1.
+    """
+    K = np.asarray(K, dtype=np.float64)
+    if K.shape != (3, 3) or not np.allclose([K[1, 0], K[2, 0], K[2, 1], K[2, 2]], [0, 0, 0, 1]):
+        raise LiftDataError("K must be a (3, 3) pinhole matrix [[fx, s, cx], [0, fy, cy], [0, 0, 1]], "
+                            f"got {K.tolist()}")
+    px = np.asarray(pixels, dtype=np.float64)
+    if px.ndim == 0 or px.shape[-1] != 2:
+        raise LiftDataError(f"pixels must have shape (..., 2) (x, y), got {px.shape}")
+    y = (px[..., 1] - K[1, 2]) / K[1, 1]
+    x = (px[..., 0] - K[0, 2] - K[0, 1] * y) / K[0, 0]
+    try:
+        Z = np.broadcast_to(np.asarray(depth, dtype=np.float64), x.shape)
+    except ValueError:
+        raise LiftDataError(f"depth of shape {np.shape(depth)} does not fit pixels of shape {px.shape}") from None
+    return np.stack([x * Z, y * Z, Z], -1)
+
+
+def bounding_box_diagonal(points, trim_percent: float = 0.0) -> float:
+    """Length of the diagonal of the axis-aligned bounding box of a point set (an object's size).
+
+    Args:
+        points: (N, 3) numpy array or torch tensor, metres (any frame). A tensor is reduced with
+            torch on its own device and dtype (no copy to the CPU).
+        trim_percent: 0 for the full box (min to max per axis); p > 0 for the robust box from the
+            p-th to the (100 − p)-th percentile per axis (linear interpolation), which ignores
+            stray points.
+
+    Returns:
+        The diagonal, metres (a Python float).
+
+    Raises:
+        LiftDataError: when there are no points or they are not (N, 3).
+    """
+    if hasattr(points, "detach") and trim_percent == 0:  # torch.Tensor
+        P = points.detach()
+        if P.ndim != 2 or P.shape[0] == 0 or P.shape[1] != 3:
+            raise LiftDataError(f"the bounding box needs (N ≥ 1, 3) points, got shape {tuple(P.shape)}")
+        return float((P.amax(0) - P.amin(0)).norm())
+    if hasattr(points, "detach"):
+        points = points.detach().cpu().numpy()
+    P = np.asarray(points)
+    if P.ndim != 2 or P.shape[0] == 0 or P.shape[1] != 3:
+        raise LiftDataError(f"the bounding box needs (N ≥ 1, 3) points, got shape {P.shape}")
+    if trim_percent > 0:
+        lo, hi = np.percentile(P, [trim_percent, 100 - trim_percent], axis=0)
+    else:
+        lo, hi = P.min(0), P.max(0)
+    return float(np.linalg.norm(hi - lo))

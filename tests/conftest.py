@@ -1,4 +1,6 @@
-"""Shared test fixtures: locations of the real light fields, a tiny synthetic light field."""
+"""Shared test fixtures: locations of the real light fields, a seeded rng, and the torch device and
+dtype a test runs on. Scene builders (rig poses, K, Gaussians, poses, light fields) are in
+lift_nb/testing.py."""
 
 from __future__ import annotations
 
@@ -7,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 REPO = Path(__file__).resolve().parents[1]
 # ../shared/data/real beside the checkout (present in CI and on the project's machines);
@@ -40,3 +43,19 @@ def lytro_path() -> Path:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(0)
+
+
+# "cuda" joins only where a CUDA device is visible, so CPU machines run exactly the "cpu" cases.
+DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
+
+
+@pytest.fixture(params=DEVICES)
+def device(request) -> torch.device:
+    """The torch device of the test: "cpu", and "cuda" too when available."""
+    return torch.device(request.param)
+
+
+@pytest.fixture(params=[torch.float32, torch.float64], ids=["float32", "float64"])
+def dtype(request) -> torch.dtype:
+    """The floating-point dtype of the test: float32 and float64."""
+    return request.param

@@ -4,6 +4,7 @@ import pytest
 from lift_nb import metrics as M
 from lift_nb.errors import LiftDataError
 from lift_nb.geometry import make_pose, rotvec_to_matrix
+from lift_nb.testing import random_poses
 
 
 def cube_vertices(h=0.05):
@@ -29,8 +30,8 @@ def test_adds_ignores_a_symmetry_that_add_sees():
 
 def test_adds_matches_brute_force(rng):
     X = rng.normal(0, 0.05, (50, 3))
-    gt = np.stack([make_pose(rotvec_to_matrix(rng.normal(0, 1, 3)), rng.normal(0, 0.1, 3)) for _ in range(3)])
-    est = np.stack([make_pose(rotvec_to_matrix(rng.normal(0, 1, 3)), rng.normal(0, 0.1, 3)) for _ in range(3)])
+    gt = random_poses(3, rng, rot_std=1.0, trans_std=0.1)
+    est = random_poses(3, rng, rot_std=1.0, trans_std=0.1)
     for i in range(3):
         xg = X @ gt[i, :3, :3].T + gt[i, :3, 3]
         xe = X @ est[i, :3, :3].T + est[i, :3, 3]
@@ -63,8 +64,7 @@ def test_auc_variants_agree_on_many_frames(rng):
 
 
 def test_pose_errors_absolute_and_relative():
-    rng = np.random.default_rng(1)
-    gt = np.stack([make_pose(rotvec_to_matrix(rng.normal(0, 0.3, 3)), rng.normal(0, 0.1, 3)) for _ in range(4)])
+    gt = random_poses(4, 1, rot_std=0.3, trans_std=0.1)
     # Perturb frame 2 only by a 10° rotation about the object's own x axis.
     est = gt.copy()
     est[2] = gt[2] @ make_pose(rotvec_to_matrix([np.radians(10), 0, 0]))

@@ -4,17 +4,17 @@ from __future__ import annotations
 
 
 def run(args) -> int:
-    from ..bench import run_bench
     from ..errors import LiftDataError
-    from ..tracking import default_method
-    from .cmd_track import method_options
+    from ..harness import default_method
+    from ..harness.bench import run_bench
+    from .cmd_track import bench_options
 
     methods = [m.strip() for m in (args.methods or default_method()).split(",") if m.strip()]
     if not methods:
         raise LiftDataError("--methods is empty")
     seqs = [s.strip() for s in args.only.split(",")] if args.only else None
     res = run_bench(args.suite, methods, args.out, depth_source=args.depth_source, sequences=seqs,
-                    options={m: method_options(m, args, strict=False) for m in methods}, max_frames=args.max_frames,
+                    options=bench_options(methods, args), max_frames=args.max_frames,
                     log=lambda s: print(s, flush=True))
     print(res.markdown)
     print(f"wrote {res.md_path} and {res.csv_path}")
@@ -22,7 +22,7 @@ def run(args) -> int:
 
 
 def register(sub) -> None:
-    from .cmd_track import add_method_arguments
+    from .cmd_track import add_method_arguments, add_set_argument
 
     p = sub.add_parser("bench", help="run methods on every sequence of a suite and tabulate the metrics")
     p.add_argument("suite", help="folder of LiFT sequences (e.g. data/synthetic)")
@@ -31,6 +31,6 @@ def register(sub) -> None:
     p.add_argument("--depth-source", default="sensor", choices=["sensor", "gt"])
     p.add_argument("--only", default=None, help="comma-separated subset of sequence names")
     p.add_argument("--max-frames", type=int, default=None, help="track only the first N frames of each sequence")
-    p.add_argument("--opt", action="append", default=None, metavar="KEY=VALUE", help="method config field (all methods)")
+    add_set_argument(p)
     add_method_arguments(p)
     p.set_defaults(func=run)

@@ -1,4 +1,5 @@
-"""`lift splat SEQ --frame K --out FILE.ply`: build and train one frame's Gaussians, write a 3DGS PLY."""
+"""`lift splat SEQ --frame K --out FILE.ply`: one frame's Gaussians, built by the tracker's own pipeline
+(segment → points → Gaussians, lift_nb.method.pipeline) with the same config tree, written as a 3DGS PLY."""
 
 from __future__ import annotations
 
@@ -9,52 +10,54 @@ from ..errors import LiftDataError
 
 
 def run(args) -> int:
+    from ..config import parse_assignments
     from ..gaussians import save_ply
+    from ..harness import Frame
     from ..io import LiftSequence
-    from ..splat import SplatConfig, splat_frame
+    from ..method.method import SHORTCUTS
+    from ..method.pipeline import build_frame_model
+    from ..method.presets import build_config
 
-    seq = LiftSequence(args.seq, depth_source=args.depth)
+    seq = LiftSequence(args.seq, depth_source=args.depth_source)
     if not 0 <= args.frame < len(seq):
         raise LiftDataError(f"--frame {args.frame} is out of range: the sequence has {len(seq)} frames", seq.root)
-    if not seq.has_masks:
-        raise LiftDataError("the sequence has no masks/ folders (lift splat reads the object masks from them)",
-                            seq.root)
-    overrides = {}
-    if args.steps is not None:
-        if args.steps < 0:
-            raise LiftDataError(f"--steps must be >= 0, got {args.steps}")
-        overrides["steps"] = args.steps
-    if args.heldout is not None:
-        overrides["n_heldout"] = args.heldout
-    cfg = SplatConfig.preset(args.preset, **overrides)
-    cfg.init.point_source = args.points
-    lf = seq[args.frame]
-    gaussians, report = splat_frame(lf, cfg)
-    out = save_ply(Path(args.out), gaussians)
+    overrides = {path: getattr(args, path) for _flag, (path, _kw) in SHORTCUTS.items()
+                 if getattr(args, path, None) is not None}
+    cfg = build_config(args.preset, "full", {**overrides, **parse_assignments(args.set)}).resolved()
+    if not cfg.gaussians.enabled:
+        raise LiftDataError("gaussians.enabled is false: there are no Gaussians to write")
+    lf = Frame.from_sequence(seq, args.frame, args.depth_source).lightfield()
+    model = build_frame_model(lf, cfg)
+    out = save_ply(Path(args.out), model.gaussians)
+    info = model.info
     if args.json:
-        print(json.dumps({**report.to_dict(), "ply": str(out)}, indent=2))
-    else:
-        print(f"frame {args.frame} of {seq.root}: {report.n_gaussians} Gaussians ({report.point_source} points, "
-              f"preset {report.preset}) -> {out}")
-        print(f"held-out PSNR {report.heldout_psnr:.2f} dB over {len(report.heldout_views)} views "
-              f"(initial {report.heldout_psnr_init:.2f} dB); at native resolution {report.heldout_psnr_native:.2f} dB")
-        print(f"seconds: {report.total_seconds:.1f} total ({report.init_seconds:.1f} init, "
-              f"{report.train_seconds:.1f} training)")
+        print(json.dumps({**info, "ply": str(out)}, indent=2, default=str))
+        return 0
+    sec = info["seconds"]
+    print(f"frame {args.frame} of {seq.root}: {info['n_gaussians']} Gaussians from {info['points']['n']} points "
+          f"({info['points']['source']}), preset {args.preset} -> {out}")
+    train = info.get("train") or {}
+    if "heldout_psnr" in train:
+        print(f"held-out PSNR {train['heldout_psnr']:.2f} dB over {len(info['heldout_views'])} views "
+              f"(initial {train['heldout_psnr_init']:.2f} dB); at native resolution {train['heldout_psnr_native']:.2f} dB")
+    print("seconds: " + ", ".join(f"{k} {v:.1f}" for k, v in sec.items()))
     return 0
 
 
 def register(sub) -> None:
-    p = sub.add_parser("splat", help="build and train one frame's Gaussians and write an INRIA 3DGS PLY")
-    p.add_argument("seq", help="LiFT sequence folder (with masks/ in its LF_ folders)")
+    from ..method.method import SHORTCUTS
+    from ..method.presets import PRESETS
+    from .cmd_track import add_set_argument
+
+    p = sub.add_parser("splat", help="build one frame's Gaussians exactly as the tracker does; write an INRIA 3DGS PLY")
+    p.add_argument("seq", help="LiFT sequence folder")
     p.add_argument("--frame", type=int, default=0, help="frame index (default 0)")
     p.add_argument("--out", required=True, help="output .ply path")
-    p.add_argument("--preset", choices=("fast", "paper"), default="fast",
-                   help="fast: CPU default (cropped, <=128 px, 8 views/step); paper: 1000 steps, all views")
-    p.add_argument("--steps", type=int, default=None, help="override the preset's number of steps")
-    p.add_argument("--heldout", type=int, default=None, help="views held out for the PSNR (default 8)")
-    p.add_argument("--points", choices=("auto", "depth", "disparity"), default="auto",
-                   help="point cloud source: disparity stage when installed (auto), or the sequence's depth/")
-    p.add_argument("--depth", choices=("sensor", "gt"), default="sensor",
-                   help="which depth the 'depth' point source unprojects: depth/ (sensor) or depth_gt/ (synthetic)")
-    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--preset", choices=tuple(PRESETS), default="fast", help="fast (CPU default) or paper")
+    p.add_argument("--depth-source", default="sensor", choices=("sensor", "gt"),
+                   help="which depth maps --depth sensor unprojects: depth/ (default) or depth_gt/")
+    for flag, (path, kw) in SHORTCUTS.items():
+        p.add_argument(flag, dest=path, default=None, **kw)
+    add_set_argument(p)
+    p.add_argument("--json", action="store_true", help="print the frame's report as JSON")
     p.set_defaults(func=run)

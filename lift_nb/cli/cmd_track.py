@@ -1,26 +1,10 @@
-"""`lift track SEQ --out OUT --method NAME`: run a tracking method over a sequence (resumable)."""
+"""`lift track SEQ --out OUT --method NAME [--preset P] [--set PATH=VALUE ...]`: run a tracking method
+over a sequence (resumable)."""
 
 from __future__ import annotations
 
 import argparse
 import json
-
-
-def parse_opts(pairs: list[str] | None) -> dict:
-    """['voxel_fractions=[0.1,0.05]', 'constant_velocity=false'] → dict (JSON values, else strings)."""
-    from ..errors import LiftDataError
-
-    out = {}
-    for item in pairs or []:
-        if "=" not in item:
-            raise LiftDataError(f"--opt expects KEY=VALUE, got {item!r}")
-        k, v = item.split("=", 1)
-        try:
-            val = json.loads(v)
-        except json.JSONDecodeError:
-            val = {"true": True, "false": False, "none": None}.get(v.lower(), v)
-        out[k.strip().replace("-", "_")] = tuple(val) if isinstance(val, list) else val
-    return out
 
 
 class _Once:
@@ -39,7 +23,7 @@ class _Once:
 
 
 def add_method_arguments(p: argparse.ArgumentParser) -> None:
-    from ..tracking import available_methods
+    from ..harness import available_methods
 
     once = _Once(p)
     for cls in available_methods().values():
@@ -47,29 +31,50 @@ def add_method_arguments(p: argparse.ArgumentParser) -> None:
             once.add(opt.flags, opt.kwargs)
 
 
-def method_options(name: str, args, strict: bool = True) -> dict:
-    """The options of method `name` from parsed args; with strict=False, --opt keys the method does
-    not know are dropped (a bench runs several methods with one command line)."""
-    from dataclasses import fields
+def method_options(name: str, args) -> dict:
+    """The options of method `name` from parsed args: its shortcuts, then every --set PATH=VALUE."""
+    from ..config import parse_assignments
+    from ..harness import get_method
 
-    from ..tracking import get_method
+    return {**get_method(name).options_from_args(args), **parse_assignments(args.set)}
 
-    cls = get_method(name)
-    extra = parse_opts(args.opt)
-    if not strict:
-        known = {f.name for f in fields(cls.config_class)} if cls.config_class is not None else set()
-        extra = {k: v for k, v in extra.items() if k in known}
-    return {**cls.options_from_args(args), **extra}
+
+def bench_options(names: list[str], args) -> dict[str, dict]:
+    """Per-method options for a bench: each shortcut and --set goes to the methods that know it; a
+    --set that no method knows is an error."""
+    from ..config import parse_assignments
+    from ..errors import LiftDataError
+    from ..harness import get_method
+
+    sets = parse_assignments(args.set)
+    for path in sets:
+        if not any(get_method(n).knows(path) for n in names):
+            detail = ""
+            for n in names:  # the error with close matches, from the first method that has a config
+                try:
+                    get_method(n).from_options({path: sets[path]})
+                except LiftDataError as exc:
+                    detail = f" ({exc})"
+                    break
+            raise LiftDataError(f"--set {path}: no method of {names} has this setting{detail}")
+    return {n: {**get_method(n).options_from_args(args),
+                **{k: v for k, v in sets.items() if get_method(n).knows(k)}} for n in names}
+
+
+def add_set_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--set", action="append", default=None, metavar="PATH=VALUE",
+                   help="any setting of the method's config tree by dotted path, e.g. --set refine.views_per_step=4 "
+                        "(repeatable; `lift config --show` lists them)")
 
 
 def run(args) -> int:
     from ..errors import LiftDataError
-    from ..tracking import available_methods, track_sequence
-    from ..tracking.registry import unavailable_providers
+    from ..harness import available_methods, track_sequence
+    from ..harness.registry import method_help, unavailable_providers
 
     if args.list:
         for name, cls in available_methods().items():
-            print(f"{name:15s} {cls.help}")
+            print(f"{name:24s} {method_help(name)}")
         for mod, err in unavailable_providers().items():
             print(f"(not available: {mod}: {err})")
         return 0
@@ -93,7 +98,7 @@ def run(args) -> int:
 
 
 def register(sub) -> None:
-    from ..tracking import default_method
+    from ..harness import default_method
 
     p = sub.add_parser("track", help="track the object through a sequence with a registered method (resumable)")
     p.add_argument("seq", nargs="?", help="LiFT sequence folder")
@@ -105,7 +110,6 @@ def register(sub) -> None:
     p.add_argument("--init-pose", default=None, help="poses file whose first pose starts the run (default: GT)")
     p.add_argument("--max-frames", type=int, default=None, help="stop after this many frames (resumable)")
     p.add_argument("--overwrite", action="store_true", help="discard a run with other settings in --out")
-    p.add_argument("--opt", action="append", default=None, metavar="KEY=VALUE",
-                   help="method config field, e.g. --opt constant_velocity=false (repeatable)")
+    add_set_argument(p)
     add_method_arguments(p)
     p.set_defaults(func=run)

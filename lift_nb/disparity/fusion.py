@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..config import ConfigNode, seed_of
 from ..errors import LiftDataError
 from .result import DisparityResult
 
@@ -26,7 +27,7 @@ FAILURE_FLAGS = ("too_few_points", "degenerate_prior", "low_inlier_share", "nega
 
 
 @dataclass
-class FusionConfig:
+class FusionConfig(ConfigNode):
     """Parameters of :func:`fit_affine` / :func:`fuse_disparity`.
 
     Attributes:
@@ -59,7 +60,7 @@ class FusionConfig:
     min_inlier_share: float = 0.5
     min_correlation: float = 0.5
     max_points: int = 50_000
-    seed: int = 0
+    seed: int | None = None
 
     def check(self) -> "FusionConfig":
         if self.method not in ("ransac", "huber", "ols"):
@@ -139,7 +140,7 @@ def fit_affine(sparse: np.ndarray, dense: np.ndarray, weights: np.ndarray | None
     Returns:
         AffineFit; failures are reported by flags (never raised here).
     """
-    cfg = (config or FusionConfig()).check()
+    cfg = (config or FusionConfig()).validate()
     s = np.asarray(sparse, dtype=np.float64).ravel()
     d = np.asarray(dense, dtype=np.float64).ravel()
     if s.shape != d.shape:
@@ -148,7 +149,7 @@ def fit_affine(sparse: np.ndarray, dense: np.ndarray, weights: np.ndarray | None
     ok = np.isfinite(s) & np.isfinite(d) & np.isfinite(w) & (w > 0)
     s, d, w = s[ok], d[ok], w[ok]
     flags: list[str] = []
-    rng = np.random.default_rng(cfg.seed)
+    rng = np.random.default_rng(seed_of(cfg.seed))
     if s.size > cfg.max_points:
         idx = rng.choice(s.size, cfg.max_points, replace=False)
         s, d, w = s[idx], d[idx], w[idx]
@@ -267,7 +268,7 @@ def fuse_disparity(sparse: DisparityResult, dense: DisparityResult, region: np.n
         (fused DisparityResult — confidence 1 where D_d is finite — , the AffineFit). Failures are
         reported in ``fit.flags``; the fused map of a failed fit is all NaN.
     """
-    cfg = (config or FusionConfig()).check()
+    cfg = (config or FusionConfig()).validate()
     if sparse.shape != dense.shape:
         raise LiftDataError(f"sparse map {sparse.shape} and dense prior {dense.shape} differ in size")
     use = sparse.valid(cfg.min_confidence) & np.isfinite(dense.disparity)

@@ -26,13 +26,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..config import ConfigNode
 from ..errors import LiftDataError
 from ..lightfield import LightField
 from .result import DisparityResult
 
 
 @dataclass
-class PlaneSweepConfig:
+class PlaneSweepConfig(ConfigNode):
     """Parameters of :func:`plane_sweep_disparity` (the default dense prior).
 
     Attributes:
@@ -322,7 +323,7 @@ def plane_sweep_disparity(lf: LightField, config: PlaneSweepConfig | None = None
     """
     from .structure_tensor import _check_lightfield, estimate_disparity_range
 
-    cfg = (config or PlaneSweepConfig()).check()
+    cfg = (config or PlaneSweepConfig()).validate()
     _check_lightfield(lf)
     t0 = time.perf_counter()
     rng = cfg.disparity_range if cfg.disparity_range is not None else estimate_disparity_range(lf)

@@ -27,8 +27,11 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ..config import ConfigNode, one_of
 from ..errors import LiftDataError
+from ..geometry import unproject
 from ..lightfield import LightField
+from ..pointcloud import PointCloud
 from .fusion import FAILURE_FLAGS, AffineFit, FusionConfig, fuse_disparity, fusion_region
 from .plane_sweep import PlaneSweepConfig
 from .prior import DepthAnythingConfig, dense_prior, disparity_offset
@@ -37,7 +40,7 @@ from .structure_tensor import StructureTensorConfig, estimate_disparity_range, s
 
 
 @dataclass
-class PointCloudConfig:
+class PointCloudConfig(ConfigNode):
     """Parameters of :func:`object_point_cloud`.
 
     Attributes:
@@ -73,31 +76,54 @@ class PointCloudConfig:
     min_keep_fraction: float = 0.9
     on_bad_fit: str = "raise"
 
+    def check(self) -> None:
+        one_of("points.prior", self.prior, ("plane-sweep", "sensor", "depth-anything"))
+        one_of("points.on_bad_fit", self.on_bad_fit, BAD_FIT_POLICIES)
+        if not 0 < self.max_mask_share <= 1 or not 0 <= self.min_keep_fraction <= 1:
+            raise LiftDataError("max_mask_share must be in (0, 1] and min_keep_fraction in [0, 1]")
+
 
 @dataclass
 class PointCloudResult:
-    """Coloured object point cloud in the centre camera frame.
+    """The disparity stage's object point cloud and the report of the fit that made it.
 
     Attributes:
-        points: (N, 3) float32, metres, centre camera frame (OpenCV axes).
-        colors: (N, 3) float32 RGB in [0, 1] from the centre view.
-        pixels: (N, 2) int64 (x, y) centre-view pixel of each point.
-        disparity: (N,) float32 fused image-space disparity α·D_d + β, px per view step.
-        depth: (N,) float32 Z, metres.
+        cloud: the PointCloud (centre camera frame, metres, OpenCV axes; source "disparity"), with
+            colours from the centre view, pixels (x, y), and per-point `disparity`: the fused
+            image-space disparity α·D_d + β, px per view step.
         fit: the AffineFit (α, β, residual, inlier share, its flags).
         flags: every problem found (fit flags plus cloud flags such as "outlier_floor_reached",
             "prior_missing_on_object").
         info: counts per stage, crop box, the maps used ("sparse", "dense", "fused", "mask", "region").
+
+    The cloud's fields (`points`, `colors`, `pixels`, `disparity`, `depth` = points[:, 2]) and the
+    fit's numbers (`alpha`, `beta`, `residual`, `inlier_share`) are also properties of the result.
     """
 
-    points: np.ndarray
-    colors: np.ndarray
-    pixels: np.ndarray
-    disparity: np.ndarray
-    depth: np.ndarray
+    cloud: PointCloud
     fit: AffineFit
     flags: list[str] = field(default_factory=list)
     info: dict = field(default_factory=dict)
+
+    @property
+    def points(self) -> np.ndarray:
+        return self.cloud.points
+
+    @property
+    def colors(self) -> np.ndarray:
+        return self.cloud.colors
+
+    @property
+    def pixels(self) -> np.ndarray:
+        return self.cloud.pixels
+
+    @property
+    def disparity(self) -> np.ndarray:
+        return self.cloud.disparity
+
+    @property
+    def depth(self) -> np.ndarray:
+        return self.cloud.depth
 
     @property
     def alpha(self) -> float:
@@ -117,10 +143,10 @@ class PointCloudResult:
 
     @property
     def ok(self) -> bool:
-        return self.fit.ok and len(self.points) > 0
+        return self.fit.ok and len(self.cloud) > 0
 
     def __len__(self) -> int:
-        return len(self.points)
+        return len(self.cloud)
 
 
 # --- pure pieces ---------------------------------------------------------------------------------
@@ -129,22 +155,6 @@ def disparity_to_depth(disparity: np.ndarray, focal: float, baseline: float, off
     d = np.asarray(disparity, dtype=np.float64) + offset
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(np.isfinite(d) & (d > 0), focal * baseline / d, np.nan)
-
-
-def unproject(pixels: np.ndarray, depth: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """X = Z·K⁻¹·[u, v, 1]ᵀ for OpenCV pixel centres.
-
-    Args:
-        pixels: (N, 2) (u, v) = (x, y) pixel coordinates.
-        depth: (N,) Z, metres.
-        K: (3, 3) intrinsics.
-
-    Returns:
-        (N, 3) float64 points in the camera frame, metres.
-    """
-    uv1 = np.column_stack([np.asarray(pixels, dtype=np.float64), np.ones(len(pixels))])
-    rays = uv1 @ np.linalg.inv(np.asarray(K, dtype=np.float64)).T
-    return rays * np.asarray(depth, dtype=np.float64)[:, None]
 
 
 def _keep_with_floor(score: np.ndarray, keep: np.ndarray, min_keep_fraction: float) -> tuple[np.ndarray, bool]:
@@ -325,14 +335,13 @@ def object_point_cloud(lf: LightField, mask=None, config: PointCloudConfig | Non
         sparse, dense: precomputed full-size D_s and D_d (skip their computation).
 
     Returns:
-        PointCloudResult (centre camera frame, metres) with the fit report and flags.
+        PointCloudResult: the PointCloud (`.cloud`, centre camera frame, metres) with the fit report
+        and flags.
 
     Raises:
         LiftDataError: see the module docstring.
     """
-    cfg = config or PointCloudConfig()
-    if cfg.on_bad_fit not in BAD_FIT_POLICIES:
-        raise LiftDataError(f"PointCloudConfig.on_bad_fit must be one of {BAD_FIT_POLICIES}, got {cfg.on_bad_fit!r}")
+    cfg = (config or PointCloudConfig()).validate()
     if not (np.isfinite(lf.baseline) and lf.baseline > 0):
         raise LiftDataError(f"the point cloud needs the light field's baseline (metres), got {lf.baseline!r}")
     t0 = time.perf_counter()
@@ -377,10 +386,10 @@ def object_point_cloud(lf: LightField, mask=None, config: PointCloudConfig | Non
     elif not fit.ok:
         if cfg.on_bad_fit == "raise":
             raise LiftDataError(_bad_fit_message(fit, cfg, cfg.prior))
-        empty = np.zeros((0, 3), np.float32)
+        empty = PointCloud(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32), np.zeros((0, 2), np.int64),
+                           "disparity", np.zeros(0, np.float32))
         info["seconds"] = time.perf_counter() - t0
-        return PointCloudResult(empty, empty.copy(), np.zeros((0, 2), np.int64), np.zeros(0, np.float32),
-                                np.zeros(0, np.float32), fit, flags, info)
+        return PointCloudResult(empty, fit, flags, info)
     use = _erode(m, cfg.erode_px)
     ys, xs = np.nonzero(use)
     D = fused.disparity[ys, xs]
@@ -401,9 +410,9 @@ def object_point_cloud(lf: LightField, mask=None, config: PointCloudConfig | Non
     info["outliers"] = report
     colors = lf.centre_view()[ys[keep], xs[keep]]
     info["seconds"] = time.perf_counter() - t0
-    return PointCloudResult(P[keep].astype(np.float32), np.asarray(colors, np.float32),
-                            np.column_stack([xs[keep], ys[keep]]).astype(np.int64), D[keep].astype(np.float32),
-                            Z[keep].astype(np.float32), fit, flags, info)
+    cloud = PointCloud(P[keep].astype(np.float32), np.asarray(colors, np.float32),
+                       np.column_stack([xs[keep], ys[keep]]).astype(np.int64), "disparity", D[keep].astype(np.float32))
+    return PointCloudResult(cloud, fit, flags, info)
 
 
 __all__ = ["PointCloudConfig", "PointCloudResult", "object_point_cloud", "unproject", "disparity_to_depth",

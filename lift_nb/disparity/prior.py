@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..config import ConfigNode
 from ..errors import LiftDataError
 from ..lightfield import LightField
 from .result import DisparityResult
@@ -80,7 +81,7 @@ def sensor_disparity(lf: LightField, min_valid_share: float = 0.0) -> DisparityR
 
 # --- Depth Anything --------------------------------------------------------------------------------
 @dataclass
-class DepthAnythingConfig:
+class DepthAnythingConfig(ConfigNode):
     """Where the model is and how it is run.
 
     Attributes:

@@ -41,6 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..config import ConfigNode
 from ..errors import LiftDataError
 from ..lightfield import LightField
 from .result import DisparityResult
@@ -52,7 +53,7 @@ _SCHARR_SMOOTH = np.array([3.0, 10.0, 3.0]) / 16.0
 
 
 @dataclass
-class StructureTensorConfig:
+class StructureTensorConfig(ConfigNode):
     """Parameters of :func:`structure_tensor_disparity`.
 
     Attributes:
@@ -506,7 +507,7 @@ def structure_tensor_disparity(lf: LightField, config: StructureTensorConfig | N
         residual was valid). ``info`` holds the offsets, the range, the per-direction maps and timing.
         ``result.thresholded(config.min_confidence)`` is the sparse D_s.
     """
-    cfg = (config or StructureTensorConfig()).check()
+    cfg = (config or StructureTensorConfig()).validate()
     _check_lightfield(lf)
     t0 = time.perf_counter()
     rng = cfg.disparity_range if cfg.disparity_range is not None else estimate_disparity_range(lf)

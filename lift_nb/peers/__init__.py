@@ -1,4 +1,4 @@
-"""Peer trackers a user would otherwise pick, run by the same loop as the method (lift_nb.tracking):
+"""Peer trackers a user would otherwise pick, run by the same loop as the method (lift_nb.harness):
 
 * ``icp`` — Open3D point-to-plane ICP on the masked depth,
 * ``colored-icp`` — Open3D colored ICP (Park et al. 2017),

@@ -14,13 +14,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..config import ConfigNode
 from ..errors import LiftDataError
-from ..geometry import rotation_angle_deg
-from ..tracking.base import Frame, Method
+from ..geometry import bounding_box_diagonal, rotation_angle_deg, unproject
+from ..harness.base import Frame, Method
 
 
 @dataclass
-class PeerConfig:
+class PeerConfig(ConfigNode):
     """Settings shared by the peers.
 
     Attributes:
@@ -68,11 +69,12 @@ class Observation:
 
 
 def object_size(points: np.ndarray) -> float:
-    """A robust size of a point set: the diagonal of its 5–95 % percentile box, metres."""
+    """A robust size of a point set: the diagonal of its 5–95 % percentile box, metres (0.1 for
+    fewer than 10 points). Trimmed, unlike the full box of `bounding_box_diagonal(points)` used by
+    registration and training, so that a few stray depth points do not inflate it."""
     if len(points) < 10:
         return 0.1
-    lo, hi = np.percentile(points, [5, 95], axis=0)
-    return float(np.linalg.norm(hi - lo))
+    return bounding_box_diagonal(points, trim_percent=5)
 
 
 def observe(frame: Frame, cfg: PeerConfig, size: float | None) -> Observation:
@@ -94,7 +96,7 @@ def observe(frame: Frame, cfg: PeerConfig, size: float | None) -> Observation:
     ys, xs = np.nonzero(mask)
     z = frame.depth[ys, xs].astype(np.float64)
     K = frame.K
-    pts = np.stack([(xs - K[0, 2]) / K[0, 0] * z, (ys - K[1, 2]) / K[1, 1] * z, z], 1)
+    pts = unproject(np.stack([xs, ys], 1), z, K)
     cols = frame.rgb[ys, xs].astype(np.float64)
     if len(pts) >= max(cfg.min_points, cfg.outlier_neighbours + 1) and cfg.outlier_neighbours > 0:
         import open3d as o3d

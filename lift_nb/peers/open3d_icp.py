@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..tracking.registry import register_method
+from ..harness.registry import register_method
 from .common import Observation, PeerConfig, PeerTracker, scaled_voxels
 
 

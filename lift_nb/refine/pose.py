@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from ..config import ConfigNode, one_of, seed_of
 from ..errors import LiftDataError
 from ..gaussians import Gaussians, transform
 from ..render import render
@@ -53,8 +54,13 @@ SUPERVISION = ("t", "t+1", "both")
 
 
 @dataclass
-class RefineConfig:
-    """Pose refinement settings; `paper()` and `fast()` are the presets."""
+class RefineConfig(ConfigNode):
+    """Pose refinement settings (node ``refine`` of the method's tree; presets in lift_nb.method.presets).
+
+    Attributes:
+        max_side: longest side of the refinement views (object crop of both frames), pixels; None:
+            the full subviews.
+    """
 
     steps: int = 400  # optimisation steps (paper 400)
     lr: float = 1e-3  # base learning rate (rotation)
@@ -69,15 +75,19 @@ class RefineConfig:
     views_per_step: int | None = None  # random subviews per step (None: all)
     backend: str = "auto"  # rasterizer backend
     torch_threads: int | None = 1  # torch intra-op threads while refining (None: leave alone); see below
-    seed: int = 0
+    max_side: int | None = None
+    seed: int | None = None
 
-    @staticmethod
-    def paper() -> "RefineConfig":
-        return RefineConfig()
-
-    @staticmethod
-    def fast() -> "RefineConfig":
-        return RefineConfig(steps=50, views_per_step=12)
+    def check(self) -> None:
+        one_of("refine.supervision", self.supervision, SUPERVISION)
+        if self.steps < 0:
+            raise LiftDataError(f"refine.steps must be >= 0, got {self.steps}")
+        if self.views_per_step is not None and self.views_per_step < 1:
+            raise LiftDataError(f"refine.views_per_step must be >= 1 or None, got {self.views_per_step}")
+        if self.max_side is not None and self.max_side < 8:
+            raise LiftDataError(f"refine.max_side must be >= 8 or None, got {self.max_side}")
+        if self.lr <= 0 or self.decay_every < 1 or not 0 < self.decay_gamma <= 1:
+            raise LiftDataError("refine.lr must be > 0, decay_every >= 1 and decay_gamma in (0, 1]")
 
 
 @dataclass
@@ -122,7 +132,7 @@ def joint_loss(prev: Gaussians, curr: Gaussians, views_prev: ViewSet | None, vie
     Returns:
         The loss (L1 + w_mask·(1 − Dice)), summed over the supervised frames.
     """
-    from ..splat.threads import torch_threads
+    from ..fitting.threads import torch_threads
 
     cfg = config or RefineConfig()
     if cfg.supervision not in SUPERVISION:
@@ -166,7 +176,7 @@ def refine_relative_pose(prev: Gaussians, curr: Gaussians, views_prev: ViewSet, 
     default (`torch_threads`): with torch's pool on a loaded 2-core machine 5 steps took 7.7 s
     instead of 1.0 s; the numba rasterizer keeps its own threads.
     """
-    from ..splat.threads import torch_threads
+    from ..fitting.threads import torch_threads
 
     with torch_threads((config or RefineConfig()).torch_threads):
         return _refine(prev, curr, views_prev, views_curr, rel_init, config or RefineConfig(), callback)
@@ -181,7 +191,7 @@ def _refine(prev, curr, views_prev, views_curr, rel_init, cfg: RefineConfig, cal
         raise LiftDataError("pose refinement needs non-empty Gaussian sets")
     t_start = time.perf_counter()
     dtype = torch.float32
-    gen = torch.Generator().manual_seed(cfg.seed)
+    gen = torch.Generator().manual_seed(seed_of(cfg.seed))
     fixed = prev.detach().to(dtype=dtype)
     moving = curr.detach().to(dtype=dtype).clone()
     A0 = torch.as_tensor(np.linalg.inv(np.asarray(rel_init, dtype=np.float64)), dtype=dtype)

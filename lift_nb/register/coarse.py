@@ -22,11 +22,13 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from ..config import ConfigNode, seed_of
 from ..errors import LiftDataError
+from ..geometry import bounding_box_diagonal
 
 
 @dataclass
-class RegistrationConfig:
+class RegistrationConfig(ConfigNode):
     """Distances in metres at the reference object size `reference_diagonal` (supplementary values)."""
 
     voxel: float = 0.02  # downsampling voxel for FPFH + RANSAC
@@ -45,8 +47,17 @@ class RegistrationConfig:
     lambda_geometric: float = 0.968  # colored ICP weight of the geometric term
     scale_to_object: bool = False  # multiply every distance by object_diagonal / reference_diagonal
     reference_diagonal: float = 0.2  # object diagonal the metric values above were chosen for
-    seed: int = 0
+    seed: int | None = None  # RANSAC seed (None: the tree's seed; 0 standalone)
     deterministic: bool = True  # single-threaded and seeded: bit-identical reruns; False = all threads
+
+    def check(self) -> None:
+        for name in ("voxel", "normal_radius", "fpfh_radius", "ransac_distance", "icp_distance", "reference_diagonal"):
+            if not getattr(self, name) > 0:
+                raise LiftDataError(f"registration.{name} must be > 0, got {getattr(self, name)}")
+        if self.ransac_n < 3 or self.ransac_max_iterations < 1 or self.icp_max_iterations < 1:
+            raise LiftDataError("registration.ransac_n must be >= 3 and the iteration counts >= 1")
+        if not 0 < self.ransac_confidence <= 1 or not 0 <= self.lambda_geometric <= 1:
+            raise LiftDataError("registration.ransac_confidence must be in (0, 1] and lambda_geometric in [0, 1]")
 
     def scaled(self, object_diagonal: float | None) -> "RegistrationConfig":
         if not self.scale_to_object or object_diagonal is None:
@@ -112,9 +123,8 @@ def _single_thread(enabled: bool):
 
 
 def object_diagonal(points: np.ndarray) -> float:
-    """Length of the axis-aligned bounding-box diagonal, metres."""
-    P = np.asarray(points)
-    return float(np.linalg.norm(P.max(0) - P.min(0)))
+    """Length of the axis-aligned bounding-box diagonal, metres (`geometry.bounding_box_diagonal`)."""
+    return bounding_box_diagonal(points)
 
 
 def register_point_clouds(source_points: np.ndarray, target_points: np.ndarray,
@@ -168,7 +178,7 @@ def _register(source_points, target_points, source_colors, target_colors, cfg: R
             feats.append((down, fpfh))
         seconds["features"] = time.perf_counter() - t0
         t1 = time.perf_counter()
-        o3d.utility.random.seed(cfg.seed)
+        o3d.utility.random.seed(seed_of(cfg.seed))
         r = reg.registration_ransac_based_on_feature_matching(
             feats[0][0], feats[1][0], feats[0][1], feats[1][1], cfg.mutual_filter, cfg.ransac_distance,
             reg.TransformationEstimationPointToPoint(False), cfg.ransac_n,

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import LiftDataError
-from ..geometry import check_rigid, rotvec_to_matrix
+from ..geometry import check_rigid, rotvec_to_matrix, unproject
 
 
 def orbit_poses(centre, angles_deg, axis=(0.0, 1.0, 0.0)) -> np.ndarray:
@@ -74,7 +74,7 @@ def render_mesh(vertices: np.ndarray, triangles: np.ndarray, K: np.ndarray, widt
     scene.add_triangles(o3d.core.Tensor(V.astype(np.float32)), o3d.core.Tensor(F.astype(np.uint32)))
     K = np.asarray(K, dtype=np.float64)
     u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
-    d_cam = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1)  # z = 1
+    d_cam = unproject(np.stack([u, v], -1), 1.0, K)  # z = 1
     colors = None if vertex_colors is None else np.asarray(vertex_colors, dtype=np.float64)
     rgb = np.zeros((len(poses), height, width, 3), np.float32)
     depth = np.zeros((len(poses), height, width), np.float32)

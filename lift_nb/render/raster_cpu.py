@@ -260,14 +260,18 @@ def rasterize_cpu(proj: ProjectedGaussians, width: int, height: int, background:
 
 
 def warmup(dtypes=(torch.float32,)) -> float:
-    """Compile (or load from numba's cache) every cpu-backend kernel for `dtypes`; returns the seconds taken."""
-    from .api import render
+    """Compile (or load from numba's cache) every cpu-backend kernel for `dtypes`; returns the seconds taken.
 
+    Runs this module's own projection and compositing (what ``render(..., backend="cpu")`` runs),
+    forward and backward, on one Gaussian in one 8×8 camera.
+    """
     t0 = time.perf_counter()
+    settings = RasterSettings()
     for dtype in dtypes:
         g = Gaussians.from_points(torch.tensor([[0.0, 0.0, 1.0]], dtype=dtype), scale=0.05).requires_grad_()
         c2w = torch.eye(4, dtype=dtype)[None].requires_grad_()
         K = torch.tensor([[8.0, 0, 3.5], [0, 8.0, 3.5], [0, 0, 1]], dtype=dtype)
-        out = render(g, c2w, K, 8, 8, backend="cpu")
-        (out.rgb.sum() + out.alpha.sum() + out.depth.sum()).backward()
+        proj = project_cpu(g, c2w, K, 8, 8, g.sh_degree, settings)
+        rgb, alpha, depth = rasterize_cpu(proj, 8, 8, torch.zeros(1, 3, dtype=dtype), settings)
+        (rgb.sum() + alpha.sum() + depth.sum()).backward()
     return time.perf_counter() - t0

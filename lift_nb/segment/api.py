@@ -208,6 +208,7 @@ def segment_lightfield(lf, backend: str = "lf-grabcut", prompt=None, config=None
         cfg = config if config is not None else LFGrabCutConfig()
         if not isinstance(cfg, LFGrabCutConfig):
             raise LiftDataError(f"backend 'lf-grabcut' takes an LFGrabCutConfig, got {type(cfg).__name__}")
+        cfg.validate()
         p = parse_prompt(prompt, lf.W, lf.H) if prev is None else parse_prompt(None, lf.W, lf.H)
         d, src = resolve_disparity(lf, disparity, cfg.disparity_source, need_map=True)
         masks, info = segment_lf_grabcut(lf, p, d, cfg, None if prev is None else prev[lf.centre_index])
@@ -216,6 +217,7 @@ def segment_lightfield(lf, backend: str = "lf-grabcut", prompt=None, config=None
         cfg = config if config is not None else FoundationConfig()
         if not isinstance(cfg, FoundationConfig):
             raise LiftDataError(f"backend 'foundation' takes a FoundationConfig, got {type(cfg).__name__}")
+        cfg.validate()
         text, box = None, None
         if prev is None:
             p = parse_prompt(prompt if prompt is not None else lf.meta.get("prompt"), lf.W, lf.H)

@@ -15,11 +15,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..config import ConfigNode
 from ..errors import LiftDataError
 
 
 @dataclass
-class AutoPromptConfig:
+class AutoPromptConfig(ConfigNode):
     """Search for the nearest compact disparity layer.
 
     Attributes:

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..config import ConfigNode, one_of
 from ..errors import LiftDataError
 from .prompts import clip_box, dilate_box, mask_to_box, view_boxes
 from .propagate import grid_offsets, region_disparity_by_matching
@@ -37,7 +38,7 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 
 
 @dataclass
-class FoundationConfig:
+class FoundationConfig(ConfigNode):
     """Settings of the foundation backend.
 
     Attributes:
@@ -62,6 +63,14 @@ class FoundationConfig:
     seed_margin_px: float = 4.0
     seed_margin_frac: float = 0.1
     disparity_source: str = "auto"
+
+    def check(self) -> None:
+        one_of("foundation.device", self.device, ("auto", "cpu", "cuda"))
+        one_of("foundation.disparity_source", self.disparity_source, ("auto", "estimate", "depth", "match"))
+        if not (0 <= self.box_threshold <= 1 and 0 <= self.text_threshold <= 1):
+            raise LiftDataError("foundation box_threshold and text_threshold must be in [0, 1]")
+        if self.batch_size < 1:
+            raise LiftDataError(f"foundation.batch_size must be >= 1, got {self.batch_size}")
 
 
 # --- model loading -------------------------------------------------------------------------------

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..config import ConfigNode
 from ..errors import LiftDataError
 from .auto import AutoPromptConfig, nearest_compact_layer
 from .prompts import Prompt, box_pixels, clip_box, dilate_box, mask_to_box
@@ -38,7 +39,7 @@ REFINE_MODES = ("frozen", "grabcut", "none")
 
 
 @dataclass
-class LFGrabCutConfig:
+class LFGrabCutConfig(ConfigNode):
     """Settings of the lf-grabcut backend.
 
     Attributes:
@@ -82,7 +83,7 @@ class LFGrabCutConfig:
     disparity_source: str = "auto"
     auto: AutoPromptConfig = field(default_factory=AutoPromptConfig)
 
-    def __post_init__(self):
+    def check(self) -> None:
         if self.refine not in REFINE_MODES:
             raise LiftDataError(f"LFGrabCutConfig.refine must be one of {REFINE_MODES}, got {self.refine!r}")
         if self.iterations < 1 or self.refine_iterations < 1:

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..geometry import unproject
 from .environment import DEFAULT_LIGHTS, Room
 from .lighting import LightCache, ao_occlusion, light_occlusion, visibility_and_ao
 from .objects import SceneObject, Surface
@@ -78,8 +79,7 @@ class Camera:
 
     def pixel_rays(self, xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Origin (3,) and directions (n, 3) (unit z in the view frame) through pixel coordinates."""
-        K = self.K
-        d = np.stack([(xs - K[0, 2]) / K[0, 0], (ys - K[1, 2]) / K[1, 1], np.ones_like(xs)], -1)
+        d = unproject(np.stack([xs, ys], -1), 1.0, self.K)
         return self.origin, d @ self.pose[:3, :3].T
 
     def dirs(self) -> np.ndarray:

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geometry import unproject
 from .environment import dot_pattern
 from .render import Camera
 from .scene import EPS_OFFSET, SceneGeometry
@@ -211,7 +212,7 @@ class StereoSensor:
         v, u = np.nonzero(valid)
         z = Z[v, u]
         K = self.K_ir
-        X = np.stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z], 1)
+        X = unproject(np.stack([u, v], 1), z, K)
         Xc = X @ self.left[:3, :3].T + self.left[:3, 3]
         W, H = self.size_rgb
         Kr = self.K_rgb

@@ -25,8 +25,8 @@ interactive = None  # None: on in JupyterLab, off under CI/papermill
 # %%
 import lift_nb
 import lift_nb.notebook as nb
-from lift_nb import viz
-from lift_nb.procedural import procedural_lightfield
+from lift_nb import lightfield_plots
+from lift_nb.synthetic.procedural import procedural_lightfield
 
 out = nb.setup(out_dir, interactive=interactive, seed=seed)
 
@@ -46,11 +46,11 @@ print(f"{lf.S}x{lf.T} views of {lf.W}x{lf.H} px, f = {lf.focal:.1f} px, baseline
 # Views further right (larger `t`) see the scene from further right; near objects shift left.
 
 # %%
-fig = viz.subview_grid(lf, mask_overlay=lf.masks is not None)
+fig = lightfield_plots.subview_grid(lf, mask_overlay=lf.masks is not None)
 nb.savefig(fig, "subviews", caption="A grid of subviews across the 2D aperture")
 
 # %%
-fig = viz.parallax_figure(lf)
+fig = lightfield_plots.parallax_figure(lf)
 nb.savefig(fig, "parallax", caption="Parallax: the corner subviews against the centre view")
 
 # %% [markdown]
@@ -65,7 +65,7 @@ gt_disparity = lf.meta.get("gt_disparity")
 if gt_disparity is None and lf.depth is not None and np.isfinite(lf.baseline):
     gt_disparity = lf.depth_to_disparity(lf.depth)
 ys, xs = (np.nonzero(lf.centre_mask()) if lf.masks is not None else ([lf.H // 2], [lf.W // 2]))
-fig = viz.epi_figure(lf, y=int(np.median(ys)), x=int(np.median(xs)), disparity=gt_disparity)
+fig = lightfield_plots.epi_figure(lf, y=int(np.median(ys)), x=int(np.median(xs)), disparity=gt_disparity)
 nb.savefig(fig, "epis", caption="Horizontal and vertical epipolar-plane images through the centre view")
 
 # %% [markdown]
@@ -74,7 +74,7 @@ nb.savefig(fig, "epis", caption="Horizontal and vertical epipolar-plane images t
 
 # %%
 if nb.is_interactive():
-    display(viz.subview_widget(lf))  # noqa: F821 (IPython's display)
+    display(lightfield_plots.subview_widget(lf))  # noqa: F821 (IPython's display)
 else:
     print("headless run: figures saved to", out)
 

@@ -17,7 +17,8 @@
 #
 # Steps: (1) disparity, (2) a prompt — or none: the nearest compact disparity layer, (3) GrabCut in
 # the centre view, (4) propagation + per-view refinement, (5) quality, (6) a sequence, each frame
-# seeded by the one before.
+# seeded by the one before — through `lift_nb.method.segment_frame`, the first stage of the
+# per-frame pipeline that `lift track`, `lift segment` and the other notebooks run.
 
 # %% tags=["parameters"]
 smoke = True  # tiny procedural light field (CI, well under a minute)
@@ -41,10 +42,15 @@ import lift_nb
 import lift_nb.io
 import lift_nb.notebook as nb
 from lift_nb import segment
+from lift_nb.method import FrameContext, build_config, segment_frame
 from lift_nb.segment import plots
-from lift_nb.procedural import ProceduralScene, procedural_lightfield, write_procedural_sequence
+from lift_nb.synthetic.procedural import ProceduralScene, procedural_lightfield, write_procedural_sequence
 
 out = nb.setup(out_dir, interactive=interactive, seed=seed)
+# The method's settings for this stage (node `segment` of the config tree, `lift config --show`).
+config = build_config("fast", overrides={"seed": seed, "segment.backend": "lf-grabcut",
+                                         "segment.lf_grabcut.refine": refine,
+                                         "segment.lf_grabcut.disparity_source": disparity_source})
 
 # %% [markdown]
 # ## Data
@@ -67,12 +73,16 @@ print(f"{lf.S}x{lf.T} views of {lf.W}x{lf.H} px; ground-truth masks: {lf.masks i
 
 # %% [markdown]
 # ## 1 · Disparity
-# `resolve_disparity` takes the estimate of `lift_nb.disparity.dense_disparity` when that package is
-# installed, else the dataset's depth (`d = f·b / Z`). Bright is near.
+# The pipeline keeps one frame's shared products in a `FrameContext`: its centre-view plane-sweep
+# disparity (`ctx.dense_disparity()`) is computed once, segmented on here and reused as the dense
+# prior of the point cloud (notebook 02). With `disparity_source = "depth"` the dataset's depth is
+# used instead (`d = f·b / Z`). Bright is near.
 
 # %%
-disparity, source = segment.resolve_disparity(lf, source=disparity_source)
-print("disparity from:", source)
+ctx = FrameContext(lf, config.resolved())
+estimate = ctx.dense_disparity() if disparity_source in ("auto", "estimate") else None
+disparity, source = segment.resolve_disparity(lf, estimate, source=disparity_source)
+print("disparity from:", "the frame's plane sweep (FrameContext.dense_disparity)" if estimate is not None else source)
 
 # %% [markdown]
 # ## 2 · Prompt: the nearest compact disparity layer
@@ -89,8 +99,8 @@ print({k: round(v, 3) if isinstance(v, float) else v for k, v in layer.items()})
 # The result holds `(S, T, H, W)` masks and an `info` dict (seed, box, timings).
 
 # %%
-config = segment.LFGrabCutConfig(refine=refine, disparity_source=disparity_source)
-res = segment.segment_lightfield(lf, "lf-grabcut", prompt=box, config=config, disparity=disparity)
+res = segment.segment_lightfield(lf, "lf-grabcut", prompt=box if box is not None else config.segment.prompt,
+                                 config=ctx.config.segment.lf_grabcut, disparity=disparity)
 print("seed:", res.info["seed"], " centre box:", [round(v, 1) for v in res.info["centre_box"]],
       f" time: {res.info['time_s']:.2f} s")
 nb.savefig(plots.layer_figure(lf, disparity, region, res.info["centre_box"]), "prompt", caption="Automatic prompt: disparity layers, the chosen region and the centre-view box")
@@ -123,21 +133,25 @@ nb.savefig(plots.score_heatmap(consistency.iou, "cross-view consistency"), "cons
 
 # %% [markdown]
 # ## 6 · A sequence, each frame seeded by the previous one
-# `segment_sequence` runs the prompt on the first frame and, for every later frame, takes the box of
-# the previous centre mask grown by a margin. Frames are loaded one at a time.
+# This is how the tracker segments: `segment_frame(ctx, previous_masks)` per frame, one
+# `FrameContext` each. The first frame uses the tree's `segment.prompt` (None: the automatic
+# layer of step 2; a box prompt is this notebook's own, step 3 only); every later frame takes the
+# box of the previous centre mask grown by a margin. Frames are loaded one at a time.
 
 # %%
 if seq is None:
     scratch = out / "_tmp" / "procedural_seq"
     seq = lift_nb.io.LiftSequence(write_procedural_sequence(scratch, 2 if smoke else n_frames))
 frames = range(min(len(seq), 2 if smoke else n_frames))
-ious = []
-for r in segment.segment_sequence(seq, "lf-grabcut", prompt=box, config=config, frames=frames):
-    gt = seq.read_masks(r.info["frame"])
+ious, previous = [], None
+for i in frames:
+    frame_lf = seq[i]  # its masks/ (if any) are only the reference: lf-grabcut segments the images
+    previous, info = segment_frame(FrameContext(frame_lf, config.resolved()), previous)
+    gt = frame_lf.masks
     if gt is not None:
-        ious.append(segment.iou_per_view(r.masks, gt))
-        print(f"frame {r.info['frame']}: seed {r.info['seed']:8s} mean IoU {ious[-1].mean():.4f}  "
-              f"min {ious[-1].min():.4f}")
+        ious.append(segment.iou_per_view(previous, gt))
+        print(f"frame {i}: seeded by {'the prompt' if i == frames[0] else 'frame ' + str(i - 1):8s} "
+              f"mean IoU {ious[-1].mean():.4f}  min {ious[-1].min():.4f}  ({info['seconds']:.1f} s)")
 if ious:
     nb.savefig(plots.sequence_figure(ious), "sequence", caption="Mask IoU over the frames of a sequence, each frame seeded by the last")
 
@@ -149,9 +163,10 @@ if ious:
 
 # %%
 if model_dir:
-    fcfg = segment.FoundationConfig(model_dir=model_dir, device=device)
-    fres = segment.segment_lightfield(lf, "foundation", prompt=text_prompt or None, config=fcfg, disparity=disparity)
-    nb.savefig(plots.mask_grid(lf, fres.masks, lf.masks, title="foundation masks"), "foundation_masks", caption="Grounding DINO + SAM2 masks in every subview")
+    fconfig = config.with_overrides({"segment.backend": "foundation", "segment.prompt": text_prompt or None,
+                                     "segment.foundation.model_dir": model_dir, "segment.foundation.device": device})
+    fmasks, _ = segment_frame(FrameContext(lf, fconfig.resolved()))
+    nb.savefig(plots.mask_grid(lf, fmasks, lf.masks, title="foundation masks"), "foundation_masks", caption="Grounding DINO + SAM2 masks in every subview")
 else:
     print("no model_dir: foundation backend skipped")
 

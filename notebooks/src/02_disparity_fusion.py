@@ -15,11 +15,14 @@
 #
 # Disparity `d` is in pixels per view step (docs/conventions.md): a centre pixel `(x, y)` appears at
 # `(x − (t − t_c)·d, y − (s − s_c)·d)` in view `(s, t)`.
+#
+# Steps 1–3 open the stage up with the settings of the method's config tree (node
+# `points.lightfield`); step 4 gets the cloud the way the tracker does, `lift_nb.method.frame_points`.
 
 # %% tags=["parameters"]
 smoke = True  # tiny procedural light field (96×72, 9×9 views); False: HCI cotton (512×512)
 seed = 0  # random seed (RANSAC, plot subsampling)
-device = "cpu"  # unused here (everything runs on the CPU); kept for a uniform notebook interface
+device = "cpu"  # Depth Anything prior only: "cpu", "cuda" or "auto"; everything else runs on the CPU
 out_dir = "reports/02_disparity_fusion"  # figures go here
 views = "all"  # structure tensor: "all" view rows/columns, or the reference's centre "cross"
 inner_sigma = 0.75  # pre-smoothing σ of the EPIs (px, views)
@@ -39,8 +42,21 @@ import numpy as np
 import lift_nb.notebook as nb
 from lift_nb import disparity as disp
 from lift_nb.disparity import plots
+from lift_nb.lightfield import LightField
+from lift_nb.method import FrameContext, build_config, frame_points
 
 out = nb.setup(out_dir, interactive=interactive, seed=seed)
+overrides = {"seed": seed, "points.source": "lightfield", "points.lightfield.prior": prior,
+             "points.lightfield.sparse.views": views, "points.lightfield.sparse.inner_sigma": inner_sigma,
+             "points.lightfield.sparse.outer_sigma": outer_sigma,
+             "points.lightfield.sparse.min_confidence": min_confidence,
+             "points.lightfield.fusion.min_confidence": min_confidence,
+             "points.lightfield.fusion.band_px": band_px or None}
+if prior == "depth-anything":
+    overrides.update({"points.lightfield.depth_anything.model_path": model_path,
+                      "points.lightfield.depth_anything.device": device})
+config = build_config("fast", overrides=overrides).resolved()
+pc_cfg = config.points.lightfield  # the PointCloudConfig every step below uses
 
 # %% [markdown]
 # ## Data
@@ -51,7 +67,7 @@ out = nb.setup(out_dir, interactive=interactive, seed=seed)
 
 # %%
 if smoke:
-    from lift_nb.procedural import ProceduralScene, default_pose, procedural_lightfield
+    from lift_nb.synthetic.procedural import ProceduralScene, default_pose, procedural_lightfield
 
     scene = ProceduralScene()
     lf = procedural_lightfield(scene)
@@ -68,6 +84,11 @@ else:
     ids = cv2.imread(str(scene_dir / "objectids_lowres.png"), cv2.IMREAD_UNCHANGED)
     mask = ids == ids[lf.H // 2, lf.W // 2]  # the statue
     gt_disparity = lf.meta["gt_disparity"]
+    # HCI has an object-id map of the centre view only; the point cloud needs no other view's mask.
+    masks = np.zeros(lf.images.shape[:4], bool)
+    masks[lf.centre_index] = mask
+    lf = LightField(lf.images, lf.K, lf.baseline, lf.poses, masks=masks, depth=lf.depth, meta=lf.meta)
+ctx = FrameContext(lf, config)  # one frame's shared products (the dense prior below is computed once)
 print(f"{lf.S}x{lf.T} views of {lf.W}x{lf.H} px, f = {lf.focal:.1f} px, b = {1000 * lf.baseline:.1f} mm, "
       f"shear offset {disp.disparity_offset(lf):.3f} px; mask covers {100 * mask.mean():.1f} %")
 
@@ -96,8 +117,7 @@ print(f"{lf.S}x{lf.T} views of {lf.W}x{lf.H} px, f = {lf.focal:.1f} px, b = {100
 # edges). One call:
 
 # %%
-st_cfg = disp.StructureTensorConfig(views=views, inner_sigma=inner_sigma, outer_sigma=outer_sigma,
-                                    min_confidence=min_confidence)
+st_cfg = pc_cfg.sparse
 sparse = disp.structure_tensor_disparity(lf, st_cfg)
 print(f"range {np.round(sparse.info['disparity_range'], 2)} px/view, {len(sparse.info['shear_offsets'])} shears, "
       f"{sparse.info['seconds']:.1f} s; {100 * sparse.coverage(min_confidence):.1f} % of pixels have "
@@ -131,15 +151,17 @@ for m in disp.coverage_metrics(sparse, gt_disparity, (0.25, 0.5, 1.0)):
 # The default is weight-free: a plane sweep warps every (second) view by each candidate disparity,
 # scores a truncated colour + gradient difference against the centre view (taking the best half of
 # the grid, which sees past occluders), smooths each cost slice with a guided filter steered by the
-# centre view, and takes the cheapest candidate with an equiangular sub-step fit. `prior="sensor"`
-# uses the dataset's depth (`d = f·b/Z − offset`); `prior="depth-anything"` a local Depth Anything
-# model, whose output is a relative inverse depth with unknown scale and shift.
+# centre view, and takes the cheapest candidate with an equiangular sub-step fit. It is the frame's
+# shared `ctx.dense_disparity()`: weight-free segmentation (notebook 01) works on the same map, and
+# `frame_points` reuses it. `prior="sensor"` uses the dataset's depth (`d = f·b/Z − offset`);
+# `prior="depth-anything"` a local Depth Anything model, whose output is a relative inverse depth
+# with unknown scale and shift.
 
 # %%
-if prior == "depth-anything":
-    dense = disp.dense_prior(lf, prior, depth_anything=disp.DepthAnythingConfig(model_path=model_path))
+if prior == "plane-sweep":
+    dense = ctx.dense_disparity()
 else:
-    dense = disp.dense_prior(lf, prior)
+    dense = disp.dense_prior(lf, prior, depth_anything=pc_cfg.depth_anything)
 panels = [("D_d " + prior, dense.disparity)]
 if not dense.info.get("relative"):
     panels.append(("D_d error vs ground truth (px)", dense.disparity - gt_disparity, "error"))
@@ -161,7 +183,7 @@ nb.savefig(fig, "dense_prior", caption=f"Dense prior D_d ({prior}) and its error
 # least squares over the whole image; restricting to the band keeps the background from dominating.
 
 # %%
-fusion_cfg = disp.FusionConfig(min_confidence=min_confidence, band_px=band_px or None)
+fusion_cfg = pc_cfg.fusion
 region = disp.fusion_region(mask, fusion_cfg.band_px)
 fused, fit = disp.fuse_disparity(sparse, dense, region, fusion_cfg)
 print(fit.describe())
@@ -177,31 +199,35 @@ nb.savefig(fig, "fit_scatter", caption=f"D_s against D_d on the object band with
 #
 # with `offset = meta["disparity_offset"]` for a sheared rig (HCI's), then two outlier filters (depth far
 # from the median, sparse neighbourhoods) that each keep at least 90 % of their input.
+#
+# `frame_points(ctx)` runs steps 1–4 as the tracker does: D_s on a crop around the fit region (same
+# values inside, much faster), the shared D_d, the fit, the unprojection. Its α, β can differ from
+# step 3's in the last digits (D_s near the crop border).
 
 # %%
-pc_cfg = disp.PointCloudConfig(prior=prior, sparse=st_cfg, fusion=fusion_cfg)
-cloud = disp.object_point_cloud(lf, mask, pc_cfg, sparse=sparse, dense=dense)
-print(f"{len(cloud)} points, alpha {cloud.alpha:.4f}, beta {cloud.beta:+.4f}, inliers "
-      f"{100 * cloud.inlier_share:.1f} %, flags {cloud.flags or 'none'}; outliers: {cloud.info['outliers']}")
+cloud, info = frame_points(ctx)
+print(f"{info['n']} points, alpha {info['alpha']:.4f}, beta {info['beta']:+.4f}, inliers "
+      f"{100 * info['fit_inlier_share']:.1f} %, flags {info['flags'] or 'none'}, {info['seconds']:.1f} s")
 if smoke:
     error_mm = 1000 * disp.box_surface_distance(cloud.points, default_pose(), scene.box_size)
     error_label = "distance to the box mesh (mm)"
     print(f"distance to the box mesh: median {np.median(error_mm):.2f} mm, 90th percentile "
           f"{np.percentile(error_mm, 90):.2f} mm")
 else:
-    px = cloud.pixels
-    error_mm = 1000 * np.abs(cloud.depth - lf.depth[px[:, 1], px[:, 0]])
+    px, Z = cloud.pixels, cloud.points[:, 2]
+    error_mm = 1000 * np.abs(Z - lf.depth[px[:, 1], px[:, 0]])
     error_label = "|Z − Z_gt| (mm)"
     print(f"|Z − Z_gt|: median {np.median(error_mm):.1f} mm, 90th percentile {np.percentile(error_mm, 90):.1f} mm "
-          f"at {np.median(cloud.depth):.2f} m")
+          f"at {np.median(Z):.2f} m")
 fig = plots.point_cloud_figure(cloud, seed=seed, error_mm=error_mm, error_label=error_label)
 nb.savefig(fig, "point_cloud", caption="Object point cloud in the centre camera frame, coloured and by error")
 
 # %% [markdown]
 # ## What to try
 #
-# * `views="cross"` — the reference's centre cross only: about 4× faster, slightly less accurate
-#   (reports/disparity.md compares them on HCI cotton and backgammon).
+# * `views="cross"` — the reference's centre cross only, and the `fast` preset's choice (what the
+#   tracker runs): about 4× faster, slightly less accurate (reports/disparity.md compares them on HCI
+#   cotton and backgammon).
 # * `outer_sigma` 1.0 … 3.0 — a smaller window fattens occlusion edges less but is noisier.
 # * `min_confidence` 0.5 … 0.98 — the coverage/accuracy trade of D_s (watch the error panel and the
 #   number of fit pixels).

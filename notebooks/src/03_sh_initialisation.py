@@ -34,27 +34,47 @@ n_points_shown = 4  # points whose rays are plotted
 
 # %%
 import numpy as np
+import torch
 
 import lift_nb
 import lift_nb.notebook as nb
-from lift_nb.procedural import procedural_lightfield
-from lift_nb.splat import SHInitConfig, init_gaussians, split_views
-from lift_nb.splat import analysis, plots
+from lift_nb.fitting import analysis, init_gaussians, plots, split_views
+from lift_nb.method import FrameContext, build_config, frame_gaussians, frame_points, segment_frame
+from lift_nb.synthetic.procedural import procedural_lightfield
 
 out = nb.setup(out_dir, seed=seed)
 lf = procedural_lightfield() if (smoke or not path) else lift_nb.load_lightfield(path, frame=frame, depth_source=depth_source)
 print(f"{lf.S}x{lf.T} views of {lf.W}x{lf.H} px, baseline {lf.baseline * 1000:.1f} mm")
+# The tracker's settings with this notebook's fit, no training (the "no-online-training" ablation),
+# and 8 views held out of the fit for notebook 04's evaluation.
+config = build_config("fast", "no-online-training", overrides={
+    "seed": seed, "points.source": "sensor" if lf.depth is not None else "lightfield",
+    "gaussians.init.fit_degree": fit_degree, "gaussians.init.ridge_lambda": ridge_lambda,
+    "gaussians.train.n_heldout": 8})
 
 # %% [markdown]
 # ## Step 1 · points, rays and their visibility
-# One call does the whole initialisation and keeps every intermediate result. The point cloud comes
-# from the exact depth here (`point_source="depth"`); on captured data it comes from the disparity
-# stage. The 8 views held out for notebook 04's evaluation are left out of the fit.
+# The method's per-frame pipeline: masks (`segment_frame`, the dataset's here), the object's point
+# cloud (`frame_points`; from the exact depth here, `points.source="sensor"`; on captured data from
+# the light field, notebook 02) and the Gaussians (`frame_gaussians`). The 8 views held out for
+# notebook 04's evaluation are left out of the fit.
 
 # %%
-train_views, held_views = split_views(lf, 8)
-cfg = SHInitConfig(fit_degree=fit_degree, ridge_lambda=ridge_lambda, point_source="depth")
-result = init_gaussians(lf, config=cfg, views=train_views)
+ctx = FrameContext(lf, config.resolved())
+segment_frame(ctx)
+cloud, _ = frame_points(ctx)
+fit, info = frame_gaussians(ctx, cloud)
+print({k: info[k] for k in ("n_points", "n_gaussians", "dc_share_median", "visible_views_median", "heldout_views")})
+
+# %% [markdown]
+# To look inside, the same SH initialisation again with every intermediate result kept
+# (`init_gaussians`, the call `frame_gaussians` makes on the same cloud, mask and training views).
+
+# %%
+train_views, held_views = split_views(ctx.lf, ctx.config.gaussians.train.n_heldout)
+result = init_gaussians(ctx.lf, ctx.lf.masks[lf.centre_index], cloud, ctx.config.gaussians.init, views=train_views)
+assert torch.equal(result.gaussians.means, fit.initial.means) and \
+    torch.allclose(result.gaussians.sh, fit.initial.sh, atol=1e-6)  # the pipeline's Gaussians
 rays = result.rays
 print(f"{len(result.cloud)} points, {len(result.gaussians)} Gaussians")
 print(f"rays per point: median {np.median(rays.n_visible):.0f} of {lf.n_views} "
@@ -85,10 +105,11 @@ nb.savefig(fig, "ray_fits", caption="Colours along the rays that see a point, wi
 # (`sh_degree=0`, what registration and pose refinement look at) of the centre view for both.
 
 # %%
-from lift_nb.splat import prepare_views
+from lift_nb.fitting import prepare_views
 
-paper = init_gaussians(lf, config=SHInitConfig(fit_degree=3, ridge_lambda=1e-4, dc_ridge_weight=1.0,
-                                               point_source="depth"), views=train_views)
+paper_init = config.with_overrides({"gaussians.init.fit_degree": 3, "gaussians.init.ridge_lambda": 1e-4,
+                                    "gaussians.init.dc_ridge_weight": 1.0}).resolved().gaussians.init
+paper = init_gaussians(ctx.lf, ctx.lf.masks[lf.centre_index], cloud, paper_init, views=train_views)
 print("median DC share, ours:", f"{np.median(result.diagnostics()['dc_share']):.3f}",
       " paper's W (degree 3, lambda 1e-4):", f"{np.median(paper.diagnostics()['dc_share']):.3f}")
 centre = prepare_views(lf, [lf.flat_index(*lf.centre_index)], True, 6, None)
@@ -123,9 +144,10 @@ nb.savefig(fig, "ridge_sweep", caption="Fit error, DC share and conditioning aga
 # ## What to try
 # * `fit_degree = 3` (the authors' code) or `1`: the fit residual hardly changes — the ±2.3° cone cannot
 #   tell the degrees apart.
-# * `SHInitConfig(soft_visibility=True)`: weights from the bilinear mask value instead of 0/1.
-# * `SHInitConfig(occlusion_rel_tol=0.005)` or `zbuffer_radius=1.5`: watch points at grazing faces
+# * `"gaussians.init.soft_visibility": True` in the overrides: weights from the bilinear mask value
+#   instead of 0/1.
+# * `"gaussians.init.occlusion_rel_tol": 0.005` or `"gaussians.init.zbuffer_radius": 1.5`: watch points at grazing faces
 #   occlude themselves (test `test_occlusion_test_agrees_with_exact_ray_casting_on_the_procedural_box`
 #   measures this against exact ray casting).
-# * A wide rig (`tests/splat/test_splat_sh_init.py`, cameras ±60° around the point) makes the
+# * A wide rig (`tests/fitting/test_splat_sh_init.py`, cameras ±60° around the point) makes the
 #   coefficients themselves identifiable.

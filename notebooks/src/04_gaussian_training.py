@@ -35,36 +35,49 @@ import numpy as np
 
 import lift_nb
 import lift_nb.notebook as nb
+from lift_nb.fitting import analysis, plots, train_gaussians
 from lift_nb.gaussians import load_ply, save_ply
-from lift_nb.procedural import procedural_lightfield
-from lift_nb.splat import SplatConfig, build_gaussians, split_views, train_gaussians
-from lift_nb.splat import analysis, plots
+from lift_nb.method import FrameContext, build_config, frame_gaussians, frame_points, segment_frame
+from lift_nb.synthetic.procedural import procedural_lightfield
 
 out = nb.setup(out_dir, seed=seed)
 lf = procedural_lightfield() if (smoke or not path) else lift_nb.load_lightfield(path, frame=frame, depth_source=depth_source)
-cfg = SplatConfig.preset(preset, steps=30 if smoke else steps, device=device, seed=seed,
-                         **({"views_per_step": 8, "eval_every": 10} if smoke else {}))
-cfg.init.point_source = "depth" if lf.depth is not None else "auto"
-print(f"{lf.S}x{lf.T} views of {lf.W}x{lf.H} px; preset {cfg.name}: {cfg.train.steps} steps, "
-      f"{cfg.train.views_per_step or 'all'} views per step, max side {cfg.train.max_side}")
+# The preset's tree (what `lift track --preset` runs) with 8 held-out views for the evaluation (the
+# tracker trains on all views, n_heldout 0) and the points from the exact depth when there is one.
+overrides = {"seed": seed, "points.source": "sensor" if lf.depth is not None else "lightfield",
+             "gaussians.train.steps": 30 if smoke else steps, "gaussians.train.n_heldout": 8,
+             "gaussians.train.device": device}
+if smoke:
+    overrides.update({"gaussians.train.views_per_step": 8, "gaussians.train.eval_every": 10})
+config = build_config(preset, overrides=overrides)
+cfg = config.resolved().gaussians
+print(f"{lf.S}x{lf.T} views of {lf.W}x{lf.H} px; preset {preset}: {cfg.train.steps} steps, "
+      f"{cfg.train.views_per_step or 'all'} views per step, max side {cfg.train.max_side}, "
+      f"at most {cfg.init.max_gaussians} Gaussians")
 
 # %% [markdown]
 # ## Step 1 · initial Gaussians (notebook 03), without the held-out views
+# The frame through the pipeline up to the SH initialisation: `frame_gaussians` with no training
+# steps (the `no-online-training` ablation) leaves the held-out views out of the fit.
 
 # %%
-train_views, held_views = split_views(lf, cfg.train.n_heldout)
-gaussians0 = build_gaussians(lf, config=cfg, views=train_views)
+ctx = FrameContext(lf, config.with_overrides({"gaussians.train.steps": 0}).resolved())
+segment_frame(ctx)  # "gt": the dataset's masks
+cloud, _ = frame_points(ctx)
+fit0, info0 = frame_gaussians(ctx, cloud)
+gaussians0, held_views = fit0.trained, np.array(info0["heldout_views"])  # trained = initial: no steps
 print(f"{len(gaussians0)} Gaussians; held-out views {held_views.tolist()}")
 
 # %% [markdown]
 # ## Step 2 · training
-# A callback renders one held-out view at a few steps, so we can watch it converge.
+# The training half of `frame_gaussians` with the preset's `gaussians.train`, plus a callback that
+# renders one held-out view at a few steps, so we can watch it converge.
 
 # %%
 snap_steps = sorted({1, cfg.train.steps // 3, 2 * cfg.train.steps // 3, cfg.train.steps} - {0})
-recorder = analysis.SnapshotRecorder.for_lightfield(lf, held_views[0], snap_steps)
+recorder = analysis.SnapshotRecorder.for_lightfield(ctx.lf, held_views[0], snap_steps)
 recorder.record(0, gaussians0)
-result = train_gaussians(lf, gaussians0, cfg, callback=recorder)
+result = train_gaussians(ctx.lf, gaussians0, cfg.train, callback=recorder)
 print(f"held-out PSNR {result.heldout_psnr_init:.2f} dB -> {result.heldout_psnr:.2f} dB "
       f"in {result.seconds:.1f} s ({len(result.gaussians)} Gaussians, {result.n_pruned} pruned)")
 
@@ -77,7 +90,7 @@ fig = plots.image_row_figure([frames[s][0] for s in sorted(frames)] + [truth],
 nb.savefig(fig, "heldout_renders", caption="A held-out subview rendered during training, and the view itself")
 
 # %%
-fig = plots.training_curves_figure(result.history, title=f"preset {cfg.name}")
+fig = plots.training_curves_figure(result.history, title=f"preset {preset}")
 nb.savefig(fig, "training_curves", caption="Training loss and masked PSNR on the training and held-out views")
 
 # %% [markdown]
@@ -115,7 +128,7 @@ if nb.is_interactive():
 # %%
 from lift_nb.io import LiftSequence
 from lift_nb.io.mesh import read_mesh, read_mesh_vertex_colors
-from lift_nb.procedural import ProceduralScene, default_pose
+from lift_nb.synthetic.procedural import ProceduralScene, default_pose
 
 if smoke or not path:
     (V, F), colors, obj_pose = ProceduralScene().box_mesh(), None, default_pose()
@@ -131,7 +144,7 @@ nb.savefig(fig, "reference_model", caption="Frame-0 Gaussians (top) and the obje
 # %% [markdown]
 # ## What to try
 # * `preset = "paper"` on a GPU (`device = "cuda"`, gsplat backend): 1000 steps on every training view.
-# * `steps = 800` on the CPU: `benchmarks/training.py` compares it with the 200-step default.
-# * `SplatConfig.preset("fast", mask_loss="bce")`, or `lr_schedule="cosine"`.
-# * Set `n_heldout=0` to train on all 81 views, as the tracker does.
-* `path = "data/synthetic/jug_glossy_tilt"`: how much of the handle does one frame's model hold at ±40°?
+# * `steps = 800` on the CPU: `benchmarks/training.py` compares the preset's step count with 4× as many.
+# * `"gaussians.train.mask_loss": "bce"` in the overrides, or `"gaussians.train.lr_schedule": "cosine"`.
+# * `"gaussians.train.n_heldout": 0` to train on all 81 views, as the tracker does.
+# * `path = "data/synthetic/jug_glossy_tilt"`: how much of the handle does one frame's model hold at ±40°?

@@ -23,7 +23,7 @@
 # %% tags=["parameters"]
 smoke = True  # tiny procedural box (CI, well under a minute)
 seed = 0  # seeds Gaussian training and RANSAC
-device = "cpu"  # unused here; every notebook takes it
+device = "cpu"  # Gaussian training of each frame: "cpu", "cuda" or "auto"
 out_dir = "reports/05_registration"  # figures and tables go here
 path = ""  # LiFT sequence folder with object poses and depth; empty: the procedural box
 frame = 1  # sequence only: source frame t, target t + 1, and t - 1 feeds the prediction
@@ -41,13 +41,13 @@ import open3d as o3d
 
 import lift_nb
 import lift_nb.notebook as nb
-from lift_nb import metrics, viz_tracking
+from lift_nb import metrics
 from lift_nb.geometry import invert_rigid
-from lift_nb.lift import LiftConfig, build_frame_model, coarse_motion
-from lift_nb.procedural import ProceduralScene, procedural_trajectory
+from lift_nb.method import build_config, build_frame_model, coarse_motion, motion_hypotheses
+from lift_nb.synthetic.procedural import ProceduralScene, procedural_trajectory
 from lift_nb.register import RegistrationConfig, register_point_clouds
 from lift_nb.register.coarse import object_diagonal
-from lift_nb.splat.config import SplatConfig
+from lift_nb.register import plots as register_plots
 
 out = nb.setup(out_dir, interactive=interactive, seed=seed)
 o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
@@ -57,7 +57,9 @@ o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
 # The procedural box (10 × 7 × 5 cm, exact masks and depth) turns by `speed × 2.4°` and moves by
 # `speed × 4.1 mm` per frame. We register frame t → t+1 (frames 1 → 2 of the box); frame t−1 is
 # there only for the constant-velocity prediction at the end. Each frame becomes Gaussians with the tracker's own call,
-# `build_frame_model` (sensor depth here, so registration is judged on clean geometry).
+# `build_frame_model` (sensor depth here, `points.source = "sensor"`, so registration is judged on
+# clean geometry). The `fast` tree carries this notebook's registration settings (node
+# `coarse.registration`), so the stage-by-stage calls below and `coarse_motion` use the same ones.
 
 # %%
 if path and not smoke:  # smoke always runs on the procedural box (CI has no data)
@@ -75,8 +77,13 @@ else:
                                   step_rotvec=(0.0, 0.04 * speed, 0.01 * speed))
     lfs = [scene.render(P) for P in poses]
     vertices = scene.box_mesh()[0]
-splat = SplatConfig.preset("fast", n_heldout=0, steps=min(train_steps, 20) if smoke else train_steps)
-config = LiftConfig.preset_config("fast", depth="sensor", splat=splat, seed=seed)
+config = build_config("fast", overrides={
+    "seed": seed, "points.source": "sensor", "gaussians.train.device": device,
+    "gaussians.train.steps": min(train_steps, 20) if smoke else train_steps,
+    "coarse.registration.voxel": voxel, "coarse.registration.normal_radius": 2 * voxel,
+    "coarse.registration.fpfh_radius": 5 * voxel, "coarse.registration.ransac_distance": 2.5 * voxel,
+    "coarse.registration.icp_distance": voxel, "coarse.registration.ransac_confidence": ransac_confidence,
+    "coarse.registration.scale_to_object": scale_to_object})
 models = [build_frame_model(lf, config) for lf in lfs]
 src, src_rgb = models[1].registration_points()
 tgt, tgt_rgb = models[2].registration_points()
@@ -116,9 +123,7 @@ def motion_errors(estimates, fits=None):
 # `object diagonal / 0.2 m` (our deviation from the reference, see `lift_nb/register/coarse.py`).
 
 # %%
-reg_config = RegistrationConfig(voxel=voxel, normal_radius=2 * voxel, fpfh_radius=5 * voxel,
-                                ransac_distance=2.5 * voxel, icp_distance=voxel,
-                                ransac_confidence=ransac_confidence, scale_to_object=scale_to_object, seed=seed)
+reg_config = config.resolved().coarse.registration  # the tree's node, its seed the root seed
 used = reg_config.scaled(object_diagonal(src))
 print(f"object diagonal {1000 * object_diagonal(src):.0f} mm")
 nb.save_table([{"distance": k, "given_mm": 1000 * getattr(reg_config, k), "used_mm": 1000 * getattr(used, k)}
@@ -140,9 +145,9 @@ for pc, rgb in zip(clouds, (src_rgb, tgt_rgb)):
 down = [pc.voxel_down_sample(used.voxel) for pc in clouds]
 for pc in down:
     pc.estimate_normals(normal_search)
-fig = viz_tracking.downsample_figure([src, tgt], [np.asarray(d.points) for d in down],
-                                     [np.asarray(d.normals) for d in down], K=K, names=["frame t", "frame t+1"],
-                                     normal_length=used.voxel / 2)
+fig = register_plots.downsample_figure([src, tgt], [np.asarray(d.points) for d in down],
+                                       [np.asarray(d.normals) for d in down], K=K, names=["frame t", "frame t+1"],
+                                       normal_length=used.voxel / 2)
 nb.savefig(fig, "downsampling", caption="Gaussian centres of both frames, voxel-downsampled points and their normals")
 
 # %% [markdown]
@@ -158,9 +163,9 @@ nb.savefig(fig, "downsampling", caption="Gaussian centres of both frames, voxel-
 # %%
 fpfh_search = o3d.geometry.KDTreeSearchParamHybrid(radius=used.fpfh_radius, max_nn=used.fpfh_nn)
 features = [o3d.pipelines.registration.compute_fpfh_feature(pc, fpfh_search) for pc in down]
-fig = viz_tracking.fpfh_matches_figure(np.asarray(down[0].points), np.asarray(down[1].points),
-                                       np.asarray(features[0].data).T, np.asarray(features[1].data).T, K=K,
-                                       true_transform=rel_true, inlier_distance=used.voxel, seed=seed)
+fig = register_plots.fpfh_matches_figure(np.asarray(down[0].points), np.asarray(down[1].points),
+                                         np.asarray(features[0].data).T, np.asarray(features[1].data).T, K=K,
+                                         true_transform=rel_true, inlier_distance=used.voxel, seed=seed)
 nb.savefig(fig, "fpfh_matches",
            caption="Mutual nearest-neighbour FPFH matches, green when within one voxel under the true motion")
 
@@ -200,7 +205,7 @@ for r in rows:
 print("seconds:", {k: round(v, 3) for k, v in result.seconds.items()})
 
 # %%
-fig = viz_tracking.registration_overlay_figure(src, tgt, stages, K=K, seed=seed)
+fig = register_plots.registration_overlay_figure(src, tgt, stages, K=K, seed=seed)
 nb.savefig(fig, "overlay_stages",
            caption="Frame t moved onto frame t+1 before registration, after RANSAC, after colored ICP")
 
@@ -223,8 +228,11 @@ nb.savefig(fig, "overlay_stages",
 # scales by the *point set's* axis-aligned diagonal (printed above): for the turned procedural box
 # that is well above its 13 cm body diagonal, so the scaled and the paper values are close here; the
 # smaller the object, the more scaling matters. A fine unscaled 5 mm voxel keeps several times more
-# points. A row marked *failed* means Open3D's colored ICP lost every correspondence — it can
-# diverge from a RANSAC start — and raised; `register_point_clouds` passes that error on today.
+# points. Colored ICP can diverge from a RANSAC start and lose every correspondence (Open3D then
+# raises); `register_point_clouds` does not fail on that: it falls back to point-to-plane ICP from the
+# same start, and failing that keeps the global (RANSAC) estimate, which it also keeps when ICP ends
+# with less than half of RANSAC's fitness. The `icp` column says which answer a row got
+# (`RegistrationResult.icp_kind`): "colored", "point-to-plane" or "none (...)".
 
 # %%
 variants = {"unscaled 0.02 m (paper)": RegistrationConfig(scale_to_object=False, seed=seed),
@@ -233,22 +241,17 @@ variants = {"unscaled 0.02 m (paper)": RegistrationConfig(scale_to_object=False,
                                                    ransac_distance=0.0125, icp_distance=0.005, seed=seed)}
 rows = []
 for name, c in variants.items():
-    row = {"variant": name, "voxel_mm": 1000 * c.scaled(object_diagonal(src)).voxel, "points_for_fpfh": None,
-           "status": "ok", "ransac_rot_deg": None, "ransac_ADD_mm": None, "icp_rot_deg": None, "icp_ADD_mm": None}
-    row["points_for_fpfh"] = len(clouds[0].voxel_down_sample(row["voxel_mm"] / 1000).points)
-    try:
-        r = register_point_clouds(src, tgt, src_rgb, tgt_rgb, c)
-    except RuntimeError as exc:  # Open3D raises when colored ICP loses every correspondence
-        row["status"] = "failed: " + ("no ICP correspondences" if "No correspondences" in str(exc) else str(exc)[:60])
-    else:
-        ransac, icp = motion_errors({"RANSAC": r.ransac_transform, "ICP": r.transform})
-        row.update(ransac_rot_deg=ransac["rot_err_deg"], ransac_ADD_mm=ransac["ADD_mm"],
-                   icp_rot_deg=icp["rot_err_deg"], icp_ADD_mm=icp["ADD_mm"])
-    rows.append(row)
+    voxel_mm = 1000 * c.scaled(object_diagonal(src)).voxel
+    r = register_point_clouds(src, tgt, src_rgb, tgt_rgb, c)
+    ransac, icp = motion_errors({"RANSAC": r.ransac_transform, "ICP": r.transform})
+    rows.append({"variant": name, "voxel_mm": voxel_mm,
+                 "points_for_fpfh": len(clouds[0].voxel_down_sample(voxel_mm / 1000).points), "icp": r.icp_kind,
+                 "ransac_rot_deg": ransac["rot_err_deg"], "ransac_ADD_mm": ransac["ADD_mm"],
+                 "icp_rot_deg": icp["rot_err_deg"], "icp_ADD_mm": icp["ADD_mm"]})
 nb.save_table(rows, "voxel_variants", caption="RANSAC and ICP errors with the paper's, the scaled and a fine voxel")
 for r in rows:
     print({k: round(v, 3) if isinstance(v, float) else v for k, v in r.items()})
-fig = viz_tracking.downsample_figure(
+fig = register_plots.downsample_figure(
     [src] * len(rows), [np.asarray(clouds[0].voxel_down_sample(r["voxel_mm"] / 1000).points) for r in rows],
     K=K, names=[r["variant"] for r in rows])
 nb.savefig(fig, "voxel_variants", caption="Frame t's points left for FPFH at each voxel size")
@@ -256,13 +259,14 @@ nb.savefig(fig, "voxel_variants", caption="Frame t's points left for FPFH at eac
 # %% [markdown]
 # ## The constant-velocity prediction
 # Objects move smoothly, so the tracker starts frame `t → t+1` from the previous frame's motion
-# (`LiftConfig.constant_velocity`): `register_point_clouds(..., init=prediction)` moves the source by
+# (`tracking.constant_velocity`): `register_point_clouds(..., init=prediction)` moves the source by
 # the prediction first. `coarse_motion` — the tracker's call — then runs two registrations from it,
 # colored ICP alone (local) and RANSAC + ICP (global), and adds two hypotheses that need no
 # registration: the prediction itself, and the prediction's rotation with the shift that maps one
-# frame's point centroid onto the other's. While the predicted rotation is small (< 5° per frame) it
-# ranks the four by the **refinement objective** (the joint render of both frames' Gaussians, notebook
-# 06) on 16 fixed subviews per frame and keeps the lowest; under faster motion, where that render is
+# frame's point centroid onto the other's. While the predicted rotation is small
+# (< `coarse.photometric_max_deg` = 5° per frame) it ranks the four by the **refinement objective**
+# (the joint render of both frames' Gaussians, notebook 06) on `coarse.selection_views` = 16 fixed
+# subviews per frame and keeps the lowest; under faster motion, where that render is
 # biased by surfaces one frame never saw, it keeps the registration with the higher fitness. The
 # prediction here is frame 0 → 1 registered with the same pipeline. (A motion that is constant about
 # the object's own centre is not quite constant in the camera frame, so even a perfect previous
@@ -294,8 +298,6 @@ for r in rows:
 
 # %%
 if "candidate_losses" in info:
-    from lift_nb.lift import motion_hypotheses
-
     hyps, _, _ = motion_hypotheses(models[1], models[2], prediction, config)  # exactly what coarse_motion ranked
     ranked = motion_errors({n: hyps[n] for n in info["candidate_losses"]})
     for r in ranked:
@@ -307,7 +309,7 @@ else:
     print("predicted rotation above photometric_max_deg: chosen by fitness")
 
 # %%
-fig = viz_tracking.registration_overlay_figure(
+fig = register_plots.registration_overlay_figure(
     src, tgt, {"prediction alone": prediction, "prediction → ICP only": from_prediction.transform}, K=K)
 nb.savefig(fig, "overlay_prediction",
            caption="Frame t moved by the constant-velocity prediction, and after ICP from it")

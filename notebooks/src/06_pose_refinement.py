@@ -21,7 +21,7 @@
 # %% tags=["parameters"]
 smoke = True  # tiny procedural box (CI, well under a minute)
 seed = 0  # seeds Gaussian training and the refinement view sampling
-device = "cpu"  # unused here; every notebook takes it
+device = "cpu"  # Gaussian training of each frame: "cpu", "cuda" or "auto"
 out_dir = "reports/06_pose_refinement"  # figures and tables go here
 path = ""  # LiFT sequence folder with object poses and depth; empty: the procedural box
 frame = 0  # sequence only: refine the motion from frame t to t + 1
@@ -36,35 +36,37 @@ train_steps = 200  # Gaussian training steps per frame, smoke uses at most 20
 interactive = None  # None: on in JupyterLab, off under CI/papermill
 
 # %%
-from dataclasses import replace
-
 import numpy as np
 import torch
 
 import lift_nb
 import lift_nb.notebook as nb
-from lift_nb import metrics, viz_tracking
+from lift_nb import metrics
 from lift_nb.gaussians import Gaussians, transform
 from lift_nb.geometry import invert_rigid, make_pose, rotvec_to_matrix
-from lift_nb.lift import LiftConfig, build_frame_model, coarse_motion
-from lift_nb.procedural import ProceduralScene, procedural_trajectory
-from lift_nb.refine import RefineConfig, refine_relative_pose, se3_exp
+from lift_nb.method import build_config, build_frame_model, coarse_motion, motion_views, refine_motion
+from lift_nb.synthetic.procedural import ProceduralScene, procedural_trajectory
+from lift_nb.refine import refine_relative_pose, se3_exp
+from lift_nb.refine import plots as refine_plots
 from lift_nb.render import render
-from lift_nb.splat.config import SplatConfig
-from lift_nb.views import ViewSet, object_box
 
 out = nb.setup(out_dir, interactive=interactive, seed=seed)
-# Refinement's per-step tensors are small: one torch thread is several times faster on a shared CPU
-# (as TrainConfig.torch_threads does for training; numba's raster kernels still use every core).
-torch.set_num_threads(1)
 if smoke:
     steps, views_per_step = min(steps, 12), min(views_per_step, 4)
+# The `fast` tree with this notebook's refinement settings (node `refine`; its torch_threads = 1 keeps
+# the small per-step tensors on one torch thread, several times faster on a shared CPU).
+config = build_config("fast", overrides={
+    "seed": seed, "points.source": "sensor", "gaussians.train.device": device,
+    "gaussians.train.steps": min(train_steps, 20) if smoke else train_steps,
+    "refine.steps": steps, "refine.views_per_step": views_per_step,
+    "refine.appearance_lr_scale": appearance_lr_scale})
 
 # %% [markdown]
 # ## Data: two frames, their Gaussians and their subviews
 # The procedural box turns by 2.4° and moves by 4.1 mm between the frames (the tracker tests'
-# motion). `build_frame_model` gives each frame's Gaussians; the supervision views are object crops
-# valid in both frames, as `lift_nb.lift.refine_motion` builds them.
+# motion). `build_frame_model` gives each frame's Gaussians (sensor depth here, `points.source =
+# "sensor"`); `motion_views` gives the supervision views, object crops valid in both frames at
+# `refine.max_side`, as `coarse_motion` and `refine_motion` use them.
 
 # %%
 if path and not smoke:  # smoke always runs on the procedural box (CI has no data)
@@ -81,12 +83,8 @@ else:
     poses = procedural_trajectory(2, step_t=(0.004, 0.0, 0.001), step_rotvec=(0.0, 0.04, 0.01))
     lfs = [scene.render(P) for P in poses]
     vertices = scene.box_mesh()[0]
-splat = SplatConfig.preset("fast", n_heldout=0, steps=min(train_steps, 20) if smoke else train_steps)
-config = LiftConfig.preset_config("fast", depth="sensor", splat=splat, seed=seed)
 prev, curr = [build_frame_model(lf, config) for lf in lfs]
-box = object_box([prev.masks, curr.masks])
-v_prev = ViewSet.from_lightfield(prev.lf, box, config.refine_max_side)
-v_curr = ViewSet.from_lightfield(curr.lf, box, config.refine_max_side)
+v_prev, v_curr = motion_views(prev, curr, config)
 rel_true = poses[1] @ invert_rigid(poses[0])
 print(f"{len(prev.gaussians)} + {len(curr.gaussians)} Gaussians; {len(v_prev)} views of "
       f"{v_prev.width}x{v_prev.height} px per frame")
@@ -100,8 +98,9 @@ print(f"{len(prev.gaussians)} + {len(curr.gaussians)} Gaussians; {len(v_prev)} v
 # object's origin (mm, + is too far from the camera).
 
 # %%
+rel_coarse, coarse_info = coarse_motion(prev, curr, np.eye(4), config, views=(v_prev, v_curr))
 if start == "coarse":
-    rel_init, _ = coarse_motion(prev, curr, np.eye(4), config)
+    rel_init = rel_coarse
 else:
     rng = np.random.default_rng(seed)
     axis, direction = (v / np.linalg.norm(v) for v in rng.normal(size=(2, 3)))
@@ -143,16 +142,16 @@ for name, M in (("about the camera", about_camera), ("about the object centre", 
 
 # %% [markdown]
 # ## Refine — one call
-# Rotation at lr 1e-3, translation at 1e-4, both decayed ×0.1 every 20 steps; with
+# Rotation at lr 1e-3, translation at `refine.translation_lr_scale` of it (`fast`: 0.3, i.e. 3e-4;
+# the paper's 0.1), both decayed ×0.1 every 20 steps; with
 # `optimise_appearance` (the paper's setting) `G_{t+1}`'s ambient colour, scales, rotations and
 # opacities move too: colour, scales and rotations at `appearance_lr_scale` (0.1) of the rotation
-# rate, opacities at half of it.
-# `rel_history` holds the pose of every step, so we can
-# score each one against the truth.
+# rate, opacities at half of it. `refine_motion` (the tracker's call) is this one call on the
+# `motion_views`; here we call `refine_relative_pose` itself with the tree's `refine` node, because
+# its `rel_history` holds the pose of every step, so we can score each one against the truth.
 
 # %%
-base = replace(RefineConfig.fast(), steps=steps, views_per_step=views_per_step,
-               appearance_lr_scale=appearance_lr_scale, seed=seed)
+base = config.resolved().refine
 result = refine_relative_pose(prev.gaussians, curr.gaussians, v_prev, v_curr, rel_init, base)
 add, depth = pose_errors(result.rel_history)
 print(f"kept step {result.best_step} of {steps}: loss {result.initial_loss:.4f} → {result.best_loss:.4f}, "
@@ -169,12 +168,12 @@ print(f"kept step {result.best_step} of {steps}: loss {result.initial_loss:.4f} 
 
 # %%
 result_t = refine_relative_pose(prev.gaussians, curr.gaussians, v_prev, None, rel_init,
-                                replace(base, supervision="t"))
+                                config.with_overrides({"refine.supervision": "t"}).resolved().refine)
 runs = {}
 for name, r in (('supervision "both"', result), ('supervision "t"', result_t)):
     e, d = pose_errors(r.rel_history)
     runs[name] = {"losses": r.losses, "errors": e, "depth": d, "best_step": r.best_step}
-fig = viz_tracking.refinement_curves_figure(runs)
+fig = refine_plots.refinement_curves_figure(runs)
 nb.savefig(fig, "supervision", caption="Loss, ADD and depth error per refinement step, supervision both vs t")
 
 # %% [markdown]
@@ -197,7 +196,7 @@ def joint_render(rel):
     return out.rgb[0].detach().numpy()
 
 
-fig = viz_tracking.joint_render_figure(target, {"start": joint_render(rel_init),
+fig = refine_plots.joint_render_figure(target, {"start": joint_render(rel_init),
                                                 "refined": joint_render(result.rel)},
                                        mask=v_prev.masks[centre_view].numpy())
 nb.savefig(fig, "joint_render", caption="Joint render of G_t and the moved G_t+1 in the centre view, start vs refined")
@@ -211,12 +210,12 @@ nb.savefig(fig, "joint_render", caption="Joint render of G_t and the moved G_t+1
 
 # %%
 result_pose = refine_relative_pose(prev.gaussians, curr.gaussians, v_prev, v_curr, rel_init,
-                                   replace(base, optimise_appearance=False))
+                                   config.with_overrides({"refine.optimise_appearance": False}).resolved().refine)
 e, d = pose_errors(result_pose.rel_history)
 appearance_runs = {"pose + appearance": runs['supervision "both"'],
                    "pose only": {"losses": result_pose.losses, "errors": e, "depth": d,
                                  "best_step": result_pose.best_step}}
-fig = viz_tracking.refinement_curves_figure(appearance_runs)
+fig = refine_plots.refinement_curves_figure(appearance_runs)
 nb.savefig(fig, "appearance", caption="Refinement with and without optimising the ambient colour, scales and opacities")
 
 # %%
@@ -238,6 +237,23 @@ for r in rows:
 # `kept_ADD_mm` is the price of choosing by loss. (The first run's seconds include loading the
 # rasterizer's compiled kernels.)
 #
+# ## The tracker's step: coarse, then refine
+# What `lift track` does for this pair of frames (with no motion predicted): `coarse_motion`, then
+# `refine_motion` from its answer, on the same views and settings.
+
+# %%
+rel_refined, refine_info = refine_motion(prev, curr, rel_coarse, config, views=(v_prev, v_curr))
+e, d = pose_errors([np.eye(4), rel_coarse, rel_refined])
+rows = [{"estimate": name, "ADD_mm": float(e[i]), "depth_err_mm": float(d[i])}
+        for i, name in enumerate(["no motion", f"coarse_motion (chose {coarse_info['chosen']})", "refine_motion"])]
+nb.save_table(rows, "tracker_step", caption="The tracker's step on these frames: ADD and depth error after "
+              "coarse_motion and after refine_motion")
+for r in rows:
+    print({k: round(v, 3) if isinstance(v, float) else v for k, v in r.items()})
+print(f"refine_motion kept step {refine_info['best_step']} of {refine_info['steps']} "
+      f"(loss {refine_info['initial_loss']:.4f} → {refine_info['best_loss']:.4f}, {refine_info['seconds']:.1f} s)")
+
+# %% [markdown]
 # ## What to try
 # * `steps = 200` and `views_per_step = 25` (all 5×5 views): does the minimum-loss step keep moving
 #   late, and does `"t"` keep drifting?
@@ -248,4 +264,5 @@ for r in rows:
 # * `start = "coarse"`: refine the real registration result of notebook 05.
 # * `smoke = False`: 9×9 views of 128×96 px with fully trained Gaussians, or `path` set to a LiFT
 #   sequence.
-# * The paper preset, `RefineConfig.paper()` (400 steps on all views), in a GPU session.
+# * The paper preset, `build_config("paper")` (its `refine` node: 400 steps on all full-size views), in a
+#   GPU session.

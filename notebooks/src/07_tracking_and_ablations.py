@@ -36,11 +36,11 @@ from pathlib import Path
 import numpy as np
 
 import lift_nb.notebook as nb
-from lift_nb import viz
+from lift_nb.harness import plots as harness_plots
 from lift_nb.io import LiftSequence
 from lift_nb.io.mesh import read_mesh_vertices
-from lift_nb.procedural import ProceduralScene, procedural_trajectory, write_procedural_sequence
-from lift_nb.tracking.run import track_sequence
+from lift_nb.synthetic.procedural import ProceduralScene, procedural_trajectory, write_procedural_sequence
+from lift_nb.harness.run import track_sequence
 
 out = nb.setup(out_dir, seed=seed)
 options = {"preset": preset, "depth": depth, "seed": seed}
@@ -88,9 +88,9 @@ nb.save_table(rows, "ablations", caption=f"Ablations on {Path(sequence).name} (A
 # ## Errors frame by frame, and the trajectories
 
 # %%
-fig = viz.per_frame_error_figure({mode: r.metrics for mode, r in results.items()})
+fig = harness_plots.per_frame_error_figure({mode: r.metrics for mode, r in results.items()})
 nb.savefig(fig, "per_frame_errors", caption="Per-frame ADD and absolute rotation error of each mode")
-fig = viz.trajectory_figure(seq.obj_to_cam, {mode: r.poses for mode, r in results.items()})
+fig = harness_plots.trajectory_figure(seq.obj_to_cam, {mode: r.poses for mode, r in results.items()})
 nb.savefig(fig, "trajectories", caption="Object position per frame: ground truth against each mode")
 
 # %% [markdown]
@@ -102,8 +102,8 @@ V = read_mesh_vertices(seq.mesh_path)
 frames = sorted({0, len(seq) // 2, len(seq) - 1})
 images = [seq[i].centre_view() for i in frames]
 images_by_frame = dict(zip(frames, images))
-fig = viz.pose_overlay_figure([images_by_frame[i] for i in frames], seq.K, V, seq.obj_to_cam,
-                              {mode: results[mode].poses for mode in modes[:2]}, frames)
+fig = harness_plots.pose_overlay_figure([images_by_frame[i] for i in frames], seq.K, V, seq.obj_to_cam,
+                                        {mode: results[mode].poses for mode in modes[:2]}, frames)
 nb.savefig(fig, "pose_overlays", caption="Ground-truth and estimated boxes on the centre view")
 
 # %% [markdown]

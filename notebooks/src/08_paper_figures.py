@@ -29,12 +29,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import lift_nb.notebook as nb
-from lift_nb import viz
+from lift_nb.harness import plots as harness_plots
 
 out = nb.setup(out_dir, seed=seed)
 if smoke:
-    from lift_nb.bench import run_bench
-    from lift_nb.procedural import ProceduralScene, procedural_trajectory, write_procedural_sequence
+    from lift_nb.harness.bench import run_bench
+    from lift_nb.synthetic.procedural import ProceduralScene, procedural_trajectory, write_procedural_sequence
 
     suite_dir, bench_dir = str(out / "_tmp" / "suite"), str(out / "_tmp" / "bench")
     scene = ProceduralScene(size=(64, 48), views=(5, 5), fov_deg=26)
@@ -126,8 +126,8 @@ if seq_path.is_dir() and best_peer is not None:
     seq = LiftSequence(seq_path)
     est = {m: np.load(runs / m / qualitative_sequence / "poses.npy") for m in ("lift", best_peer)}
     frames = sorted({0, len(seq) // 2, len(seq) - 1})
-    fig = viz.pose_overlay_figure([seq[i].centre_view() for i in frames], seq.K, read_mesh_vertices(seq.mesh_path),
-                                  seq.obj_to_cam, est, frames)
+    fig = harness_plots.pose_overlay_figure([seq[i].centre_view() for i in frames], seq.K,
+                                            read_mesh_vertices(seq.mesh_path), seq.obj_to_cam, est, frames)
     nb.savefig(fig, "qualitative", caption=f"{qualitative_sequence}: LiFT and the best peer ({best_peer}) "
                "against the ground truth (white)")
 else:

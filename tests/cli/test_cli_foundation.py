@@ -7,7 +7,7 @@ import pytest
 
 from lift_nb.cli import main
 from lift_nb.io.results import write_poses
-from lift_nb.procedural import ProceduralScene, procedural_trajectory, write_procedural_sequence
+from lift_nb.synthetic.procedural import ProceduralScene, procedural_trajectory, write_procedural_sequence
 
 
 @pytest.fixture(scope="module")

@@ -45,7 +45,7 @@ def plane_lightfield(d: float, **kw) -> LightField:
 
 @pytest.fixture(scope="session")
 def procedural_lf():
-    from lift_nb.procedural import ProceduralScene, procedural_lightfield
+    from lift_nb.synthetic.procedural import ProceduralScene, procedural_lightfield
 
     scene = ProceduralScene()
     return scene, procedural_lightfield(scene)

@@ -11,7 +11,7 @@ from lift_nb.io.images import write_rgb
 
 @pytest.fixture(scope="module")
 def procedural_sequence(tmp_path_factory):
-    from lift_nb.procedural import write_procedural_sequence
+    from lift_nb.synthetic.procedural import write_procedural_sequence
 
     root = tmp_path_factory.mktemp("seq") / "box"
     write_procedural_sequence(root, n_frames=2)

@@ -13,7 +13,7 @@ from lift_nb.disparity import (DisparityResult, PointCloudConfig, StructureTenso
 from lift_nb.disparity.structure_tensor import shear_views
 from lift_nb.errors import LiftDataError
 from lift_nb.lightfield import LightField
-from lift_nb.procedural import default_pose
+from lift_nb.synthetic.procedural import default_pose
 
 
 def test_unproject_matches_per_point_solve(rng):

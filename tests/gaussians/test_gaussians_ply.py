@@ -7,19 +7,12 @@ import pytest
 import torch
 
 from lift_nb.errors import LiftDataError
-from lift_nb.gaussians import Gaussians, load_ply, ply_property_names, save_ply
+from lift_nb.gaussians import load_ply, ply_property_names, save_ply
+from lift_nb.testing import normal_gaussians
 
 
 def _random_set(n, degree, seed=0):
-    g = torch.Generator().manual_seed(seed)
-    k = (degree + 1) ** 2
-    return Gaussians(
-        means=torch.randn(n, 3, generator=g),
-        quats=torch.randn(n, 4, generator=g),
-        log_scales=torch.randn(n, 3, generator=g) - 4,
-        opacity_logits=torch.randn(n, generator=g),
-        sh=torch.randn(n, k, 3, generator=g),
-    )
+    return normal_gaussians(n, degree, seed, log_scale_mean=-4.0, log_scale_std=1.0, dtype=torch.float32)
 
 
 @pytest.mark.parametrize("degree", [0, 1, 3])

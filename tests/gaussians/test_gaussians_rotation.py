@@ -9,7 +9,6 @@ import torch
 
 from lift_nb.errors import LiftDataError
 from lift_nb.gaussians import (
-    Gaussians,
     eval_sh,
     quat_multiply,
     quat_scale_to_covariance,
@@ -19,6 +18,7 @@ from lift_nb.gaussians import (
     transform,
     wigner_d_real,
 )
+from lift_nb.testing import normal_gaussians, random_directions
 
 D64 = torch.float64
 
@@ -35,11 +35,6 @@ def _rotvec_to_matrix(w: torch.Tensor) -> torch.Tensor:
 def _random_rotation(seed: int) -> torch.Tensor:
     g = torch.Generator().manual_seed(seed)
     return _rotvec_to_matrix(torch.randn(3, generator=g, dtype=D64) * 1.5)
-
-
-def _dirs(n=300, seed=5):
-    g = torch.Generator().manual_seed(seed)
-    return torch.nn.functional.normalize(torch.randn(n, 3, generator=g, dtype=D64), dim=-1)
 
 
 def test_quat_to_rotmat_is_a_rotation_and_composes():
@@ -82,7 +77,7 @@ def test_rotated_field_is_field_at_rotated_direction(degree):
     g = torch.Generator().manual_seed(degree)
     k = (degree + 1) ** 2
     coeffs = torch.randn(20, k, 3, generator=g, dtype=D64)
-    d = _dirs()
+    d = random_directions(300, seed=5)
     for seed in range(3):
         R = _random_rotation(seed)
         rotated = rotate_sh(coeffs, R)
@@ -114,19 +109,8 @@ def test_rotate_sh_gradcheck_wrt_rotation():
     torch.autograd.gradcheck(lambda v: rotate_sh(coeffs, _rotvec_to_matrix(v)), (w,))
 
 
-def _random_set(n=12, degree=3, seed=0):
-    g = torch.Generator().manual_seed(seed)
-    return Gaussians(
-        means=torch.randn(n, 3, generator=g, dtype=D64),
-        quats=torch.randn(n, 4, generator=g, dtype=D64),
-        log_scales=torch.randn(n, 3, generator=g, dtype=D64) * 0.3 - 3.0,
-        opacity_logits=torch.randn(n, generator=g, dtype=D64),
-        sh=torch.randn(n, (degree + 1) ** 2, 3, generator=g, dtype=D64),
-    )
-
-
 def test_transform_moves_means_covariances_and_colours():
-    gs = _random_set()
+    gs = normal_gaussians(12)
     R = _random_rotation(7)
     t = torch.tensor([0.1, -0.2, 0.3], dtype=D64)
     T = torch.eye(4, dtype=D64)
@@ -138,7 +122,7 @@ def test_transform_moves_means_covariances_and_colours():
     torch.testing.assert_close(out.log_scales, gs.log_scales)
     torch.testing.assert_close(out.opacity_logits, gs.opacity_logits)
     # The colour seen along R d after the motion equals the colour seen along d before it.
-    d = _dirs(40)
+    d = random_directions(40, seed=5)
     torch.testing.assert_close(eval_sh(3, out.sh[:, None], (d @ R.T)[None]), eval_sh(3, gs.sh[:, None], d[None]))
     # T then T⁻¹ restores the set (quaternions up to sign).
     back = transform(out, torch.linalg.inv(T))
@@ -148,7 +132,7 @@ def test_transform_moves_means_covariances_and_colours():
 
 
 def test_transform_gradcheck_wrt_pose_parameters():
-    gs = _random_set(n=2, degree=2, seed=1)
+    gs = normal_gaussians(2, sh_degree=2, seed=1)
 
     def f(xi):
         T = torch.eye(4, dtype=D64)
@@ -164,4 +148,4 @@ def test_transform_gradcheck_wrt_pose_parameters():
 
 def test_transform_rejects_bad_matrix():
     with pytest.raises(LiftDataError, match="4, 4"):
-        transform(_random_set(), torch.eye(3, dtype=D64))
+        transform(normal_gaussians(12), torch.eye(3, dtype=D64))

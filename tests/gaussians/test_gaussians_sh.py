@@ -7,18 +7,14 @@ import torch
 
 from lift_nb.errors import LiftDataError
 from lift_nb.gaussians import C0, eval_sh, rgb_to_sh_dc, sh_basis, sh_dc_to_rgb, sh_degree_from_bases, sh_to_rgb
+from lift_nb.testing import random_directions
 
 gsplat_impl = pytest.importorskip("gsplat.cuda._torch_impl", reason="gsplat not installed")
 
 
-def _dirs(n=200, seed=0):
-    g = torch.Generator().manual_seed(seed)
-    return torch.nn.functional.normalize(torch.randn(n, 3, generator=g, dtype=torch.float64), dim=-1)
-
-
 @pytest.mark.parametrize("degree", [0, 1, 2, 3])
 def test_basis_matches_gsplat(degree):
-    d = _dirs()
+    d = random_directions(200)
     k = (degree + 1) ** 2
     ours = sh_basis(degree, d)
     ref = gsplat_impl._eval_sh_bases_fast(k, d)
@@ -44,7 +40,7 @@ def test_dc_colour_convention():
     # DC colour is independent of the direction and clamps at 0.
     coeffs = torch.zeros(1, 4, 3, dtype=torch.float64)
     coeffs[:, 0] = torch.tensor([-10.0, 0.0, 1.0])
-    out = sh_to_rgb(1, coeffs, _dirs(1))
+    out = sh_to_rgb(1, coeffs, random_directions(1))
     torch.testing.assert_close(out, torch.tensor([[0.0, 0.5, 0.5 + C0]], dtype=torch.float64))
 
 
@@ -62,6 +58,6 @@ def test_bad_degrees():
     with pytest.raises(LiftDataError):
         sh_degree_from_bases(5)
     with pytest.raises(LiftDataError):
-        sh_basis(4, _dirs(2))
+        sh_basis(4, random_directions(2))
     with pytest.raises(LiftDataError):
-        eval_sh(3, torch.zeros(2, 9, 3), _dirs(2))
+        eval_sh(3, torch.zeros(2, 9, 3), random_directions(2))

@@ -8,7 +8,8 @@ from lift_nb.geometry import make_pose, rotvec_to_matrix
 from lift_nb.io import LiftSequence, open_any, write_lift_sequence
 from lift_nb.io.images import write_rgb
 from lift_nb.lightfield import LightField
-from lift_nb.procedural import ProceduralScene, procedural_trajectory, write_procedural_sequence
+from lift_nb.synthetic.procedural import ProceduralScene, procedural_trajectory, write_procedural_sequence
+from lift_nb.testing import random_poses
 
 K = np.array([[60.0, 0, 7.5], [0, 61.0, 5.5], [0, 0, 1]])
 
@@ -26,9 +27,7 @@ def _frames(n=3, S=3, T=3, H=12, W=16, seed=0):
 
 
 def _poses(n, seed=1):
-    rng = np.random.default_rng(seed)
-    return np.stack([make_pose(rotvec_to_matrix(rng.normal(0, 0.5, 3)), rng.normal(0, 0.1, 3) + [0, 0, 0.5])
-                     for _ in range(n)])
+    return random_poses(n, seed, rot_std=0.5, trans_std=0.1, centre=(0, 0, 0.5))
 
 
 def test_round_trip_is_exact(tmp_path):

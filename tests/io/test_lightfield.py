@@ -3,7 +3,7 @@ import pytest
 
 from lift_nb.errors import LiftDataError
 from lift_nb.lightfield import LightField, ideal_rig_poses
-from lift_nb.procedural import ProceduralScene, procedural_lightfield
+from lift_nb.synthetic.procedural import ProceduralScene, procedural_lightfield
 
 
 def _lf(S=3, T=5, H=8, W=10, rng=None):

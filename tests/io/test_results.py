@@ -4,13 +4,12 @@ import numpy as np
 import pytest
 
 from lift_nb.errors import LiftDataError
-from lift_nb.geometry import make_pose, rotvec_to_matrix
 from lift_nb.io import results as R
+from lift_nb.testing import random_poses
 
 
 def _poses(n=4, seed=0):
-    rng = np.random.default_rng(seed)
-    return np.stack([make_pose(rotvec_to_matrix(rng.normal(0, 1, 3)), rng.normal(0, 0.2, 3)) for _ in range(n)])
+    return random_poses(n, seed, rot_std=1.0, trans_std=0.2)
 
 
 def test_poses_round_trip_npy_and_txt(tmp_path):

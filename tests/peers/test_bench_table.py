@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from lift_nb.bench import find_sequences, run_bench
+from lift_nb.harness.bench import find_sequences, run_bench
 from lift_nb.errors import LiftDataError
 from lift_nb.synthetic import SequenceSpec, generate_sequence
 

@@ -12,8 +12,8 @@ from lift_nb.geometry import rotation_angle_deg
 from lift_nb.io import LiftSequence
 from lift_nb.metrics import relative_pose_errors
 from lift_nb.synthetic import SequenceSpec, generate_sequence
-from lift_nb.tracking import Frame, get_method, make_method, track_sequence
-from lift_nb.tracking.registry import register_method
+from lift_nb.harness import Frame, get_method, make_method, track_sequence
+from lift_nb.harness.registry import register_method
 
 PEERS = ("icp", "colored-icp", "rgbd-odometry", "cv-odometry")
 
@@ -74,17 +74,26 @@ def test_peers_track_the_matte_box_with_sensor_depth(slide, tmp_path):
 
 
 def test_one_step_is_the_ground_truth_motion_not_its_inverse(slide):
-    """One step of each peer from frame 0 lands on frame 1's pose; the inverse motion would be 3° and
-    14 mm away. Errors are compared in the object frame (as metrics.relative_pose_errors does)."""
+    """One step of each peer from frame 0 lands near frame 1's pose and far from where the inverse
+    motion would put it (3° and 14 mm away). The property, not a bound tuned to one machine: the
+    estimate is at least 3× closer to the truth than to the inverse, in rotation and in translation
+    (errors in the object frame, as metrics.relative_pose_errors computes them)."""
     seq = LiftSequence(slide, depth_source="gt")
     P0, P1 = seq.obj_to_cam[0], seq.obj_to_cam[1]
+    rel = P1 @ np.linalg.inv(P0)
+    P1_inverse = np.linalg.inv(rel) @ P0
     f0, f1 = Frame.from_sequence(seq, 0, "gt"), Frame.from_sequence(seq, 1, "gt")
+
+    def errors(pose, target):
+        d = np.linalg.inv(pose) @ target
+        return rotation_angle_deg(d[:3, :3]), np.linalg.norm(d[:3, 3])
+
     for name in PEERS:
         m = make_method(name, {"constant_velocity": False})
         m.init(f0, P0)
         pose, info = m.step(f1)
-        d = np.linalg.inv(pose) @ P1
-        assert rotation_angle_deg(d[:3, :3]) < 0.6 and np.linalg.norm(d[:3, 3]) < 0.002, (name, info)
+        (r_true, t_true), (r_inv, t_inv) = errors(pose, P1), errors(pose, P1_inverse)
+        assert 3 * r_true < r_inv and 3 * t_true < t_inv, (name, r_true, r_inv, t_true, t_inv, info)
 
 
 def test_run_files_and_bop_csv(slide, tmp_path):
@@ -185,7 +194,7 @@ def test_restart_on_change_reuses_same_settings_and_restarts_other_ones(slide, t
 def test_bad_inputs_get_clear_errors(slide, tmp_path):
     with pytest.raises(LiftDataError, match="unknown method"):
         track_sequence(slide, tmp_path / "a", "no-such-method")
-    with pytest.raises(LiftDataError, match="unknown options"):
+    with pytest.raises(LiftDataError, match="unknown setting .voxel.; did you mean"):
         track_sequence(slide, tmp_path / "b", "icp", {"voxel": 3})
     with pytest.raises(LiftDataError, match="depth-source"):
         track_sequence(slide, tmp_path / "c", "icp", depth_source="lidar")
@@ -204,7 +213,7 @@ def test_cli_track(slide, tmp_path, capsys):
 
     out = tmp_path / "cli"
     assert main(["track", str(slide), "--out", str(out), "--method", "colored-icp", "--depth-source", "gt",
-                 "--opt", "constant_velocity=false"]) == 0
+                 "--set", "constant_velocity=false"]) == 0
     text = capsys.readouterr().out
     assert "ADD AUC" in text and (out / "metrics.json").is_file()
     cfg = json.loads((out / "run.json").read_text())["config"]

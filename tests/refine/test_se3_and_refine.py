@@ -5,7 +5,7 @@ import torch
 from lift_nb.errors import LiftDataError
 from lift_nb.geometry import make_pose, rotvec_to_matrix
 from lift_nb.gaussians import Gaussians
-from lift_nb.procedural import ProceduralScene, default_pose
+from lift_nb.synthetic.procedural import ProceduralScene, default_pose
 from lift_nb.refine import RefineConfig, refine_relative_pose, se3_exp, se3_log, so3_exp
 from lift_nb.views import ViewSet, object_box
 

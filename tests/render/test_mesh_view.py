@@ -8,7 +8,7 @@ from lift_nb.errors import LiftDataError
 from lift_nb.gaussians import Gaussians
 from lift_nb.geometry import make_pose, rotvec_to_matrix
 from lift_nb.render.mesh_view import orbit_poses, render_mesh
-from lift_nb.splat.analysis import reference_model_renders
+from lift_nb.fitting.analysis import reference_model_renders
 
 K = np.array([[120.0, 0, 47.5], [0, 120.0, 35.5], [0, 0, 1]])
 W, H = 96, 72
@@ -134,7 +134,7 @@ def test_reference_model_figure_draws():
     import matplotlib
 
     matplotlib.use("Agg")
-    from lift_nb.splat.plots import reference_model_figure
+    from lift_nb.fitting.plots import reference_model_figure
 
     V, F = _sphere(0.05)
     T = make_pose(t=[0, 0, 0.45])

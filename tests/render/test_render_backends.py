@@ -7,7 +7,7 @@ import torch
 
 from lift_nb.gaussians import Gaussians
 from lift_nb.render import RasterSettings, render
-from lift_nb.render.synthetic import random_gaussians, rig_poses
+from lift_nb.testing import random_gaussians, rig_poses
 
 D64 = torch.float64
 
@@ -138,17 +138,17 @@ def test_tile_size_does_not_change_the_image():
         torch.testing.assert_close(out.alpha, ref.alpha, atol=1e-12, rtol=0)
 
 
-def test_auto_backend_on_cpu_is_cpu():
-    gs = random_gaussians(5, seed=0, dtype=torch.float32)
-    out = render(gs, _cameras(torch.float32, 1), _K(torch.float32), 8, 8)
+def test_auto_backend_on_cpu_is_cpu(dtype):
+    gs = random_gaussians(5, seed=0, dtype=dtype)
+    out = render(gs, _cameras(dtype, 1), _K(dtype), 8, 8)
     assert out.backend == "cpu"
 
 
-def test_cpu_backend_is_deterministic_across_thread_counts():
+def test_cpu_backend_is_deterministic_across_thread_counts(dtype):
     from lift_nb.render import raster_cpu
 
-    gs = random_gaussians(120, seed=8, dtype=torch.float32)
-    c2w, K = rig_poses(3, 3, baseline=0.02), _K(torch.float32)
+    gs = random_gaussians(120, seed=8, dtype=dtype)
+    c2w, K = rig_poses(3, 3, baseline=0.02, dtype=dtype), _K(dtype)
     results = []
     try:
         for threads in (1, 3):

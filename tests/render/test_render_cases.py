@@ -10,7 +10,7 @@ import torch
 from lift_nb.errors import LiftDataError
 from lift_nb.gaussians import Gaussians, transform
 from lift_nb.render import RasterSettings, render
-from lift_nb.render.synthetic import pinhole, random_gaussians
+from lift_nb.testing import pinhole, random_gaussians
 
 BACKENDS = ["cpu", "torch"]
 D64 = torch.float64
@@ -18,6 +18,11 @@ D64 = torch.float64
 
 def _eye(n=1, dtype=D64):
     return torch.eye(4, dtype=dtype).repeat(n, 1, 1)
+
+
+def _skip_unless_runs_on(backend, device):
+    if backend == "cpu" and device.type != "cpu":
+        pytest.skip("the cpu backend renders CPU tensors only")
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -85,17 +90,19 @@ def test_front_to_back_order_and_early_stop(backend):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_behind_camera_degenerate_and_empty_views(backend):
+def test_behind_camera_degenerate_and_empty_views(backend, device):
+    _skip_unless_runs_on(backend, device)
     K = torch.tensor([[30.0, 0, 7.5], [0, 30.0, 7.5], [0, 0, 1]], dtype=D64)
-    behind = Gaussians.from_points(torch.tensor([[0.0, 0.0, -1.0], [0.0, 0.0, 0.005]], dtype=D64), scale=0.3,
-                                   opacity=0.9).requires_grad_()  # fmt: skip
+    behind = Gaussians.from_points(torch.tensor([[0.0, 0.0, -1.0], [0.0, 0.0, 0.005]], dtype=D64, device=device),
+                                   scale=0.3, opacity=0.9).requires_grad_()  # fmt: skip
     out = render(behind, _eye(), K, 16, 16, backend=backend)
     assert out.alpha.abs().max() == 0 and not out.visible.any()
     out.rgb.sum().backward()
     assert all(torch.isfinite(t.grad).all() and (t.grad == 0).all() for t in behind.parameters().values())
 
     # Near-zero scales: the 0.3 px² low-pass still gives a one-pixel splat with finite gradients.
-    tiny = Gaussians.from_points(torch.tensor([[0.0, 0.0, 1.0]], dtype=D64), scale=1e-12, opacity=0.8).requires_grad_()
+    tiny = Gaussians.from_points(torch.tensor([[0.0, 0.0, 1.0]], dtype=D64, device=device), scale=1e-12,
+                                 opacity=0.8).requires_grad_()  # fmt: skip
     out = render(tiny, _eye(), K, 16, 16, backend=backend)
     assert out.alpha[0, 7:9, 7:9].max() > 0.1 and out.alpha.sum() < 4
     (out.rgb.sum() + out.alpha.sum()).backward()
@@ -103,19 +110,20 @@ def test_behind_camera_degenerate_and_empty_views(backend):
     assert tiny.means.grad.abs().sum() > 0
 
     # A view that sees nothing (the Gaussian is off to the side) next to one that does.
-    side = Gaussians.from_points(torch.tensor([[0.0, 0.0, 1.0]], dtype=D64), scale=0.05, opacity=0.9)
+    side = Gaussians.from_points(torch.tensor([[0.0, 0.0, 1.0]], dtype=D64, device=device), scale=0.05, opacity=0.9)
     cams = _eye(2)
     cams[1, 0, 3] = 5.0
     out = render(side, cams, K, 16, 16, backend=backend, background=torch.tensor([0.1, 0.2, 0.3], dtype=D64))
     assert out.alpha[0].max() > 0.5 and out.alpha[1].max() == 0
-    torch.testing.assert_close(out.rgb[1], torch.tensor([0.1, 0.2, 0.3], dtype=D64).expand(16, 16, 3))
+    torch.testing.assert_close(out.rgb[1].cpu(), torch.tensor([0.1, 0.2, 0.3], dtype=D64).expand(16, 16, 3))
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_no_gaussians(backend):
-    g = Gaussians.empty(sh_degree=3, dtype=D64).requires_grad_()
-    bg = torch.tensor([0.3, 0.6, 0.9], dtype=D64)
-    out = render(g, _eye(3), pinhole(10.0, 6, 5, dtype=D64), 6, 5, background=bg, backend=backend)
+def test_no_gaussians(backend, dtype, device):
+    _skip_unless_runs_on(backend, device)
+    g = Gaussians.empty(sh_degree=3, dtype=dtype, device=device).requires_grad_()
+    bg = torch.tensor([0.3, 0.6, 0.9], dtype=dtype, device=device)
+    out = render(g, _eye(3, dtype), pinhole(10.0, 6, 5, dtype=dtype), 6, 5, background=bg, backend=backend)
     assert out.rgb.shape == (3, 5, 6, 3) and out.alpha.shape == (3, 5, 6) and out.depth.shape == (3, 5, 6)
     torch.testing.assert_close(out.rgb, bg.expand(3, 5, 6, 3))
     assert (out.alpha == 0).all() and (out.depth == 0).all()
@@ -166,22 +174,22 @@ def test_pose_gradient_through_transform_matches_finite_differences():
     assert torch.autograd.gradcheck(loss, (xi,), eps=1e-6, atol=1e-6, rtol=1e-4)
 
 
-def test_bad_inputs_raise_lift_data_error():
-    g = Gaussians.from_points(torch.zeros(1, 3))
-    K = pinhole(10.0, 8, 8)
+def test_bad_inputs_raise_lift_data_error(dtype):
+    g = Gaussians.from_points(torch.zeros(1, 3, dtype=dtype))
+    K = pinhole(10.0, 8, 8, dtype=dtype)
     with pytest.raises(LiftDataError, match="cam_to_world"):
         render(g, torch.eye(4), K, 8, 8)
     with pytest.raises(LiftDataError, match="K"):
-        render(g, _eye(1, torch.float32), torch.eye(4), 8, 8)
+        render(g, _eye(1, dtype), torch.eye(4), 8, 8)
     with pytest.raises(LiftDataError, match="width"):
-        render(g, _eye(1, torch.float32), K, 0, 8)
+        render(g, _eye(1, dtype), K, 0, 8)
     with pytest.raises(LiftDataError, match="sh_degree"):
-        render(g.with_sh_degree(1), _eye(1, torch.float32), K, 8, 8, sh_degree=2)
+        render(g.with_sh_degree(1), _eye(1, dtype), K, 8, 8, sh_degree=2)
     with pytest.raises(LiftDataError, match="background"):
-        render(g, _eye(1, torch.float32), K, 8, 8, background=torch.zeros(4))
+        render(g, _eye(1, dtype), K, 8, 8, background=torch.zeros(4))
     with pytest.raises(LiftDataError, match="backend"):
-        render(g, _eye(1, torch.float32), K, 8, 8, backend="vulkan")
+        render(g, _eye(1, dtype), K, 8, 8, backend="vulkan")
     with pytest.raises(LiftDataError, match="gaussians"):
-        render({"means": 1}, _eye(1, torch.float32), K, 8, 8)
+        render({"means": 1}, _eye(1, dtype), K, 8, 8)
     with pytest.raises(LiftDataError, match="NaN"):
-        render(g, torch.full((1, 4, 4), float("nan")), K, 8, 8)
+        render(g, torch.full((1, 4, 4), float("nan"), dtype=dtype), K, 8, 8)

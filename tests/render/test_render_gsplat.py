@@ -7,7 +7,7 @@ import torch
 
 from lift_nb.errors import LiftDataError
 from lift_nb.render import render
-from lift_nb.render.synthetic import object_gaussians, pinhole, rig_poses
+from lift_nb.testing import object_gaussians, pinhole, rig_poses
 
 needs_cuda = pytest.mark.skipif(not torch.cuda.is_available(), reason="the gsplat backend needs a CUDA GPU (none here)")
 
@@ -34,7 +34,7 @@ def test_gsplat_matches_torch_reference(sh_degree):
     assert all(torch.isfinite(t.grad).all() for t in g_cuda.parameters().values())
 
 
-def test_gsplat_backend_refuses_cpu_tensors():
-    gs = object_gaussians(10)
+def test_gsplat_backend_refuses_cpu_tensors(dtype):
+    gs = object_gaussians(10, dtype=dtype)
     with pytest.raises(LiftDataError, match="CUDA"):
-        render(gs, rig_poses(1, 1), pinhole(100.0, 16, 16), 16, 16, backend="gsplat")
+        render(gs, rig_poses(1, 1, dtype=dtype), pinhole(100.0, 16, 16, dtype=dtype), 16, 16, backend="gsplat")

@@ -8,7 +8,7 @@ import torch
 from lift_nb.gaussians import quat_scale_to_covariance
 from lift_nb.render import RasterSettings, project_gaussians, rigid_inverse, view_colors
 from lift_nb.render.raster_cpu import project_cpu
-from lift_nb.render.synthetic import pinhole, random_gaussians, rig_poses
+from lift_nb.testing import pinhole, random_gaussians, rig_poses
 
 D64 = torch.float64
 

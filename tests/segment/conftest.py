@@ -14,7 +14,7 @@ os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
 @pytest.fixture(scope="session")
 def procedural_lf():
     """The default procedural light field (96×72, 9×9, exact masks and depth)."""
-    from lift_nb.procedural import procedural_lightfield
+    from lift_nb.synthetic.procedural import procedural_lightfield
 
     return procedural_lightfield()
 
@@ -28,9 +28,9 @@ def exact_disparity(procedural_lf):
 @pytest.fixture(scope="session")
 def small_lf():
     """A 48×36, 3×3 procedural light field (fast for the foundation plumbing tests)."""
-    from lift_nb.procedural import ProceduralScene, procedural_lightfield
+    from lift_nb.testing import small_procedural_lightfield
 
-    return procedural_lightfield(ProceduralScene(size=(48, 36), views=(3, 3), supersample=1))
+    return small_procedural_lightfield(size=(48, 36), views=(3, 3), supersample=1)
 
 
 def build_tiny_models(root):

@@ -10,7 +10,7 @@ from lift_nb.cli import main
 
 @pytest.fixture(scope="module")
 def seq_path(tmp_path_factory):
-    from lift_nb.procedural import write_procedural_sequence
+    from lift_nb.synthetic.procedural import write_procedural_sequence
 
     return write_procedural_sequence(tmp_path_factory.mktemp("seg_cli") / "seq", n_frames=2)
 

@@ -41,7 +41,7 @@ def test_unknown_backend_and_wrong_config(procedural_lf, exact_disparity):
     with pytest.raises(LiftDataError, match="LFGrabCutConfig"):
         segment_lightfield(procedural_lf, "lf-grabcut", config=FoundationConfig(), disparity=exact_disparity)
     with pytest.raises(LiftDataError, match="refine"):
-        LFGrabCutConfig(refine="magic")
+        LFGrabCutConfig(refine="magic").validate()
 
 
 def test_text_prompt_is_not_for_lf_grabcut(procedural_lf, exact_disparity):

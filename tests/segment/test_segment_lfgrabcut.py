@@ -75,7 +75,7 @@ def test_nearest_layer_fails_clearly_on_a_flat_scene():
 
 def test_sequence_seeds_each_frame_from_the_previous(tmp_path):
     from lift_nb.io import LiftSequence
-    from lift_nb.procedural import write_procedural_sequence
+    from lift_nb.synthetic.procedural import write_procedural_sequence
 
     write_procedural_sequence(tmp_path / "seq", n_frames=3)
     seq = LiftSequence(tmp_path / "seq", depth_source="gt")
@@ -106,9 +106,9 @@ def test_sequence_is_lazy():
             self.loaded.append(i)
             return self.lf
 
-    from lift_nb.procedural import ProceduralScene, procedural_lightfield
+    from lift_nb.testing import small_procedural_lightfield
 
-    frames = Frames(procedural_lightfield(ProceduralScene(size=(48, 36), views=(3, 3), supersample=1)))
+    frames = Frames(small_procedural_lightfield(size=(48, 36), views=(3, 3), supersample=1))
     it = segment_sequence(frames, "gt")
     assert frames.loaded == []
     next(it)

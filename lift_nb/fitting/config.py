@@ -1,0 +1,233 @@
+"""Typed configuration of the per-frame Gaussian fit: SH initialisation (paper eq. 2) and online training.
+
+These are the nodes ``gaussians``, ``gaussians.init`` and ``gaussians.train`` of the method's config
+tree (:class:`lift_nb.method.LiftConfig`); the tree's defaults and the ``fast`` / ``paper`` presets
+are in :mod:`lift_nb.method.presets`. The class defaults here are each stage's standalone defaults.
+Where a default departs from the paper or the authors' code, the field's description says so.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from ..config import ConfigNode
+from ..errors import LiftDataError
+
+POINT_SOURCES = ("auto", "depth", "disparity")
+MASK_LOSSES = ("dice", "bce")
+LR_SCHEDULES = ("constant", "cosine")
+
+
+@dataclass
+class SHInitConfig(ConfigNode):
+    """Gaussian initialisation from a centre-view point cloud (paper §3.2, eq. 2).
+
+    Attributes:
+        fit_degree: SH degree of the least-squares fit (paper: 2; the authors' code fits 3).
+        sh_degree: SH degree the Gaussians hold and render with, independent of `fit_degree`;
+            coefficients above `fit_degree` start at zero (supplementary and code: 3).
+        ridge_lambda: λ of the ridge term λ·W in (YᵀW_vY + λW)c = YᵀW_vΠ(X) (code: 1e-4). With an
+            unpenalised DC, 1e-4 lets the nearly constant low harmonics soak up ray-to-ray colour
+            noise with large, mutually cancelling coefficients (on the procedural box the DC colour
+            then misses the rays' mean by 0.15); 1e-2 keeps it within 0.002 for a 3 % larger fit
+            residual (numbers: notebook 03 and reports/training.md).
+        dc_ridge_weight: W's entry for the DC coefficient; degrees l ≥ 1 get e^l. The paper's
+            W = diag(e^l) has e^0 = 1 here, which (because a 9×9 rig sees a point from directions
+            only ~±2.5° apart, so the low zonal harmonics are nearly constant across the rays) splits
+            a constant colour between DC and those harmonics: only ~1/3 of it lands in DC. 0 leaves
+            DC unpenalised, so a Lambertian colour goes entirely into DC (our default, a deliberate
+            difference); 1 reproduces the paper's form.
+        max_gaussians: cap on the number of Gaussians (the authors' config has a 15 000 cap that
+            the code never applies).
+        subsample: how a larger cloud is cut to the cap: "stratified" keeps one point per square
+            cell of the centre image (cell side sqrt(N / cap) px, seeded random pick inside the
+            cell), so the kept points cover the surface evenly; "random" is a seeded uniform draw
+            without replacement. Either way the kept points stay in the cloud's order.
+        init_opacity: opacity of every initial Gaussian (code: 0.1). 0.7 makes the one-per-pixel
+            splats a nearly opaque surface from the start; with the paper's small opacity learning
+            rate (0.5 × 1e-3 on logits) opacity barely moves in a few hundred steps, so its initial
+            value matters (a tuning run on the procedural box: 0.5 → 0.7 gained 1.3 dB held-out PSNR).
+        footprint_scale: initial isotropic scale = footprint_scale · Z/f (the back-projected pixel
+            footprint) · sqrt(N_cloud / N_kept) (so a subsampled cloud still covers the surface).
+            Orientations start as the identity: isotropic Gaussians have no preferred axis, and
+            training makes them anisotropic (no normal estimation).
+        occlusion_rel_tol, occlusion_abs_tol: a ray (point, view) is occluded when the view's
+            z-buffer of the point cloud is nearer than the point's depth by more than
+            max(abs_tol, rel_tol · z) (metres).
+        zbuffer_radius: radius of each point's disc in the z-buffer, in units of its projected
+            footprint (f·σ/z pixels); 1 closes the gaps of a one-point-per-pixel cloud.
+        soft_visibility: False: ray weights are 0/1 (in bounds, inside the view's mask, not
+            occluded); True: the mask term is the bilinearly interpolated mask value.
+        depth_outlier_k: points whose depth is further than k robust standard deviations
+            (1.4826·MAD) from the median depth are dropped before anything else (mask-edge pixels
+            that carry the background's depth); 0 disables. The code keeps z < mean + 2·std.
+        drop_unseen: drop points that no ray sees (all views occluded or outside the masks):
+            typically mask-edge pixels whose depth is the background's.
+        point_source: where points come from when none are given: "depth" unprojects `lf.depth`
+            (exact for procedural/synthetic data); "disparity" calls
+            `lift_nb.disparity.object_point_cloud`; "auto" uses disparity when that package is
+            installed and falls back to depth.
+        torch_threads: torch intra-op threads during the fit (restored afterwards; None: leave
+            torch's setting alone); see TrainConfig.torch_threads.
+        seed: seed of the subsampling draw.
+    """
+
+    fit_degree: int = 2
+    sh_degree: int = 3
+    ridge_lambda: float = 1e-2
+    dc_ridge_weight: float = 0.0
+    max_gaussians: int = 4096
+    subsample: str = "stratified"
+    init_opacity: float = 0.7
+    footprint_scale: float = 1.0
+    occlusion_rel_tol: float = 0.02
+    occlusion_abs_tol: float = 1e-3
+    zbuffer_radius: float = 1.0
+    soft_visibility: bool = False
+    depth_outlier_k: float = 4.0
+    drop_unseen: bool = True
+    point_source: str = "auto"
+    torch_threads: int | None = 1
+    seed: int | None = None
+
+    def check(self) -> None:
+        if not 0 <= self.fit_degree <= 3 or not 0 <= self.sh_degree <= 3:
+            raise LiftDataError(f"fit_degree and sh_degree must be in 0..3, got {self.fit_degree}, {self.sh_degree}")
+        if self.fit_degree > self.sh_degree:
+            raise LiftDataError(f"fit_degree {self.fit_degree} exceeds sh_degree {self.sh_degree} (the degree held)")
+        if self.ridge_lambda < 0 or self.dc_ridge_weight < 0:
+            raise LiftDataError(f"ridge_lambda and dc_ridge_weight must be >= 0, got {self.ridge_lambda}, "
+                                f"{self.dc_ridge_weight}")
+        if self.subsample not in ("stratified", "random"):
+            raise LiftDataError(f"subsample must be 'stratified' or 'random', got {self.subsample!r}")
+        if self.max_gaussians < 1:
+            raise LiftDataError(f"max_gaussians must be >= 1, got {self.max_gaussians}")
+        if not 0 < self.init_opacity < 1:
+            raise LiftDataError(f"init_opacity must be in (0, 1), got {self.init_opacity}")
+        if self.footprint_scale <= 0 or self.zbuffer_radius <= 0:
+            raise LiftDataError("footprint_scale and zbuffer_radius must be positive")
+        if self.point_source not in POINT_SOURCES:
+            raise LiftDataError(f"point_source must be one of {POINT_SOURCES}, got {self.point_source!r}")
+
+
+@dataclass
+class TrainConfig(ConfigNode):
+    """Online training of one frame's Gaussians against its subviews (paper §3.2 + supplementary).
+
+    Loss: ``l1_weight · L1 + mask_weight · mask term``; L1 is the mean absolute colour error over
+    the object pixels (all channels) of the rendered (black-background) views; the mask term is a
+    soft Dice 1 − 2Σ(αM)/(Σα + ΣM) ("dice", as in the authors' code) or the binary cross-entropy
+    of the rendered alpha against the mask ("bce"). Optimiser: AdamW, betas (0.9, 0.99), weight
+    decay 0, one parameter group per field and per SH degree.
+
+    Attributes:
+        steps: optimisation steps.
+        views_per_step: random training views rendered per step; None: all training views. 8 by
+            default: half the cost of 16 for −0.24 dB held-out PSNR on the procedural box and
+            −0.06 dB on the synthetic box (reports/training.md).
+        n_heldout: views held out for evaluation, spread over the grid (:func:`heldout_views`);
+            they are used neither for SH initialisation nor for training. 0: train on all views.
+        crop_to_object: crop every view to the bounding box of the union of the object masks.
+        crop_margin: margin added around that box, pixels (native resolution).
+        max_side: longest side of the training views after cropping (downscale only); None: keep.
+        lr_means: means, metres per step scale (paper: 1e-3).
+        lr_log_scales: log-scales (3DGS's 5e-3: 0.5 % per step; the code's 1e-3 was on linear
+            scales in metres).
+        lr_quats: quaternions (3DGS and code: 1e-3).
+        lr_opacity: opacity logits (paper: 0.5 × lr_means).
+        lr_sh_dc, lr_sh_rest: DC and degree ≥ 1 coefficients once unfrozen (3DGS: 2.5e-3 and
+            2.5e-3 / 20; code: 1e-4 for all). 1e-2 and 5e-4 here: colour trains only from step 50
+            and `fast` has 200 steps; in a tuning run on the procedural box this gained 1.8 dB
+            held-out PSNR over 3DGS's values.
+        sh_unfreeze_every: SH degree l is trained from step (l + 1)·every on (degree 0 first);
+            before that the coefficients keep their initial values (and still render).
+        lr_schedule: learning rate of the means: "constant" (paper) or "cosine" (from lr_means to
+            1 % of it over the run, like 3DGS's position annealing; the code puts a 10-step warm-up
+            and a cosine on every parameter). The other learning rates stay constant.
+        l1_weight, mask_weight: loss weights (code: 0.5, 0.5).
+        mask_loss: "dice" or "bce".
+        scale_bounds: after every step the scales are clamped to [lo·d, hi·d], d = diagonal of the
+            initial means' bounding box (paper: 1e-3, 1e-2; the code's lower bound is 0).
+        prune_every: every this many steps (0: never) Gaussians with opacity < prune_opacity are
+            removed and the optimiser state is rebuilt for the survivors. No densification.
+        prune_opacity: opacity threshold of pruning (gsplat default 0.005).
+        eval_every: held-out PSNR is measured every this many steps (0: only at the end); the
+            evaluation time is excluded from the training seconds.
+        backend: renderer backend ("auto": gsplat on CUDA, numba "cpu" otherwise).
+        torch_threads: torch intra-op threads while training on the CPU (restored afterwards);
+            None leaves torch's setting alone. 1 by default: the per-step tensors are small, and
+            on the shared 2-core machines two torch threads made a step 8-15× slower under load
+            (numba's raster kernels keep using every core).
+        device: "auto" (CUDA when available), "cpu" or "cuda".
+        seed: seed of the view sampling.
+    """
+
+    steps: int = 200
+    views_per_step: int | None = 8
+    n_heldout: int = 8
+    crop_to_object: bool = True
+    crop_margin: int = 6
+    max_side: int | None = 128
+    lr_means: float = 1e-3
+    lr_log_scales: float = 5e-3
+    lr_quats: float = 1e-3
+    lr_opacity: float = 5e-4
+    lr_sh_dc: float = 1e-2
+    lr_sh_rest: float = 5e-4
+    betas: tuple[float, float] = (0.9, 0.99)
+    weight_decay: float = 0.0
+    sh_unfreeze_every: int = 50
+    lr_schedule: str = "constant"
+    l1_weight: float = 0.5
+    mask_weight: float = 0.5
+    mask_loss: str = "dice"
+    scale_bounds: tuple[float, float] = (1e-3, 1e-2)
+    prune_every: int = 100
+    prune_opacity: float = 0.005
+    eval_every: int = 25
+    backend: str = "auto"
+    torch_threads: int | None = 1
+    device: str = "auto"
+    seed: int | None = None
+
+    def check(self) -> None:
+        if self.steps < 0:
+            raise LiftDataError(f"steps must be >= 0, got {self.steps}")
+        if self.views_per_step is not None and self.views_per_step < 1:
+            raise LiftDataError(f"views_per_step must be >= 1 or None, got {self.views_per_step}")
+        if self.n_heldout < 0:
+            raise LiftDataError(f"n_heldout must be >= 0, got {self.n_heldout}")
+        if self.max_side is not None and self.max_side < 8:
+            raise LiftDataError(f"max_side must be >= 8 or None, got {self.max_side}")
+        if self.mask_loss not in MASK_LOSSES:
+            raise LiftDataError(f"mask_loss must be one of {MASK_LOSSES}, got {self.mask_loss!r}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise LiftDataError(f"lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
+        lo, hi = self.scale_bounds
+        if not 0 < lo < hi:
+            raise LiftDataError(f"scale_bounds must satisfy 0 < lo < hi, got {self.scale_bounds}")
+        if self.sh_unfreeze_every < 1:
+            raise LiftDataError(f"sh_unfreeze_every must be >= 1, got {self.sh_unfreeze_every}")
+        if self.torch_threads is not None and self.torch_threads < 1:
+            raise LiftDataError(f"torch_threads must be >= 1 or None, got {self.torch_threads}")
+        if self.device not in ("auto", "cpu", "cuda"):
+            raise LiftDataError(f"device must be 'auto', 'cpu' or 'cuda', got {self.device!r}")
+
+
+@dataclass
+class GaussiansConfig(ConfigNode):
+    """One frame's Gaussians: SH initialisation (eq. 2), then online training.
+
+    Attributes:
+        enabled: build Gaussians at all (False: the frame is its coloured point cloud only, as in the
+            "icp-only" ablation; no photometric stage can run then).
+        sh_init: keep the SH colours fitted to the rays (False: the "no-sh-init" ablation, colourless
+            Gaussians that training must colour from scratch).
+        init: :class:`SHInitConfig`.
+        train: :class:`TrainConfig` (steps 0: the "no-online-training" ablation).
+    """
+
+    enabled: bool = True
+    sh_init: bool = True
+    init: SHInitConfig = field(default_factory=SHInitConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)

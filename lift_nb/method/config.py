@@ -1,0 +1,176 @@
+"""The method's one config tree: `LiftConfig` and its nodes, in the order of the paper's Fig. 2.
+
+    segment     → masks in every subview (backend and its settings)
+    points      → the object's point cloud (light field: D_s, D_d, fusion; or a depth sensor)
+    gaussians   → SH initialisation (eq. 2) and online training
+    coarse      → FPFH + RANSAC + colored ICP, and the motion hypotheses ranked against each other
+    refine      → photometric pose refinement in se(3)
+    tracking    → what carries over between frames (the motion prior)
+
+The defaults of this tree are the ``fast`` preset; ``paper`` and the ablations are rows of overrides
+in :mod:`lift_nb.method.presets`. Every setting has a dotted path (``refine.views_per_step``), shown
+with its default and description by ``lift config --show``. The root ``seed`` seeds every node whose
+own ``seed`` is None; :meth:`LiftConfig.resolved` fills them in, and run.json records that tree.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+
+from ..config import ConfigNode, one_of, resolve_seeds
+from ..disparity import PointCloudConfig, StructureTensorConfig
+from ..errors import LiftDataError
+from ..fitting.config import GaussiansConfig, SHInitConfig, TrainConfig
+from ..refine import RefineConfig
+from ..register import RegistrationConfig
+from ..segment.foundation import FoundationConfig
+from ..segment.lf_grabcut import LFGrabCutConfig
+
+HYPOTHESES = ("prediction", "centroid", "local", "global")  # coarse motion hypotheses (pipeline.coarse_motion)
+SEGMENTATIONS = ("gt", "lf-grabcut", "foundation")
+POINT_SOURCES = ("lightfield", "sensor")
+
+
+@dataclass
+class SegmentConfig(ConfigNode):
+    """Masks in every subview (paper §3.1, first step).
+
+    Attributes:
+        backend: "gt" (the dataset's masks), "lf-grabcut" (weight-free; frame 0 from the prompt or
+            the nearest compact disparity layer, later frames seeded by the previous masks) or
+            "foundation" (Grounding DINO + SAM2 from local weights, see foundation.model_dir).
+        prompt: centre-view prompt of frame 0: text (foundation), or None (automatic / the sequence's).
+        lf_grabcut: settings of the weight-free backend.
+        foundation: settings of the foundation backend (model_dir, device, thresholds).
+    """
+
+    backend: str = "gt"
+    prompt: str | None = None
+    lf_grabcut: LFGrabCutConfig = field(default_factory=LFGrabCutConfig)
+    foundation: FoundationConfig = field(default_factory=FoundationConfig)
+
+    def check(self) -> None:
+        one_of("segment.backend", self.backend, SEGMENTATIONS)
+
+
+def _fast_light_field_points() -> PointCloudConfig:
+    # The central cross of views for D_s: ~4x cheaper than all views (reports/disparity.md); a failed
+    # affine fit falls back to the prior instead of ending a sequence.
+    return PointCloudConfig(sparse=StructureTensorConfig(views="cross"), on_bad_fit="fallback")
+
+
+@dataclass
+class PointsConfig(ConfigNode):
+    """The object's point cloud in the centre camera frame.
+
+    Attributes:
+        source: "lightfield" (structure tensor + dense prior + affine fit; the paper's setting, no
+            depth sensor) or "sensor" (unproject the sequence's depth maps, chosen by the run's
+            depth source: depth/ or depth_gt/).
+        lightfield: the light-field point cloud (D_s, D_d, fusion, outlier removal).
+    """
+
+    source: str = "lightfield"
+    lightfield: PointCloudConfig = field(default_factory=_fast_light_field_points)
+
+    def check(self) -> None:
+        one_of("points.source", self.source, POINT_SOURCES)
+
+
+def _fast_gaussians() -> GaussiansConfig:
+    # Every frame is fitted from scratch, so fewer, smaller and shorter than a one-off reconstruction.
+    return GaussiansConfig(init=SHInitConfig(max_gaussians=2048),
+                           train=TrainConfig(steps=100, views_per_step=8, n_heldout=0, max_side=96))
+
+
+@dataclass
+class CoarseConfig(ConfigNode):
+    """Coarse frame-to-frame motion (paper §3.3, first step) and the hypotheses it is chosen from.
+
+    Attributes:
+        registration: FPFH + RANSAC + colored ICP settings.
+        register_on: which Gaussian centres are registered: "initial" (the SH-initialised ones,
+            with their fitted ambient colour) or "trained" (after online training, the paper).
+        selection: "photometric" (rank the hypotheses by the refinement objective on fixed views)
+            or "fitness" (the registration with the higher point fitness).
+        selection_views: subviews per frame used by the photometric ranking (evenly spread; None: all).
+        photometric_max_deg: the photometric ranking is used only while the predicted rotation per
+            frame is below this (degrees); faster motion is chosen by fitness.
+        hypotheses: which hypotheses the photometric ranking compares (subset of HYPOTHESES).
+    """
+
+    registration: RegistrationConfig = field(default_factory=lambda: RegistrationConfig(scale_to_object=True))
+    register_on: str = "initial"
+    selection: str = "photometric"
+    selection_views: int | None = 16
+    photometric_max_deg: float = 5.0
+    hypotheses: tuple[str, ...] = HYPOTHESES
+
+    def check(self) -> None:
+        one_of("coarse.register_on", self.register_on, ("initial", "trained"))
+        one_of("coarse.selection", self.selection, ("photometric", "fitness"))
+        bad = [h for h in self.hypotheses if h not in HYPOTHESES]
+        if bad or not self.hypotheses:
+            raise LiftDataError(f"coarse.hypotheses must be a non-empty subset of {HYPOTHESES}, got {self.hypotheses!r}")
+        if self.selection_views is not None and self.selection_views < 1:
+            raise LiftDataError(f"coarse.selection_views must be >= 1 or None, got {self.selection_views}")
+
+
+def _fast_refine() -> RefineConfig:
+    # 20 steps of 6 views on 96-px object crops. Translation at 0.3x the rotation rate (paper 0.1x):
+    # Adam moves a coordinate by about one learning rate per step (design note: lift_nb/method/design.md).
+    return RefineConfig(steps=20, views_per_step=6, translation_lr_scale=0.3, max_side=96)
+
+
+@dataclass
+class TrackingConfig(ConfigNode):
+    """What carries over from frame to frame.
+
+    Attributes:
+        constant_velocity: predict each frame's motion from the previous one (the start of the
+            registrations and one of the hypotheses); False: predict no motion.
+    """
+
+    constant_velocity: bool = True
+
+
+@dataclass
+class LiftConfig(ConfigNode):
+    """The LiFT-6DoF method, one node per stage (see the module docstring).
+
+    Attributes:
+        seed: seeds every node whose own seed is None (segmentation, subsampling, training, RANSAC,
+            refinement).
+        segment: :class:`SegmentConfig`.
+        points: :class:`PointsConfig`.
+        gaussians: :class:`lift_nb.fitting.GaussiansConfig`.
+        coarse: :class:`CoarseConfig`.
+        refine: :class:`lift_nb.refine.RefineConfig`.
+        tracking: :class:`TrackingConfig`.
+    """
+
+    seed: int = 0
+    segment: SegmentConfig = field(default_factory=SegmentConfig)
+    points: PointsConfig = field(default_factory=PointsConfig)
+    gaussians: GaussiansConfig = field(default_factory=_fast_gaussians)
+    coarse: CoarseConfig = field(default_factory=CoarseConfig)
+    refine: RefineConfig = field(default_factory=_fast_refine)
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)
+
+    def resolved(self) -> "LiftConfig":
+        """A validated copy with every unset node seed replaced by the root seed."""
+        out = copy.deepcopy(self)
+        resolve_seeds(out, self.seed)
+        return out.validate()
+
+    @staticmethod
+    def from_overrides(overrides: dict | None = None, preset: str = "fast", ablation: str = "full") -> "LiftConfig":
+        """A preset, an ablation and dotted overrides (e.g. ``{"refine.views_per_step": 4}``)."""
+        from .presets import build_config
+
+        return build_config(preset, ablation, overrides)
+
+
+__all__ = ["LiftConfig", "SegmentConfig", "PointsConfig", "CoarseConfig", "TrackingConfig", "HYPOTHESES",
+           "SEGMENTATIONS", "POINT_SOURCES"]

@@ -1,0 +1,92 @@
+"""`lift track SEQ --method lift`: the LiFT tracker behind the shared run loop (lift_nb.harness).
+
+Options are the config tree's dotted paths (``{"refine.steps": 5}``), plus ``preset`` and
+``ablation`` (rows of lift_nb.method.presets). The ablations are also registered as the variants
+``lift-<ablation>``, so ``lift bench --methods lift,lift-icp-only`` runs them side by side. The
+command-line shortcuts below (``--segmentation``, ``--depth``, ...) are names for dotted paths;
+``--set PATH=VALUE`` reaches every other setting.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import LiftDataError
+from ..harness.base import Frame, Method, Option
+from ..harness.registry import register_method, register_variant
+from .config import POINT_SOURCES, SEGMENTATIONS, LiftConfig
+from .presets import ABLATION_HELP, ABLATIONS, PRESETS, build_config
+from .tracker import LiftTracker
+
+# Command-line shortcut -> (dotted path, argparse keyword arguments).
+SHORTCUTS: dict[str, tuple[str, dict]] = {
+    "--segmentation": ("segment.backend", {"choices": SEGMENTATIONS, "help": "subview masks (segment.backend)"}),
+    "--prompt": ("segment.prompt", {"help": "segmentation prompt of frame 0 (segment.prompt)"}),
+    "--model-dir": ("segment.foundation.model_dir",
+                    {"help": "local weights of the foundation backend (segment.foundation.model_dir)"}),
+    "--depth": ("points.source", {"choices": ("lightfield", "sensor"),
+                                  "help": "points from the light field (default) or the depth maps chosen by "
+                                          "--depth-source (points.source)"}),
+    "--train-steps": ("gaussians.train.steps", {"type": int, "help": "training steps (gaussians.train.steps)"}),
+    "--refine-steps": ("refine.steps", {"type": int, "help": "refinement steps (refine.steps)"}),
+    "--max-gaussians": ("gaussians.init.max_gaussians", {"type": int, "help": "gaussians.init.max_gaussians"}),
+    "--coarse-selection": ("coarse.selection", {"choices": ("photometric", "fitness"), "help": "coarse.selection"}),
+    "--seed": ("seed", {"type": int, "help": "the root seed (seed)"}),
+}
+
+
+def lift_config(options: dict | None = None) -> tuple[LiftConfig, dict]:
+    """(resolved tree, {"preset", "ablation", "overrides"}) from method options."""
+    options = dict(options or {})
+    preset = options.pop("preset", None) or "fast"
+    ablation = options.pop("ablation", None) or "full"
+    cfg = build_config(preset, ablation, options).resolved()
+    return cfg, {"preset": preset, "ablation": ablation, "overrides": {k: str(v) for k, v in options.items()}}
+
+
+@register_method
+class LiftMethod(Method):
+    name = "lift"
+    help = "LiFT-6DoF: light-field Gaussians registered frame to frame, refined photometrically (no depth sensor)"
+    config_class = LiftConfig
+    options = (
+        Option(("--preset",), {"choices": tuple(PRESETS), "help": "fast (CPU default) or paper"}),
+        Option(("--ablation",), {"choices": tuple(ABLATIONS), "help": "full, or one of the paper's ablations"}),
+        *(Option((flag,), {"dest": path, **kw}) for flag, (path, kw) in SHORTCUTS.items()),
+    )
+    needs = ()  # the light field itself; masks and depth only for the settings that use them
+
+    def __init__(self, config: LiftConfig | None = None, labels: dict | None = None):
+        super().__init__((config or LiftConfig()).resolved())
+        self.labels = labels or {"preset": "fast", "ablation": "full", "overrides": {}}
+
+    @classmethod
+    def from_options(cls, options: dict | None = None) -> "LiftMethod":
+        try:
+            return cls(*lift_config(options))
+        except LiftDataError as exc:
+            raise LiftDataError(f"method 'lift': {exc}") from None
+
+    @classmethod
+    def knows(cls, path: str) -> bool:
+        return path in ("preset", "ablation") or super().knows(path)
+
+    def describe(self) -> dict:
+        return {"method": self.name, **self.labels, "config": self.config.to_dict()}
+
+    def init(self, frame: Frame, pose0: np.ndarray) -> dict:
+        self.tracker = LiftTracker(self.config)
+        return self.tracker.init(frame.lightfield(), pose0)
+
+    def step(self, frame: Frame) -> tuple[np.ndarray, dict]:
+        return self.tracker.step(frame.lightfield())
+
+    def set_velocity(self, rel: np.ndarray) -> None:
+        self.tracker.last_rel = np.asarray(rel, dtype=np.float64)
+
+
+for _ablation in ABLATIONS:
+    if _ablation != "full":
+        register_variant(f"lift-{_ablation}", "lift", {"ablation": _ablation}, ABLATION_HELP[_ablation])
+
+__all__ = ["LiftMethod", "SHORTCUTS", "lift_config", "POINT_SOURCES"]

@@ -1,0 +1,369 @@
+"""One frame through the method, as in the paper's Fig. 2: segment → points → Gaussians, and one
+motion between two frames: coarse → refine.
+
+Every stage is a function returning ``(result, info)`` (info: JSON-able). A :class:`FrameContext`
+carries one frame's light field, the resolved config tree and the products that several stages use
+(the centre-view dense disparity, the disparity range), so nothing is computed twice. ``lift segment``,
+``lift disparity``, ``lift splat``, the tracker and the notebooks call these same functions, so a
+frame debugged with ``lift splat`` is the frame the tracker builds.
+
+    ctx = FrameContext(lf, config.resolved())
+    masks, info = segment_frame(ctx)            # sets ctx.lf's masks
+    cloud, info = frame_points(ctx)             # PointCloud, centre camera frame
+    fit, info = frame_gaussians(ctx, cloud)     # GaussianFit: initial and trained Gaussians
+    model = build_frame_model(lf, config)       # all three, as a FrameModel
+
+    motion, info = coarse_motion(prev, curr, prediction, config)
+    motion, info = refine_motion(prev, curr, motion, config)
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import torch
+
+from ..errors import LiftDataError
+from ..fitting.points import PointCloud
+from ..gaussians import Gaussians, sh_dc_to_rgb
+from ..geometry import rotation_angle_deg
+from ..lightfield import LightField
+from ..refine import joint_loss, refine_relative_pose
+from ..register import RegistrationResult, register_point_clouds
+from ..views import ViewSet, object_box
+from .config import LiftConfig
+
+
+# --- one frame ----------------------------------------------------------------------------------------
+@dataclass
+class FrameContext:
+    """One frame's light field, the (resolved) config tree, and the products stages share.
+
+    Attributes:
+        lf: the frame's LightField; :func:`segment_frame` replaces it by a copy with the masks used.
+        config: the resolved LiftConfig (see :meth:`LiftConfig.resolved`).
+        cache: shared products by name ("dense_disparity", "disparity_range").
+    """
+
+    lf: LightField
+    config: LiftConfig
+    cache: dict = field(default_factory=dict)
+
+    def disparity_range(self) -> tuple[float, float]:
+        """The light field's disparity search range (px per view step), estimated once."""
+        if "disparity_range" not in self.cache:
+            from ..disparity.structure_tensor import estimate_disparity_range
+
+            sparse = self.config.points.lightfield.sparse
+            self.cache["disparity_range"] = tuple(sparse.disparity_range or estimate_disparity_range(self.lf))
+        return self.cache["disparity_range"]
+
+    def dense_disparity(self):
+        """The centre view's full-image plane-sweep disparity (DisparityResult), computed once: the
+        weight-free segmentation works on it and the light-field points reuse it as their prior."""
+        if "dense_disparity" not in self.cache:
+            from ..disparity.prior import dense_prior
+
+            ps = self.config.points.lightfield.plane_sweep
+            ps = replace(ps, disparity_range=ps.disparity_range or self.disparity_range())
+            self.cache["dense_disparity"] = dense_prior(self.lf, "plane-sweep", plane_sweep=ps)
+        return self.cache["dense_disparity"]
+
+
+@functools.lru_cache(maxsize=2)
+def _foundation_models(model_dir, detector, segmenter, device):
+    from ..segment.foundation import FoundationConfig, load_foundation_models
+
+    return load_foundation_models(FoundationConfig(model_dir=model_dir, detector=detector, segmenter=segmenter,
+                                                   device=device))
+
+
+def segment_frame(ctx: FrameContext, previous_masks: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
+    """Masks in every subview (node ``segment``); sets ``ctx.lf`` to the light field with them.
+
+    Args:
+        ctx: the frame.
+        previous_masks: (S, T, H, W) bool masks of the previous frame (they seed lf-grabcut and
+            foundation from frame 1 on), or None.
+
+    Returns:
+        ((S, T, H, W) bool masks, info with "backend" and "seconds").
+
+    Raises:
+        LiftDataError: "gt" without the dataset's masks, or the backend's own errors.
+    """
+    cfg, lf = ctx.config.segment, ctx.lf
+    t0 = time.perf_counter()
+    info: dict = {"backend": cfg.backend}
+    if cfg.backend == "gt":
+        if lf.masks is None:
+            raise LiftDataError("segmentation 'gt' needs the sequence's masks/ (none for this frame)",
+                                lf.meta.get("path"))
+        masks = lf.masks
+    else:
+        from ..segment import segment_lightfield
+
+        if cfg.backend == "foundation":
+            f = cfg.foundation
+            models = _foundation_models(f.model_dir, f.detector, f.segmenter, f.device)
+            backend_cfg, extra = f, {"models": models}
+            disparity = None if f.disparity_source == "match" else ctx.dense_disparity()
+        else:
+            backend_cfg, extra = cfg.lf_grabcut, {}
+            disparity = ctx.dense_disparity() if cfg.lf_grabcut.disparity_source in ("auto", "estimate") else None
+        res = segment_lightfield(lf, backend=cfg.backend, prompt=cfg.prompt, config=backend_cfg,
+                                 previous=previous_masks, disparity=disparity, **extra)
+        masks = res.masks
+        info["foreground_share"] = float(masks.mean())
+    ctx.lf = LightField(lf.images, lf.K, lf.baseline, lf.poses, masks=masks, depth=lf.depth, meta=lf.meta)
+    info["seconds"] = time.perf_counter() - t0
+    return masks, info
+
+
+def frame_points(ctx: FrameContext) -> tuple[PointCloud, dict]:
+    """The object's coloured point cloud in the centre camera frame (node ``points``).
+
+    Returns:
+        (PointCloud, info with "source", the affine fit (α, β, residual, inlier share) and "flags").
+
+    Raises:
+        LiftDataError: no masks yet, "sensor" without depth maps, or the disparity stage's errors.
+    """
+    cfg, lf = ctx.config.points, ctx.lf
+    if lf.masks is None:
+        raise LiftDataError("frame_points needs the frame's masks: run segment_frame first")
+    mask = lf.masks[lf.centre_index]
+    t0 = time.perf_counter()
+    if cfg.source == "sensor":
+        from ..fitting.points import depth_point_cloud
+
+        if lf.depth is None:
+            raise LiftDataError(f"points 'sensor' needs the sequence's depth maps ({lf.meta.get('depth_source')})",
+                                lf.meta.get("path"))
+        cloud = depth_point_cloud(lf, mask)
+        info = {"source": f"sensor:{lf.meta.get('depth_source', 'sensor')}", "flags": []}
+    else:
+        from ..disparity import object_point_cloud
+
+        pc = cfg.lightfield
+        dense = ctx.cache.get("dense_disparity") if pc.prior == "plane-sweep" else None
+        res = object_point_cloud(lf, mask, pc, dense=dense)
+        cloud = res.cloud
+        info = {"source": "lightfield", "alpha": res.alpha, "beta": res.beta, "fit_residual": res.residual,
+                "fit_inlier_share": res.inlier_share, "flags": list(res.flags)}
+    info["n"] = len(cloud)
+    info["seconds"] = time.perf_counter() - t0
+    return cloud, info
+
+
+@dataclass
+class GaussianFit:
+    """initial: the SH-initialised Gaussians; trained: after online training (the same object when
+    there were no steps)."""
+
+    initial: Gaussians
+    trained: Gaussians
+
+
+def frame_gaussians(ctx: FrameContext, cloud: PointCloud) -> tuple[GaussianFit, dict]:
+    """SH initialisation (eq. 2) and online training of one frame's Gaussians (node ``gaussians``).
+
+    With ``gaussians.train.n_heldout > 0`` those views are left out of the SH fit and of training,
+    and the info reports their PSNR before and after training (a fair test of unseen directions).
+
+    Returns:
+        (GaussianFit, info with "n_points", "n_gaussians_init", "n_gaussians", "train" (final loss,
+        held-out PSNRs), "dc_share_median", "visible_views_median" and seconds "init" / "train").
+    """
+    from ..fitting.sh_init import init_gaussians
+    from ..fitting.train import train_gaussians
+    from ..fitting.views import split_views
+
+    cfg, lf = ctx.config.gaussians, ctx.lf
+    if not cfg.enabled:
+        raise LiftDataError("gaussians.enabled is false: this configuration builds no Gaussians")
+    t0 = time.perf_counter()
+    train_views, held = split_views(lf, cfg.train.n_heldout)
+    init = init_gaussians(lf, lf.masks[lf.centre_index], cloud, cfg.init, views=train_views if len(held) else None)
+    g = init.gaussians
+    if not cfg.sh_init:
+        g = Gaussians(g.means, g.quats, g.log_scales, g.opacity_logits, torch.zeros_like(g.sh))  # colourless
+    t1 = time.perf_counter()
+    info: dict = {"seconds": {"init": t1 - t0}, "n_points": len(init.cloud), "n_gaussians_init": len(g),
+                  "dc_share_median": float(np.median(init.diagnostics()["dc_share"])),
+                  "visible_views_median": float(np.median(init.rays.n_visible)), "heldout_views": held.tolist()}
+    if cfg.train.steps > 0:
+        res = train_gaussians(lf, g, cfg.train)
+        g = res.gaussians
+        info["train"] = {"final_loss": float(res.history["loss"][-1]) if res.history.get("loss") else None}
+        if len(held):
+            info["train"].update(heldout_psnr_init=float(res.heldout_psnr_init), heldout_psnr=float(res.heldout_psnr),
+                                 heldout_psnr_native=float(res.heldout_psnr_native))
+    info["seconds"]["train"] = time.perf_counter() - t1
+    info["n_gaussians"] = len(g)
+    return GaussianFit(init.gaussians.detach(), g.detach()), info
+
+
+@dataclass
+class FrameModel:
+    """One frame as the tracker sees it.
+
+    Attributes:
+        lf: the light field with the masks used.
+        cloud: the object's coloured point cloud (centre camera frame).
+        gaussians: its trained Gaussians (None when ``gaussians.enabled`` is false).
+        info: per-stage reports and "seconds".
+        initial: the SH-initialised Gaussians, before training.
+    """
+
+    lf: LightField
+    cloud: PointCloud
+    gaussians: Gaussians | None
+    info: dict = field(default_factory=dict)
+    initial: Gaussians | None = None
+
+    @property
+    def masks(self) -> np.ndarray:
+        return self.lf.masks
+
+    def registration_points(self, which: str = "trained") -> tuple[np.ndarray, np.ndarray]:
+        """(N, 3) float64 points and (N, 3) RGB used for registration: Gaussian centres with their
+        ambient (DC) colour (of the trained Gaussians, or of the SH-initialised ones with
+        ``which="initial"``), or the raw cloud when there are no Gaussians."""
+        if self.gaussians is None:
+            return self.cloud.points.astype(np.float64), self.cloud.colors.astype(np.float64)
+        g = (self.initial if which == "initial" and self.initial is not None else self.gaussians).detach()
+        rgb = sh_dc_to_rgb(g.sh[:, 0]).clamp(0, 1)
+        return g.means.double().numpy(), rgb.double().numpy()
+
+
+def build_frame_model(lf: LightField, config: LiftConfig, previous_masks: np.ndarray | None = None,
+                      context: FrameContext | None = None) -> FrameModel:
+    """segment → points → Gaussians for one frame.
+
+    Args:
+        lf: the frame's light field.
+        config: the config tree (resolved here).
+        previous_masks: the previous frame's masks (seed the segmentation), or None.
+        context: an existing FrameContext of this frame (its cached products are reused).
+    """
+    ctx = context or FrameContext(lf, config.resolved())
+    info: dict = {"seconds": {}}
+    _masks, info["segment"] = segment_frame(ctx, previous_masks)
+    cloud, info["points"] = frame_points(ctx)
+    info["seconds"].update(segment=info["segment"].pop("seconds"), points=info["points"].pop("seconds"))
+    if not ctx.config.gaussians.enabled:
+        return FrameModel(ctx.lf, cloud, None, info)
+    fit, g_info = frame_gaussians(ctx, cloud)
+    info["seconds"].update(g_info.pop("seconds"))
+    info.update(g_info)
+    return FrameModel(ctx.lf, cloud, fit.trained, info, initial=fit.initial)
+
+
+# --- one motion ------------------------------------------------------------------------------------------
+def motion_views(prev: FrameModel, curr: FrameModel, config: LiftConfig) -> tuple[ViewSet, ViewSet]:
+    """Both frames' subviews cropped to the union of the two object boxes, at ``refine.max_side``."""
+    box = object_box([prev.masks, curr.masks])
+    side = config.refine.max_side
+    return ViewSet.from_lightfield(prev.lf, box, side), ViewSet.from_lightfield(curr.lf, box, side)
+
+
+def _spread_subset(views: ViewSet, n: int | None) -> ViewSet:
+    """n views evenly spread over the flat view order (all when n is None or ≥ the count)."""
+    if n is None or n >= len(views):
+        return views
+    return views.subset(np.unique(np.linspace(0, len(views) - 1, n).round().astype(np.int64)))
+
+
+def _better(a: RegistrationResult, b: RegistrationResult) -> bool:
+    """Whether a is a better registration than b: higher fitness, then lower inlier RMSE."""
+    if abs(a.fitness - b.fitness) > 1e-3:
+        return a.fitness > b.fitness
+    return a.inlier_rmse <= b.inlier_rmse
+
+
+def motion_hypotheses(prev: FrameModel, curr: FrameModel, prediction: np.ndarray,
+                      config: LiftConfig) -> tuple[dict, RegistrationResult, RegistrationResult]:
+    """The coarse hypotheses of :func:`coarse_motion` and the two registrations behind them.
+
+    Returns:
+        ({name: (4, 4) motion} for the names in ``coarse.hypotheses``, the local registration, the
+        global one).
+    """
+    cfg = config.resolved().coarse
+    src, cs = prev.registration_points(cfg.register_on)
+    tgt, ct = curr.registration_points(cfg.register_on)
+    local = register_point_clouds(src, tgt, cs, ct, cfg.registration, init=prediction, global_stage=False)
+    glob = register_point_clouds(src, tgt, cs, ct, cfg.registration, init=prediction, global_stage=True)
+    pred = np.asarray(prediction, dtype=np.float64)
+    centroid = pred.copy()
+    centroid[:3, 3] = tgt.mean(0) - pred[:3, :3] @ src.mean(0)
+    every = {"prediction": pred, "centroid": centroid, "local": local.transform, "global": glob.transform}
+    return {name: every[name] for name in cfg.hypotheses}, local, glob
+
+
+def coarse_motion(prev: FrameModel, curr: FrameModel, prediction: np.ndarray, config: LiftConfig,
+                  views: tuple[ViewSet, ViewSet] | None = None) -> tuple[np.ndarray, dict]:
+    """Frame-t → t+1 motion from registering the two frames' points, checked photometrically (node ``coarse``).
+
+    Two registrations start from the prediction: colored ICP alone ("local"), and FPFH + RANSAC then
+    colored ICP ("global", the paper's pipeline). With ``coarse.selection == "photometric"``, when
+    both frames have Gaussians and the predicted rotation is below ``coarse.photometric_max_deg``,
+    the prediction itself and the prediction's rotation with a centroid shift join them, and the
+    hypothesis with the lowest refinement objective on ``coarse.selection_views`` fixed subviews
+    wins. Otherwise the registration with the higher fitness (then lower inlier RMSE) wins. Why:
+    lift_nb/method/design.md.
+
+    Args:
+        prev, curr: the two frames' models.
+        prediction: (4, 4) predicted motion (centre camera frame).
+        config: the config tree.
+        views: (frame t, frame t+1) views from :func:`motion_views`; built here when needed and None.
+
+    Returns:
+        ((4, 4) motion, info with "chosen", the better registration's fitness and inlier RMSE, both
+        registrations' fitness, "candidate_losses" when ranked photometrically, and "seconds").
+    """
+    t0 = time.perf_counter()
+    config = config.resolved()
+    cfg = config.coarse
+    candidates, local, glob = motion_hypotheses(prev, curr, prediction, config)
+    best_reg, best_name = (local, "local") if _better(local, glob) else (glob, "global")
+    info = {"chosen": best_name, "fitness": best_reg.fitness, "inlier_rmse": best_reg.inlier_rmse,
+            "local_fitness": local.fitness, "global_fitness": glob.fitness,
+            "ransac_fitness": glob.ransac_fitness}
+    motion = best_reg.transform
+    predicted_deg = rotation_angle_deg(np.asarray(prediction, dtype=np.float64)[:3, :3])
+    photometric = (cfg.selection == "photometric" and prev.gaussians is not None
+                   and curr.gaussians is not None and predicted_deg < cfg.photometric_max_deg)
+    if photometric:
+        v_prev, v_curr = views if views is not None else motion_views(prev, curr, config)
+        v_prev, v_curr = _spread_subset(v_prev, cfg.selection_views), _spread_subset(v_curr, cfg.selection_views)
+        losses = {name: joint_loss(prev.gaussians, curr.gaussians, v_prev, v_curr, rel, config.refine)
+                  for name, rel in candidates.items()}
+        name = min(losses, key=losses.get)
+        motion, info["chosen"], info["candidate_losses"] = candidates[name], name, losses
+    info["seconds"] = time.perf_counter() - t0
+    return motion, info
+
+
+def refine_motion(prev: FrameModel, curr: FrameModel, rel_coarse: np.ndarray, config: LiftConfig,
+                  views: tuple[ViewSet, ViewSet] | None = None) -> tuple[np.ndarray, dict]:
+    """Photometric refinement of the coarse motion on object crops of both frames' subviews (node
+    ``refine``; `views` from :func:`motion_views`, built here when None).
+
+    Returns:
+        ((4, 4) refined motion, info with "initial_loss", "best_loss", "best_step", "steps", "seconds").
+    """
+    config = config.resolved()
+    v_prev, v_curr = views if views is not None else motion_views(prev, curr, config)
+    r = refine_relative_pose(prev.gaussians, curr.gaussians, v_prev, v_curr, rel_coarse, config.refine)
+    return r.rel, {"initial_loss": r.initial_loss, "best_loss": r.best_loss, "best_step": r.best_step,
+                   "steps": len(r.losses) - 1, "seconds": r.seconds}
+
+
+__all__ = ["FrameContext", "FrameModel", "GaussianFit", "segment_frame", "frame_points", "frame_gaussians",
+           "build_frame_model", "motion_views", "motion_hypotheses", "coarse_motion", "refine_motion"]

@@ -1,0 +1,132 @@
+"""The LiFT tracker recovers a known motion of the procedural box, in every mode."""
+
+import numpy as np
+import pytest
+
+from lift_nb.errors import LiftDataError
+from lift_nb.method import LiftConfig, LiftTracker, build_config
+from lift_nb.metrics import add_errors
+from lift_nb.synthetic.procedural import ProceduralScene, procedural_trajectory
+
+
+@pytest.fixture(scope="module")
+def sequence():
+    scene = ProceduralScene(size=(80, 60), views=(5, 5), fov_deg=26)
+    poses = procedural_trajectory(3, step_t=(0.004, 0.0, 0.001), step_rotvec=(0.0, 0.04, 0.01))
+    return scene, poses, [scene.render(P) for P in poses]
+
+
+TINY = {"points.source": "sensor", "gaussians.train.steps": 12, "gaussians.train.views_per_step": 6,
+        "gaussians.train.max_side": 64, "refine.steps": 6, "refine.views_per_step": 4, "refine.max_side": 64}
+
+
+def _tiny(ablation: str, **overrides) -> LiftConfig:
+    return build_config("fast", ablation, {**TINY, **overrides})
+
+
+def _track(tracker, poses, lfs):
+    tracker.init(lfs[0], poses[0])
+    est, infos = [poses[0]], []
+    for lf in lfs[1:]:
+        P, info = tracker.step(lf)
+        est.append(P)
+        infos.append(info)
+    return np.stack(est), infos
+
+
+@pytest.mark.parametrize("mode", ["icp-only", "full", "no-sh-init", "no-online-training"])  # the ablations
+def test_every_mode_tracks_the_procedural_box(sequence, mode):
+    scene, poses, lfs = sequence
+    est, infos = _track(LiftTracker(_tiny(mode)), poses, lfs)
+    V, _ = scene.box_mesh()
+    add = add_errors(est, poses, V)
+    # Standing still would cost the object's whole motion: ~4 mm translation plus 2.3° per frame.
+    still = add_errors(np.repeat(poses[:1], 3, 0), poses, V)
+    assert add[0] == 0 and np.all(add[1:] < 0.35 * still[1:]), (mode, add, still)
+    for info in infos:
+        assert info["registration"]["fitness"] > 0.8
+        assert ("refine" in info) == (mode != "icp-only")
+        assert set(info["seconds"]) >= {"segment", "points", "register", "total"}
+
+
+def test_colourless_mode_really_starts_without_colour(sequence):
+    from lift_nb.method import build_frame_model
+
+    _, _, lfs = sequence
+    cfg = _tiny("no-sh-init", **{"gaussians.train.steps": 0})
+    g = build_frame_model(lfs[0], cfg).gaussians
+    assert float(g.sh.abs().max()) == 0.0
+    g_init = build_frame_model(lfs[0], _tiny("no-online-training")).gaussians
+    assert float(g_init.sh[:, 0].abs().mean()) > 0.05  # the SH fit put colour into DC
+
+
+def test_config_rejects_unknown_values():
+    with pytest.raises(LiftDataError, match="ablation"):
+        build_config("fast", "bogus")
+    with pytest.raises(LiftDataError, match="unknown setting 'colour'"):
+        build_config(overrides={"colour": "red"})
+    with pytest.raises(LiftDataError, match="preset"):
+        build_config("slow")
+    with pytest.raises(LiftDataError, match="hypotheses"):
+        build_config(overrides={"coarse.hypotheses": ("prediction", "guess")})
+    with pytest.raises(LiftDataError, match="coarse.selection"):
+        build_config(overrides={"coarse.selection": "best"})
+
+
+def test_step_before_init_is_an_error(sequence):
+    with pytest.raises(LiftDataError, match="before init"):
+        LiftTracker(_tiny("icp-only")).step(sequence[2][0])
+
+
+def test_photometric_selection_prefers_the_hypothesis_the_joint_render_supports(sequence):
+    """Between an exact prediction and registrations of the same frames, the joint-render ranking
+    keeps the prediction (the registrations cannot beat the exact motion), records every
+    hypothesis' loss, and the fitness rule never offers the prediction at all."""
+    from lift_nb.geometry import invert_rigid, rotvec_to_matrix
+    from lift_nb.method import build_frame_model, coarse_motion
+
+    _, poses, lfs = sequence
+    cfg = _tiny("full")
+    a, b = build_frame_model(lfs[0], cfg), build_frame_model(lfs[1], cfg)
+    exact = poses[1] @ invert_rigid(poses[0])
+    rel, info = coarse_motion(a, b, exact, cfg)
+    losses = info["candidate_losses"]
+    assert set(losses) == {"prediction", "centroid", "local", "global"}
+    assert info["chosen"] == min(losses, key=losses.get)
+    if info["chosen"] == "prediction":
+        np.testing.assert_allclose(rel, exact)
+    assert losses["prediction"] <= min(losses.values()) + 1e-3
+    # a prediction far off loses against the registrations
+    wrong = exact.copy()
+    wrong[:3, 3] += [0.01, -0.01, 0.0]
+    _, info_wrong = coarse_motion(a, b, wrong, cfg)
+    assert info_wrong["chosen"] != "prediction"
+    assert info_wrong["candidate_losses"]["prediction"] > min(info_wrong["candidate_losses"].values())
+    # fitness rule and fast predicted rotation: no photometric ranking
+    _, info_fit = coarse_motion(a, b, exact, _tiny("full", **{"coarse.selection": "fitness"}))
+    assert "candidate_losses" not in info_fit and info_fit["chosen"] in ("local", "global")
+    spin = exact.copy()
+    spin[:3, :3] = spin[:3, :3] @ rotvec_to_matrix([0, 0.2, 0])  # 11.5° per frame predicted
+    _, info_spin = coarse_motion(a, b, spin, cfg)
+    assert "candidate_losses" not in info_spin
+
+
+def test_tracker_survives_a_failed_disparity_fit(sequence, monkeypatch):
+    """A frame whose affine fit fails is built from the prior as it is and flagged, not fatal."""
+    from lift_nb.disparity import pointcloud
+
+    _, poses, lfs = sequence
+    real_fit = pointcloud.fuse_disparity
+
+    def failing_fit(sparse, dense, region, cfg):
+        fused, fit = real_fit(sparse, dense, region, cfg)
+        fit.flags.append("uncorrelated_prior")
+        return fused, fit
+
+    monkeypatch.setattr(pointcloud, "fuse_disparity", failing_fit)
+    cfg = build_config("fast", "icp-only")  # light-field depth, cheap
+    tracker = LiftTracker(cfg)
+    tracker.init(lfs[0], poses[0])
+    _, info = tracker.step(lfs[1])
+    assert "points:fit_fallback_prior_as_is" in info["flags"]
+    assert info["points"]["n"] > 100

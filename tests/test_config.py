@@ -1,0 +1,110 @@
+"""The config tree: one validation rule, presets and ablations as data, dotted overrides, seeds."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import pytest
+
+from lift_nb.cli import main
+from lift_nb.config import ConfigNode, all_paths, describe, parse_assignments, walk
+from lift_nb.errors import LiftDataError
+from lift_nb.method import ABLATIONS, PRESETS, LiftConfig, build_config
+
+
+def _nodes(node):
+    yield node
+    for f in dataclasses.fields(node):
+        v = getattr(node, f.name)
+        if isinstance(v, ConfigNode):
+            yield from _nodes(v)
+
+
+@pytest.mark.parametrize("preset", sorted(PRESETS))
+@pytest.mark.parametrize("ablation", sorted(ABLATIONS))
+def test_every_preset_and_ablation_round_trips(preset, ablation):
+    cfg = build_config(preset, ablation).resolved()
+    again = LiftConfig.from_dict(json.loads(json.dumps(cfg.to_dict())))
+    assert again == cfg
+    for path, value in {**PRESETS[preset], **ABLATIONS[ablation]}.items():
+        assert cfg.flat()[path] == value, path
+
+
+def test_every_leaf_override_round_trips_as_a_string():
+    """Each leaf set from the string a command line would carry comes back as the same value."""
+    base = LiftConfig().resolved()
+    for path, value, _tp, _doc in walk(base):
+        if isinstance(value, ConfigNode) or value is None:
+            continue
+        text = ",".join(map(str, value)) if isinstance(value, tuple) else str(value)
+        got = base.with_overrides({path: text}).flat()[path]
+        assert got == value, (path, text, got)
+
+
+def test_overrides_are_typed_and_validated():
+    cfg = build_config(overrides=parse_assignments(["refine.views_per_step=4", "refine.max_side=none",
+                                                    "coarse.hypotheses=prediction,local",
+                                                    "tracking.constant_velocity=false"]))
+    assert cfg.refine.views_per_step == 4 and cfg.refine.max_side is None
+    assert cfg.coarse.hypotheses == ("prediction", "local") and cfg.tracking.constant_velocity is False
+    # an optional sub-tree comes to life when one of its fields is set
+    da = build_config(overrides={"points.lightfield.depth_anything.model_path": "/models/da"})
+    assert da.points.lightfield.depth_anything.model_path == "/models/da"
+    with pytest.raises(LiftDataError, match="refine.views_per_step must be int"):
+        build_config(overrides={"refine.views_per_step": "four"})
+    with pytest.raises(LiftDataError, match="must be >= 1"):  # the node's own check runs
+        build_config(overrides={"refine.views_per_step": 0})
+    with pytest.raises(LiftDataError, match="is a section"):
+        build_config(overrides={"refine": 3})
+    with pytest.raises(LiftDataError, match="did you mean refine.views_per_step"):
+        build_config(overrides={"refine.view_per_step": 4})
+    with pytest.raises(LiftDataError, match="PATH=VALUE"):
+        parse_assignments(["refine.steps"])
+
+
+def test_each_node_validates_the_same_way():
+    """validate() walks the tree: a bad value deep inside is caught from the root."""
+    cfg = LiftConfig()
+    cfg.segment.lf_grabcut.refine = "sideways"
+    with pytest.raises(LiftDataError, match="refine"):
+        cfg.validate()
+    cfg = LiftConfig()
+    cfg.points.lightfield.fusion.method = "guess"
+    with pytest.raises(LiftDataError, match="method"):
+        cfg.validate()
+    assert all(callable(n.validate) for n in _nodes(LiftConfig()))
+
+
+def test_seed_is_resolved_once_and_explicit_seeds_are_kept():
+    cfg = build_config(overrides={"seed": 7, "refine.seed": 3}).resolved()
+    seeds = {p: v for p, v in cfg.flat().items() if p.endswith("seed")}
+    assert seeds.pop("refine.seed") == 3 and seeds.pop("seed") == 7
+    assert seeds and set(seeds.values()) == {7}, seeds
+
+
+def test_every_path_is_described(capsys):
+    text = describe(LiftConfig().resolved())
+    leaves = [p for p, *_ in walk(LiftConfig())]
+    assert len(text.splitlines()) == len(leaves) > 100
+    assert set(leaves) <= set(all_paths(LiftConfig()))
+    assert main(["config", "--show", "--preset", "paper", "--set", "refine.steps=7"]) == 0
+    out = capsys.readouterr().out
+    assert "refine.steps = 7" in out and "gaussians.train.steps = 1000" in out
+    assert main(["config", "--json"]) == 0
+    assert LiftConfig.from_dict(json.loads(capsys.readouterr().out)) == LiftConfig().resolved()
+    assert main(["config", "--set", "refine.stepz=7"]) == 2
+    assert "did you mean refine.steps" in capsys.readouterr().err
+
+
+def test_track_and_bench_route_set_to_the_methods_that_know_it(tmp_path, capsys):
+    from argparse import Namespace
+
+    from lift_nb.cli.cmd_track import bench_options
+
+    args = Namespace(set=["refine.steps=2", "constant_velocity=false"], preset="paper")
+    opts = bench_options(["lift", "icp"], args)
+    assert opts["lift"]["refine.steps"] == "2" and opts["lift"]["preset"] == "paper"
+    assert opts["icp"] == {"constant_velocity": "false"}
+    with pytest.raises(LiftDataError, match="no method"):
+        bench_options(["lift", "icp"], Namespace(set=["refine.stepz=2"]))
