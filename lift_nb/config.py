@@ -33,7 +33,19 @@ from .errors import LiftDataError
 
 
 class ConfigNode:
-    """Base of every configuration dataclass (a mixin: subclasses are ``@dataclass``)."""
+    """Base of every configuration dataclass (a mixin: subclasses are ``@dataclass``).
+
+    A field whose name starts with "_" is runtime state (e.g. a loaded model's cache), not a
+    setting: it is not listed, not serialised, and shared rather than copied by ``copy.deepcopy``.
+    """
+
+    def __deepcopy__(self, memo):
+        out = copy.copy(self)
+        memo[id(self)] = out
+        for f in dataclasses.fields(self):
+            if not f.name.startswith("_"):
+                object.__setattr__(out, f.name, copy.deepcopy(getattr(self, f.name), memo))
+        return out
 
     def check(self) -> None:
         """Raise LiftDataError when one of this node's own fields is invalid (children are checked by
@@ -49,8 +61,8 @@ class ConfigNode:
         return self
 
     def to_dict(self) -> dict:
-        """The tree as plain JSON-able values (tuples become lists)."""
-        return json.loads(json.dumps(dataclasses.asdict(self)))
+        """The tree as plain JSON-able values (tuples become lists, paths strings)."""
+        return {f.name: _plain_value(getattr(self, f.name)) for f in _settings(self)}
 
     @classmethod
     def from_dict(cls, data: dict):
@@ -67,6 +79,22 @@ class ConfigNode:
     def flat(self) -> dict[str, Any]:
         """{dotted path: value} of every leaf."""
         return {p: v for p, v, _t, _doc in walk(self)}
+
+
+def _settings(node) -> list:
+    return [f for f in dataclasses.fields(node) if not f.name.startswith("_")]
+
+
+def _plain_value(v):
+    if isinstance(v, ConfigNode):
+        return v.to_dict()
+    if isinstance(v, (tuple, list)):
+        return [_plain_value(x) for x in v]
+    if isinstance(v, dict):
+        return {str(k): _plain_value(x) for k, x in v.items()}
+    if v is None or isinstance(v, (bool, int, float, str)):
+        return v
+    return str(v)
 
 
 def flatten_dict(data: dict, prefix: str = "") -> dict:
@@ -140,7 +168,7 @@ def field_docs(cls) -> dict[str, str]:
 def walk(node: ConfigNode, prefix: str = ""):
     """Yield (dotted path, value, annotation, doc) for every leaf; an unset optional node is one leaf."""
     hints, docs = _hints(type(node)), field_docs(type(node))
-    for f in dataclasses.fields(node):
+    for f in _settings(node):
         value = getattr(node, f.name)
         path = prefix + f.name
         if isinstance(value, ConfigNode):
@@ -154,7 +182,7 @@ def all_paths(node: ConfigNode) -> list[str]:
     """Every settable dotted path, optional sub-trees included even when unset."""
     out = []
     hints = _hints(type(node))
-    for f in dataclasses.fields(node):
+    for f in _settings(node):
         value = getattr(node, f.name)
         sub = value if isinstance(value, ConfigNode) else None
         cls = _node_class(hints.get(f.name))
@@ -181,7 +209,7 @@ def set_path(root: ConfigNode, path: str, value: Any) -> None:
     parts = path.strip().split(".")
     node = root
     for i, name in enumerate(parts):
-        names = {f.name for f in dataclasses.fields(node)}
+        names = {f.name for f in _settings(node)}
         if name not in names:
             raise _unknown(root, path)
         hint = _hints(type(node)).get(name)

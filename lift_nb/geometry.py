@@ -14,7 +14,14 @@ def invert_rigid(T: np.ndarray) -> np.ndarray:
         T: (..., 4, 4) rigid transforms.
 
     Returns:
-        (..., 4, 4) inverses, computed as [Rᵀ, −Rᵀt] (exact for rigid input).
+        (..., 4, 4) float64 inverses, computed as [Rᵀ, −Rᵀt] (exact for rigid input).
+
+    >>> import numpy as np
+    >>> T = make_pose(rotvec_to_matrix([0.0, 0.0, np.pi / 2]), [1.0, 2.0, 3.0])
+    >>> (np.round(invert_rigid(T)[:3, 3], 9) + 0.0).tolist()  # −Rᵀt
+    [-2.0, 1.0, -3.0]
+    >>> bool(np.allclose(invert_rigid(T) @ T, np.eye(4)))
+    True
     """
     T = np.asarray(T, dtype=np.float64)
     R = T[..., :3, :3]
@@ -59,14 +66,17 @@ def check_rigid(T: np.ndarray, what: str, path=None, tol: float = 1e-4) -> np.nd
     return T
 
 
-def transform_points(T: np.ndarray, X: np.ndarray) -> np.ndarray:
-    """Apply a 4×4 transform to (N, 3) points: returns (N, 3) = R X + t."""
-    T = np.asarray(T, dtype=np.float64)
-    return np.asarray(X, dtype=np.float64) @ T[:3, :3].T + T[:3, 3]
-
-
 def rotation_angle_deg(R: np.ndarray) -> np.ndarray:
-    """Rotation angle of (..., 3, 3) rotation matrices in degrees, arccos((tr R − 1)/2) clamped."""
+    """Rotation angle of (..., 3, 3) rotation matrices in degrees, arccos((tr R − 1)/2) clamped.
+
+    Returns:
+        (...) float64 angles in [0, 180] degrees (a numpy scalar for one matrix).
+
+    >>> import numpy as np
+    >>> Rs = np.stack([np.eye(3), rotvec_to_matrix([0.0, 0.0, np.pi / 2]), rotvec_to_matrix([np.pi, 0.0, 0.0])])
+    >>> np.round(rotation_angle_deg(Rs), 9).tolist()
+    [0.0, 90.0, 180.0]
+    """
     R = np.asarray(R, dtype=np.float64)
     c = (np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0
     return np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))

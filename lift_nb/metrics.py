@@ -50,6 +50,22 @@ def add_errors(est: np.ndarray, gt: np.ndarray, points: np.ndarray) -> np.ndarra
 
     Returns:
         (N,) float64.
+
+    Raises:
+        LiftDataError: when a pose array is not (N, 4, 4).
+
+    Identical poses give 0; a 1 cm shift gives 1 cm for every frame:
+
+    >>> import numpy as np
+    >>> gt = np.stack([np.eye(4)] * 3)
+    >>> gt[:, 2, 3] = 0.5
+    >>> X = np.array([[0.05, 0.0, 0.0], [0.0, 0.05, 0.0], [0.0, 0.0, 0.05]])
+    >>> add_errors(gt, gt, X).tolist()
+    [0.0, 0.0, 0.0]
+    >>> est = gt.copy()
+    >>> est[:, 0, 3] += 0.01
+    >>> np.round(add_errors(est, gt, X), 9).tolist()
+    [0.01, 0.01, 0.01]
     """
     est, gt = _as_poses(est, "estimated poses"), _as_poses(gt, "ground-truth poses")
     X = np.asarray(points, dtype=np.float64)
@@ -59,7 +75,13 @@ def add_errors(est: np.ndarray, gt: np.ndarray, points: np.ndarray) -> np.ndarra
 def adds_errors(est: np.ndarray, gt: np.ndarray, points: np.ndarray) -> np.ndarray:
     """ADD-S per frame: mean over GT-posed points of the distance to the nearest est-posed point.
 
-    Same arguments as :func:`add_errors`.
+    Same arguments as :func:`add_errors`. A symmetry of the points costs nothing:
+
+    >>> import numpy as np
+    >>> X = np.array([[0.05, 0.0, 0.0], [-0.05, 0.0, 0.0]])
+    >>> flip = np.diag([-1.0, -1.0, 1.0, 1.0])[None]  # 180° about z swaps the two points
+    >>> adds_errors(flip, np.eye(4)[None], X).tolist(), np.round(add_errors(flip, np.eye(4)[None], X), 9).tolist()
+    ([0.0], [0.1])
     """
     from scipy.spatial import cKDTree
 
@@ -74,7 +96,18 @@ def adds_errors(est: np.ndarray, gt: np.ndarray, points: np.ndarray) -> np.ndarr
 
 
 def auc_fp101(errors: np.ndarray, max_val: float = AUC_MAX) -> float:
-    """FoundationPose AUC: trapezoid over 101 thresholds 0..max_val of P(error <= τ), / max_val."""
+    """FoundationPose AUC: trapezoid over 101 thresholds 0..max_val of P(error <= τ), / max_val.
+
+    Args:
+        errors: (N,) per-frame errors, metres; max_val: the largest threshold, metres.
+
+    Returns:
+        The AUC in [0, 1]: 1 for zero errors, 0 for errors above max_val.
+
+    >>> import numpy as np
+    >>> round(auc_fp101(np.zeros(5)), 9), auc_fp101(np.array([0.2, 0.3]))
+    (1.0, 0.0)
+    """
     e = np.asarray(errors, dtype=np.float64)
     X = np.linspace(0.0, max_val, 101)
     Y = (e[None, :] <= X[:, None]).mean(axis=1)
@@ -82,7 +115,14 @@ def auc_fp101(errors: np.ndarray, max_val: float = AUC_MAX) -> float:
 
 
 def auc_lift100(errors: np.ndarray, max_val: float = AUC_MAX) -> float:
-    """LiFT reference AUC: 100 thresholds linspace(0, max_val), strict <, trapezoid over [0, 1]."""
+    """LiFT reference AUC: 100 thresholds linspace(0, max_val), strict <, trapezoid over [0, 1].
+
+    The strict < at the threshold 0 means that even zero errors score 1 − 1/198, not 1:
+
+    >>> import numpy as np
+    >>> round(auc_lift100(np.zeros(5)), 6)
+    0.994949
+    """
     e = np.asarray(errors, dtype=np.float64)
     th = np.linspace(0.0, max_val, 100)
     Y = (e[None, :] < th[:, None]).mean(axis=1)
@@ -107,7 +147,11 @@ def auc_vocap(errors: np.ndarray, max_val: float = AUC_MAX) -> float:
 
 
 def auc_integral(errors: np.ndarray, max_val: float = AUC_MAX) -> float:
-    """Exact area under the accuracy curve: mean of max(0, 1 − e / max_val)."""
+    """Exact area under the accuracy curve: mean of max(0, 1 − e / max_val).
+
+    >>> auc_integral([0.0, 0.0]), round(auc_integral([0.05]), 9), auc_integral([0.2])
+    (1.0, 0.5, 0.0)
+    """
     e = np.asarray(errors, dtype=np.float64)
     return float(np.clip(1.0 - e / max_val, 0.0, 1.0).mean())
 
@@ -116,7 +160,23 @@ AUC_VARIANTS = {"fp101": auc_fp101, "vocap": auc_vocap, "lift100": auc_lift100, 
 
 
 def absolute_pose_errors(est: np.ndarray, gt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per frame ΔR_abs = angle(R_est R_gtᵀ) in degrees and Δt_abs = ‖t_est − t_gt‖ in metres."""
+    """Per frame ΔR_abs = angle(R_est R_gtᵀ) in degrees and Δt_abs = ‖t_est − t_gt‖ in metres.
+
+    Args:
+        est, gt: (N, 4, 4) obj_to_cam poses.
+
+    Returns:
+        ((N,) degrees, (N,) metres), float64.
+
+    >>> import numpy as np
+    >>> gt = np.eye(4)[None]
+    >>> est = gt.copy()
+    >>> est[0, :3, :3] = [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]  # 90° about z
+    >>> est[0, :3, 3] = [0.03, 0.0, 0.04]
+    >>> dR, dt = absolute_pose_errors(est, gt)
+    >>> np.round(dR, 9).tolist(), np.round(dt, 9).tolist()
+    ([90.0], [0.05])
+    """
     est, gt = _as_poses(est, "estimated poses"), _as_poses(gt, "ground-truth poses")
     dR = rotation_angle_deg(est[:, :3, :3] @ np.swapaxes(gt[:, :3, :3], 1, 2))
     dt = np.linalg.norm(est[:, :3, 3] - gt[:, :3, 3], axis=1)

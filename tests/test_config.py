@@ -24,11 +24,12 @@ def _nodes(node):
 @pytest.mark.parametrize("preset", sorted(PRESETS))
 @pytest.mark.parametrize("ablation", sorted(ABLATIONS))
 def test_every_preset_and_ablation_round_trips(preset, ablation):
-    cfg = build_config(preset, ablation).resolved()
+    raw = build_config(preset, ablation)
+    cfg = raw.resolved()
     again = LiftConfig.from_dict(json.loads(json.dumps(cfg.to_dict())))
-    assert again == cfg
+    assert again == cfg and again.resolved() == cfg
     for path, value in {**PRESETS[preset], **ABLATIONS[ablation]}.items():
-        assert cfg.flat()[path] == value, path
+        assert raw.flat()[path] == value, path
 
 
 def test_every_leaf_override_round_trips_as_a_string():
@@ -108,3 +109,23 @@ def test_track_and_bench_route_set_to_the_methods_that_know_it(tmp_path, capsys)
     assert opts["icp"] == {"constant_velocity": "false"}
     with pytest.raises(LiftDataError, match="no method"):
         bench_options(["lift", "icp"], Namespace(set=["refine.stepz=2"]))
+
+
+def test_departures_are_what_fast_sets_and_paper_undoes():
+    """`fast` (the tree's defaults) holds every departure's fast value; `paper` every paper value
+    plus the paper's budget; each departure row switches exactly its own settings."""
+    from lift_nb.method.presets import DEPARTURES, PAPER_BUDGET, departure_row
+
+    fast, paper = LiftConfig().flat(), build_config("paper").flat()
+    for name, (paper_values, fast_values) in DEPARTURES.items():
+        assert set(paper_values) == set(fast_values), name
+        for path in fast_values:
+            assert fast[path] == fast_values[path] and paper[path] == paper_values[path], (name, path)
+        one = build_config("paper", overrides=departure_row(name)).flat()
+        changed = {p for p in one if one[p] != paper[p]}
+        assert changed == {p for p in fast_values if fast_values[p] != paper_values[p]}, name
+    for path, value in PAPER_BUDGET.items():
+        assert paper[path] == value
+    assert build_config("paper").resolved().points.lightfield.prior == "plane-sweep"  # no local weights here
+    with_weights = build_config("paper", overrides={"points.lightfield.depth_anything.model_path": "/w"})
+    assert with_weights.resolved().points.lightfield.prior == "depth-anything"

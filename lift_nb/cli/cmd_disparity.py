@@ -29,16 +29,21 @@ def load_lightfield(path, frame: int = 0, depth_source: str = "sensor"):
 
 
 def compute(lf, method: str, model_path: str | None = None, views: str = "all", prior: str = "plane-sweep",
-            disparity_range: tuple[float, float] | None = None):
-    """Run one method; returns (DisparityResult, extra arrays for the npz)."""
-    from ..disparity import (DepthAnythingConfig, FusionConfig, PlaneSweepConfig, StructureTensorConfig,
-                             dense_prior, fuse_disparity, fusion_region, plane_sweep_disparity,
+            disparity_range: tuple[float, float] | None = None, config=None):
+    """Run one method with the settings of the config tree's ``points.lightfield`` node (`config`: a
+    LiftConfig, default the fast preset); `views`, `disparity_range` and `model_path` override it.
+    Returns (DisparityResult, extra arrays for the npz)."""
+    from dataclasses import replace
+
+    from ..disparity import (DepthAnythingConfig, dense_prior, fuse_disparity, fusion_region, plane_sweep_disparity,
                              structure_tensor_disparity)
     from ..errors import LiftDataError
+    from ..method import LiftConfig
 
-    st_cfg = StructureTensorConfig(views=views, disparity_range=disparity_range)
-    ps_cfg = PlaneSweepConfig(disparity_range=disparity_range)
-    da_cfg = DepthAnythingConfig(model_path=model_path) if model_path else None
+    node = (config or LiftConfig()).points.lightfield
+    st_cfg = replace(node.sparse, views=views, disparity_range=disparity_range or node.sparse.disparity_range)
+    ps_cfg = replace(node.plane_sweep, disparity_range=disparity_range or node.plane_sweep.disparity_range)
+    da_cfg = DepthAnythingConfig(model_path=model_path) if model_path else node.depth_anything
     if method == "structure-tensor":
         return structure_tensor_disparity(lf, st_cfg), {}
     if method == "plane-sweep":
@@ -54,7 +59,7 @@ def compute(lf, method: str, model_path: str | None = None, views: str = "all", 
             raise LiftDataError("--prior depth-anything needs --model-path DIR")
         sparse = structure_tensor_disparity(lf, st_cfg)
         dense = dense_prior(lf, prior, plane_sweep=ps_cfg, depth_anything=da_cfg)
-        cfg = FusionConfig()
+        cfg = node.fusion
         mask = lf.centre_mask()
         region = fusion_region(mask, cfg.band_px) if mask is not None and mask.any() and not mask.all() else None
         fused, fit = fuse_disparity(sparse, dense, region, cfg)
@@ -77,7 +82,11 @@ def run(args) -> int:
         if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
             raise LiftDataError(f"--range must be MIN MAX with MIN <= MAX, got {lo} {hi}")
         rng = (lo, hi)
-    result, extra = compute(lf, args.method, args.model_path, args.views, args.prior, rng)
+    from ..config import parse_assignments
+    from ..method import build_config
+
+    cfg = build_config(args.preset, "full", parse_assignments(args.set))
+    result, extra = compute(lf, args.method, args.model_path, args.views, args.prior, rng, cfg)
     out = Path(args.out)
     if out.suffix != ".npz":
         raise LiftDataError("--out must end in .npz", out)
@@ -98,6 +107,8 @@ def run(args) -> int:
 
 
 def register(sub) -> None:
+    from .cmd_track import add_set_argument
+
     p = sub.add_parser("disparity", help="centre-view disparity map (structure tensor, plane sweep, fused, sensor, "
                                          "Depth Anything) of an HCI scene, grid folder or LiFT frame")
     p.add_argument("path", help="HCI scene folder, NAME_RR_CC.png folder, or LiFT sequence folder")
@@ -107,7 +118,12 @@ def register(sub) -> None:
     p.add_argument("--model-path", default=None, help="local Depth Anything folder (save_pretrained) or .onnx file")
     p.add_argument("--prior", choices=("plane-sweep", "sensor", "depth-anything"), default="plane-sweep",
                    help="dense prior for --method fused")
-    p.add_argument("--views", choices=("all", "cross"), default="all", help="views for the structure tensor")
+    p.add_argument("--views", choices=("all", "cross"), default="all",
+                   help="views for the structure tensor (overrides points.lightfield.sparse.views; all by default "
+                        "here, for accuracy on a single scene)")
+    p.add_argument("--preset", choices=("fast", "paper"), default="fast",
+                   help="the method's preset whose points.lightfield settings are used")
+    add_set_argument(p)
     p.add_argument("--range", type=float, nargs=2, metavar=("MIN", "MAX"), default=None,
                    help="disparity range in px per view step (default: estimated)")
     p.set_defaults(func=run)

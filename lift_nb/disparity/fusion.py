@@ -6,10 +6,10 @@ fills every pixel but may carry an unknown scale and shift. The fit
 
     (α, β) = argmin Σ_i w_i·ρ(D_s,i − α·D_d,i − β)
 
-runs on confident pixels of the object *and its surroundings* (the mask dilated by a band, not the
-whole image — the reference fits over the whole scene with plain least squares, which lets the
-background dominate and is not robust). RANSAC on pairs of pixels finds the inliers, then Huber
-IRLS refits α, β on them (weights w_i = confidence²). The fused map is α·D_d + β everywhere.
+runs on confident pixels of the object *and its surroundings* (the mask dilated by a band; the
+reference fits the whole image with plain least squares). RANSAC on pairs of pixels finds the
+inliers, then Huber IRLS refits α, β on them (weights w_i = confidence²). The fused map is α·D_d + β
+everywhere. Why: lift_nb/disparity/design.md#affine-fusion.
 """
 
 from __future__ import annotations

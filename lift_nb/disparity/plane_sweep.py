@@ -11,12 +11,11 @@ top or bottom of the centre), so the per-pixel cost is the smallest of the four 
 ("halves"); "none" averages all views. The cost slices are then aggregated by a colour guided filter
 (He et al.) guided by the centre view, which smooths inside regions but not across colour edges.
 Winner-take-all picks the disparity, an equiangular (V-shaped) fit through the three costs around
-the minimum refines it below the sampling step (less biased than a parabola for absolute-difference
-costs: median bias ≤ 0.004 px vs ≤ 0.005 px on exact planes at 0.05 px steps, ≤ 0.012 vs ≤ 0.021 px
-at 0.1 px steps), and the confidence is 1 − c_min / c_second (c_second: the best cost
-outside ±2 samples of the winner), the peak-ratio measure.
+the minimum refines it below the sampling step, and the confidence is 1 − c_min / c_second (c_second:
+the best cost outside ±2 samples of the winner), the peak-ratio measure.
 
-Cost: one warp per view and candidate (cv2), so about S·T·K image warps.
+Cost: one warp per view and candidate (cv2), so about S·T·K image warps. Why the defaults (view
+stride, sub-pixel fit, truncation), with the measured numbers: lift_nb/disparity/design.md#plane-sweep.
 """
 
 from __future__ import annotations
@@ -36,27 +35,27 @@ from .result import DisparityResult
 class PlaneSweepConfig(ConfigNode):
     """Parameters of :func:`plane_sweep_disparity` (the default dense prior).
 
+    Why the defaults: lift_nb/disparity/design.md#plane-sweep.
+
     Attributes:
         disparity_range: (min, max) image-space disparity to sweep, px per view step; None estimates
             it from the light field (:func:`lift_nb.disparity.structure_tensor.estimate_disparity_range`).
-        disparity_step: spacing of the candidates, px per view step (refined by the parabola).
+        disparity_step: spacing of the candidates, px per view step (refined by `subpixel`).
         max_candidates: upper bound on the number of candidates (the step grows to respect it).
         views: "all" views or the centre "cross".
-        view_stride: use every k-th view row and column (always including the centre ones). The
-            default 2 (25 of 81 views) was both faster and more accurate than all views on the HCI
-            scenes (reports/disparity.md).
+        view_stride: use every k-th view row and column (always including the centre ones); why 2
+            (25 of 81 views): design.md#view-stride.
         gradient_weight: λ, share of the gradient term in the matching cost.
         color_truncation, gradient_truncation: τ_c, τ_g (intensity in [0, 1], per px); None picks
             max(min_truncation, 3·σ_noise) with σ_noise estimated from the centre view
-            (:func:`estimate_noise_sigma`): tight truncation wins on clean renders, noisy captures
-            need it above the noise.
+            (:func:`estimate_noise_sigma`); design.md#truncation.
         min_truncation: floor of the automatic truncation.
         occlusion: "halves" (min over the four half-grid means) or "none".
         aggregation: "guided" (colour guided filter), "box" or "none".
         radius: window radius of the aggregation filter, px.
         eps: guided-filter regulariser (intensity²).
-        subpixel: refinement of the winner between candidates: "equiangular" (V-shaped fit, suited
-            to absolute-difference costs; default), "parabola", or "none".
+        subpixel: refinement of the winner between candidates: "equiangular" (V-shaped fit; default,
+            design.md#sub-pixel-refinement), "parabola", or "none".
     """
 
     disparity_range: tuple[float, float] | None = None

@@ -10,14 +10,14 @@ for a sheared rig such as HCI's (0 otherwise). Points are in the centre camera f
 Outliers are removed in two stages that each keep at least `min_keep_fraction` of their input, so
 a good cloud can never be emptied: (1) depth farther than k·σ from the median depth (σ = 1.4826·MAD,
 two-sided; the reference drops only far points with mean + 2·std), (2) statistical outlier removal
-on the mean distance to the nearest neighbours.
+on the mean distance to the nearest neighbours. Why: lift_nb/disparity/design.md#outliers.
 
 Bad input raises LiftDataError with the reason (empty or whole-image mask, a box prompt outside the
 image, no confident texture near the object, a prior without valid pixels, a failed fit); with
 ``on_bad_fit="flag"`` a failed fit returns an empty cloud whose ``flags`` say why instead, and with
-``on_bad_fit="fallback"`` (the tracker's choice: one bad frame must not end a sequence) the cloud is
-built without the fit: from D_d as it is when the prior is already in light-field disparity
-("plane-sweep", "sensor"), else from the confident D_s pixels alone; ``flags`` say which.
+``on_bad_fit="fallback"`` (the tracker's choice) the cloud is built without the fit: from D_d as it
+is when the prior is already in light-field disparity ("plane-sweep", "sensor"), else from the
+confident D_s pixels alone; ``flags`` say which. Why: lift_nb/disparity/design.md#a-failed-fit.
 """
 
 from __future__ import annotations
@@ -44,7 +44,8 @@ class PointCloudConfig(ConfigNode):
     """Parameters of :func:`object_point_cloud`.
 
     Attributes:
-        prior: dense prior D_d: "plane-sweep" (weight-free default), "sensor" or "depth-anything".
+        prior: dense prior D_d: "plane-sweep" (weight-free default), "sensor", "depth-anything", or
+            "auto" (Depth Anything when depth_anything.model_path is set, else the plane sweep).
         sparse: structure-tensor parameters (D_s).
         plane_sweep: plane-sweep parameters (prior "plane-sweep").
         depth_anything: model location (prior "depth-anything").
@@ -77,7 +78,14 @@ class PointCloudConfig(ConfigNode):
     on_bad_fit: str = "raise"
 
     def check(self) -> None:
-        one_of("points.prior", self.prior, ("plane-sweep", "sensor", "depth-anything"))
+        one_of("points.prior", self.prior, ("plane-sweep", "sensor", "depth-anything", "auto"))
+
+    def concrete_prior(self) -> str:
+        """The prior actually used ("auto" resolved by whether local Depth Anything weights are given)."""
+        if self.prior != "auto":
+            return self.prior
+        has_weights = self.depth_anything is not None and self.depth_anything.model_path is not None
+        return "depth-anything" if has_weights else "plane-sweep"
         one_of("points.on_bad_fit", self.on_bad_fit, BAD_FIT_POLICIES)
         if not 0 < self.max_mask_share <= 1 or not 0 <= self.min_keep_fraction <= 1:
             raise LiftDataError("max_mask_share must be in (0, 1] and min_keep_fraction in [0, 1]")
@@ -342,6 +350,8 @@ def object_point_cloud(lf: LightField, mask=None, config: PointCloudConfig | Non
         LiftDataError: see the module docstring.
     """
     cfg = (config or PointCloudConfig()).validate()
+    if cfg.prior == "auto":
+        cfg = replace(cfg, prior=cfg.concrete_prior())
     if not (np.isfinite(lf.baseline) and lf.baseline > 0):
         raise LiftDataError(f"the point cloud needs the light field's baseline (metres), got {lf.baseline!r}")
     t0 = time.perf_counter()

@@ -32,6 +32,7 @@ shear) before the tensors of all rows are summed. Columns are treated alike.
 Differences from the reference (lift6dof-paper-and-code.md §2.3): the sign is kept (the reference
 takes |d|), nothing is clipped to whole-image statistics, there is no uint8 quantisation or NL-means
 step, and the work is vectorised over whole view stacks instead of Python loops over EPIs.
+Why: lift_nb/disparity/design.md#structure-tensor.
 """
 
 from __future__ import annotations
@@ -119,8 +120,8 @@ def angular_filter_matrix(n: int, taps: np.ndarray, boundary: str = "linear") ->
 
     * "linear": the signal is continued by point reflection, v[−k] = 2·v[0] − v[k]. Along the
       angular axis of an EPI the intensity changes almost linearly (a slanted line), and this
-      continuation keeps that slope, whereas mirror padding flattens it and biases slopes at the
-      first and last views towards 0 (about 7 % of the residual with 9 views and σ_i = 0.75).
+      continuation keeps that slope; mirror padding would bias the end views' slopes towards 0
+      (why, with the size of the bias: lift_nb/disparity/design.md#angular-boundary).
     * "renormalise": taps that fall outside are dropped and the rest rescaled to sum 1 (for
       averaging non-negative tensor entries).
     """
@@ -243,10 +244,9 @@ def fuse_by_confidence(estimates: np.ndarray, confidences: np.ndarray, axis: int
 
     d = Σ c²·d / Σ c² over the estimates (weights c²); the fused confidence is the reference
     code's sqrt(mean c²), multiplied by exp(−σ_w² / (2·τ²)) when τ = agreement_scale is given,
-    where σ_w² = Σ c²·(d_i − d)² / Σ c² is the weighted spread of the estimates. Colour channels
-    and the two EPI directions disagree at occlusion boundaries, where the structure tensor is
-    coherent but wrong (the foreground edge dominates the window), so the spread term removes most
-    of those confident errors (on HCI cotton it halves BadPix(0.07) at 50 % coverage).
+    where σ_w² = Σ c²·(d_i − d)² / Σ c² is the weighted spread of the estimates (it lowers the
+    confidence at occlusion boundaries; why and the measured gain:
+    lift_nb/disparity/design.md#agreement-weighted-confidence).
 
     Args:
         estimates, confidences: arrays with the K estimates along `axis`.

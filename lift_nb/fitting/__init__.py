@@ -9,8 +9,9 @@
 The method's per-frame stage (both, with the tree's settings) is
 :func:`lift_nb.method.pipeline.frame_gaussians`.
 
-Conventions: docs/conventions.md. Deliberate differences to the authors' code are listed in the
-config docstrings (lift_nb/fitting/config.py).
+Conventions: docs/conventions.md. Deliberate differences to the paper and the authors' code are named
+in the config docstrings (lift_nb/fitting/config.py); why, with the measured numbers:
+lift_nb/fitting/design.md.
 """
 
 from .config import GaussiansConfig, SHInitConfig, TrainConfig

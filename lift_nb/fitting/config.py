@@ -3,7 +3,8 @@
 These are the nodes ``gaussians``, ``gaussians.init`` and ``gaussians.train`` of the method's config
 tree (:class:`lift_nb.method.LiftConfig`); the tree's defaults and the ``fast`` / ``paper`` presets
 are in :mod:`lift_nb.method.presets`. The class defaults here are each stage's standalone defaults.
-Where a default departs from the paper or the authors' code, the field's description says so.
+Where a default departs from the paper or the authors' code, the field's description says so in a few
+words; the reasons and the measured numbers are in lift_nb/fitting/design.md.
 """
 
 from __future__ import annotations
@@ -22,35 +23,26 @@ LR_SCHEDULES = ("constant", "cosine")
 class SHInitConfig(ConfigNode):
     """Gaussian initialisation from a centre-view point cloud (paper §3.2, eq. 2).
 
+    Why each default: lift_nb/fitting/design.md#sh-initialisation.
+
     Attributes:
         fit_degree: SH degree of the least-squares fit (paper: 2; the authors' code fits 3).
         sh_degree: SH degree the Gaussians hold and render with, independent of `fit_degree`;
             coefficients above `fit_degree` start at zero (supplementary and code: 3).
-        ridge_lambda: λ of the ridge term λ·W in (YᵀW_vY + λW)c = YᵀW_vΠ(X) (code: 1e-4). With an
-            unpenalised DC, 1e-4 lets the nearly constant low harmonics soak up ray-to-ray colour
-            noise with large, mutually cancelling coefficients (on the procedural box the DC colour
-            then misses the rays' mean by 0.15); 1e-2 keeps it within 0.002 for a 3 % larger fit
-            residual (numbers: notebook 03 and reports/training.md).
-        dc_ridge_weight: W's entry for the DC coefficient; degrees l ≥ 1 get e^l. The paper's
-            W = diag(e^l) has e^0 = 1 here, which (because a 9×9 rig sees a point from directions
-            only ~±2.5° apart, so the low zonal harmonics are nearly constant across the rays) splits
-            a constant colour between DC and those harmonics: only ~1/3 of it lands in DC. 0 leaves
-            DC unpenalised, so a Lambertian colour goes entirely into DC (our default, a deliberate
-            difference); 1 reproduces the paper's form.
-        max_gaussians: cap on the number of Gaussians (the authors' config has a 15 000 cap that
-            the code never applies).
+        ridge_lambda: λ of the ridge term λ·W in (YᵀW_vY + λW)c = YᵀW_vΠ(X) (code: 1e-4; why 1e-2:
+            design.md#ridge-lambda).
+        dc_ridge_weight: W's entry for the DC coefficient; degrees l ≥ 1 get e^l. 0 (default, a
+            departure): DC unpenalised; 1: the paper's W = diag(e^l) (why: design.md#dc-weight).
+        max_gaussians: cap on the number of Gaussians (the authors' 15 000 cap is never applied by
+            their code; design.md#point-cap-and-subsampling).
         subsample: how a larger cloud is cut to the cap: "stratified" keeps one point per square
             cell of the centre image (cell side sqrt(N / cap) px, seeded random pick inside the
             cell), so the kept points cover the surface evenly; "random" is a seeded uniform draw
             without replacement. Either way the kept points stay in the cloud's order.
-        init_opacity: opacity of every initial Gaussian (code: 0.1). 0.7 makes the one-per-pixel
-            splats a nearly opaque surface from the start; with the paper's small opacity learning
-            rate (0.5 × 1e-3 on logits) opacity barely moves in a few hundred steps, so its initial
-            value matters (a tuning run on the procedural box: 0.5 → 0.7 gained 1.3 dB held-out PSNR).
+        init_opacity: opacity of every initial Gaussian, in (0, 1) (code: 0.1; why 0.7:
+            design.md#initial-opacity).
         footprint_scale: initial isotropic scale = footprint_scale · Z/f (the back-projected pixel
-            footprint) · sqrt(N_cloud / N_kept) (so a subsampled cloud still covers the surface).
-            Orientations start as the identity: isotropic Gaussians have no preferred axis, and
-            training makes them anisotropic (no normal estimation).
+            footprint) · sqrt(N_cloud / N_kept), metres; identity orientations (design.md#initial-shape).
         occlusion_rel_tol, occlusion_abs_tol: a ray (point, view) is occluded when the view's
             z-buffer of the point cloud is nearer than the point's depth by more than
             max(abs_tol, rel_tol · z) (metres).
@@ -58,9 +50,8 @@ class SHInitConfig(ConfigNode):
             footprint (f·σ/z pixels); 1 closes the gaps of a one-point-per-pixel cloud.
         soft_visibility: False: ray weights are 0/1 (in bounds, inside the view's mask, not
             occluded); True: the mask term is the bilinearly interpolated mask value.
-        depth_outlier_k: points whose depth is further than k robust standard deviations
-            (1.4826·MAD) from the median depth are dropped before anything else (mask-edge pixels
-            that carry the background's depth); 0 disables. The code keeps z < mean + 2·std.
+        depth_outlier_k: drop points whose depth is more than k robust σ (1.4826·MAD) from the
+            median depth, before anything else; 0 disables (code: one-sided z < mean + 2·std).
         drop_unseen: drop points that no ray sees (all views occluded or outside the masks):
             typically mask-edge pixels whose depth is the background's.
         point_source: where points come from when none are given: "depth" unprojects `lf.depth`
@@ -68,7 +59,7 @@ class SHInitConfig(ConfigNode):
             `lift_nb.disparity.object_point_cloud`; "auto" uses disparity when that package is
             installed and falls back to depth.
         torch_threads: torch intra-op threads during the fit (restored afterwards; None: leave
-            torch's setting alone); see TrainConfig.torch_threads.
+            torch's setting alone); why 1: design.md#threads.
         seed: seed of the subsampling draw.
     """
 
@@ -118,32 +109,28 @@ class TrainConfig(ConfigNode):
     the object pixels (all channels) of the rendered (black-background) views; the mask term is a
     soft Dice 1 − 2Σ(αM)/(Σα + ΣM) ("dice", as in the authors' code) or the binary cross-entropy
     of the rendered alpha against the mask ("bce"). Optimiser: AdamW, betas (0.9, 0.99), weight
-    decay 0, one parameter group per field and per SH degree.
+    decay 0, one parameter group per field and per SH degree. Why each default:
+    lift_nb/fitting/design.md#training.
 
     Attributes:
         steps: optimisation steps.
-        views_per_step: random training views rendered per step; None: all training views. 8 by
-            default: half the cost of 16 for −0.24 dB held-out PSNR on the procedural box and
-            −0.06 dB on the synthetic box (reports/training.md).
+        views_per_step: random training views rendered per step; None: all training views (paper)
+            (why 8: design.md#views-per-step).
         n_heldout: views held out for evaluation, spread over the grid (:func:`heldout_views`);
             they are used neither for SH initialisation nor for training. 0: train on all views.
         crop_to_object: crop every view to the bounding box of the union of the object masks.
         crop_margin: margin added around that box, pixels (native resolution).
         max_side: longest side of the training views after cropping (downscale only); None: keep.
         lr_means: means, metres per step scale (paper: 1e-3).
-        lr_log_scales: log-scales (3DGS's 5e-3: 0.5 % per step; the code's 1e-3 was on linear
-            scales in metres).
+        lr_log_scales: log-scales (3DGS's 5e-3; the code's 1e-3 was on linear scales in metres).
         lr_quats: quaternions (3DGS and code: 1e-3).
         lr_opacity: opacity logits (paper: 0.5 × lr_means).
         lr_sh_dc, lr_sh_rest: DC and degree ≥ 1 coefficients once unfrozen (3DGS: 2.5e-3 and
-            2.5e-3 / 20; code: 1e-4 for all). 1e-2 and 5e-4 here: colour trains only from step 50
-            and `fast` has 200 steps; in a tuning run on the procedural box this gained 1.8 dB
-            held-out PSNR over 3DGS's values.
+            2.5e-3 / 20; code: 1e-4 for all; why 1e-2 / 5e-4: design.md#learning-rates).
         sh_unfreeze_every: SH degree l is trained from step (l + 1)·every on (degree 0 first);
             before that the coefficients keep their initial values (and still render).
-        lr_schedule: learning rate of the means: "constant" (paper) or "cosine" (from lr_means to
-            1 % of it over the run, like 3DGS's position annealing; the code puts a 10-step warm-up
-            and a cosine on every parameter). The other learning rates stay constant.
+        lr_schedule: learning rate of the means: "constant" (paper) or "cosine" (lr_means to 1 % of
+            it over the run); the others stay constant (code: warm-up + cosine on all; design.md#schedule).
         l1_weight, mask_weight: loss weights (code: 0.5, 0.5).
         mask_loss: "dice" or "bce".
         scale_bounds: after every step the scales are clamped to [lo·d, hi·d], d = diagonal of the
@@ -155,9 +142,7 @@ class TrainConfig(ConfigNode):
             evaluation time is excluded from the training seconds.
         backend: renderer backend ("auto": gsplat on CUDA, numba "cpu" otherwise).
         torch_threads: torch intra-op threads while training on the CPU (restored afterwards);
-            None leaves torch's setting alone. 1 by default: the per-step tensors are small, and
-            on the shared 2-core machines two torch threads made a step 8-15× slower under load
-            (numba's raster kernels keep using every core).
+            None leaves torch's setting alone (why 1: design.md#threads).
         device: "auto" (CUDA when available), "cpu" or "cuda".
         seed: seed of the view sampling.
     """

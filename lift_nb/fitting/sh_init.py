@@ -17,6 +17,9 @@ that see it:
    (c_v the view's centre, centre-camera frame), so the renderer's 0.5 + Σ c·Y(d) reproduces the
    observed colours. The DC weight w_0 is ``SHInitConfig.dc_ridge_weight`` (0 by default, see there).
 
+Departures from the authors' code (integer shifts, no occlusion test, non-physical directions there;
+a penalised DC in the paper): lift_nb/fitting/design.md#sh-initialisation.
+
 Conventions: docs/conventions.md ("Light fields", "Gaussians and spherical harmonics").
 """
 

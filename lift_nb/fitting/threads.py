@@ -11,9 +11,10 @@ import torch
 def torch_threads(n: int | None):
     """Run the block with `n` torch intra-op threads (None: leave the setting alone), then restore.
 
-    The splat stage's tensors are small (thousands of Gaussians, tens of views): on the shared
-    2-core machines, torch's thread pool made steps 8-15× slower under load, and one thread loses
-    little when the machine is idle.
+    Args:
+        n: threads (>= 1) for the block, or None.
+
+    Why one thread by default: lift_nb/fitting/design.md#threads.
     """
     before = torch.get_num_threads()
     if n is not None and n != before:

@@ -4,10 +4,10 @@ Pure pieces first (losses, PSNR, the per-step constraints, the SH unfreezing rul
 :class:`GaussianOptimizer` (parameter tensors + AdamW, with pruning that rebuilds the optimiser state)
 and :func:`train_gaussians`, the loop.
 
-The constraints act on whatever tensors the optimiser holds *now* (:meth:`GaussianOptimizer.params`),
-never on references captured at the start: in the authors' code the normalisation and the scale
-clamp silently stop acting after the first densification step replaced the tensors; here pruning
-swaps the tensors in the optimiser and in ``params`` together, and the clamp keeps working.
+The constraints act on whatever tensors the optimiser holds *now* (:meth:`GaussianOptimizer.params`);
+pruning swaps the tensors in the optimiser and in ``params`` together, so the clamp keeps working (the
+authors' code loses it after its first densification step). Why and the other departures (rates,
+schedule, pruning without densification): lift_nb/fitting/design.md#training.
 """
 
 from __future__ import annotations
@@ -109,9 +109,8 @@ def adamw_step_(param: torch.Tensor, grad: torch.Tensor, state: dict, lr: float,
                 eps: float = 1e-8, weight_decay: float = 0.0) -> None:
     """One AdamW update of `param` in place (Loshchilov & Hutter; torch.optim.AdamW's arithmetic).
 
-    ``state`` holds "step" (int), "exp_avg" and "exp_avg_sq" (created on the first call). A plain
-    function rather than ``torch.optim.AdamW`` so that the moments can be subset row by row when
-    Gaussians are pruned, and because importing torch.optim costs seconds (torch._dynamo).
+    ``state`` holds "step" (int), "exp_avg" and "exp_avg_sq" (created on the first call). Why a
+    function rather than ``torch.optim.AdamW``: lift_nb/fitting/design.md#adamw-as-a-function.
     """
     if "exp_avg" not in state:
         state["step"] = 0

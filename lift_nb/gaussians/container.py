@@ -81,10 +81,6 @@ class Gaussians:
         return f"Gaussians(N={len(self)}, sh_degree={self.sh_degree}, {self.dtype}, {self.device}{grad})"
 
     @property
-    def num_gaussians(self) -> int:
-        return len(self)
-
-    @property
     def sh_degree(self) -> int:
         """Highest SH degree the coefficients hold (0..3)."""
         return sh_degree_from_bases(self.sh.shape[1])

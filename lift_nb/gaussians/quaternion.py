@@ -6,12 +6,23 @@ import torch
 
 
 def normalize_quat(q: torch.Tensor, eps: float = 1e-12) -> torch.Tensor:
-    """(..., 4) quaternions scaled to unit norm (norm clamped at `eps` so zeros stay finite)."""
+    """(..., 4) quaternions scaled to unit norm (norm clamped at `eps` so zeros stay finite).
+
+    >>> import torch
+    >>> normalize_quat(torch.tensor([2.0, 0.0, 0.0, 0.0])).tolist()
+    [1.0, 0.0, 0.0, 0.0]
+    """
     return q / q.norm(dim=-1, keepdim=True).clamp_min(eps)
 
 
 def quat_multiply(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Hamilton product a ⊗ b of (..., 4) (w, x, y, z) quaternions; R(a ⊗ b) = R(a) R(b)."""
+    """Hamilton product a ⊗ b of (..., 4) (w, x, y, z) quaternions; R(a ⊗ b) = R(a) R(b).
+
+    >>> import torch
+    >>> i, j = torch.tensor([0.0, 1.0, 0.0, 0.0]), torch.tensor([0.0, 0.0, 1.0, 0.0])
+    >>> quat_multiply(i, j).tolist()  # i ⊗ j = k
+    [0.0, 0.0, 0.0, 1.0]
+    """
     aw, ax, ay, az = a.unbind(-1)
     bw, bx, by, bz = b.unbind(-1)
     return torch.stack(
@@ -26,7 +37,18 @@ def quat_multiply(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 
 
 def quat_to_rotmat(q: torch.Tensor) -> torch.Tensor:
-    """Rotation matrices of (..., 4) quaternions (normalised first): (..., 3, 3), acting on column vectors."""
+    """Rotation matrices of (..., 4) quaternions (normalised first): (..., 3, 3), acting on column vectors.
+
+    A quarter turn about +z, q = (cos 45°, 0, 0, sin 45°), maps +x onto +y:
+
+    >>> import math, torch
+    >>> q = torch.tensor([math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4)], dtype=torch.float64)
+    >>> R = quat_to_rotmat(q)
+    >>> torch.allclose(R, torch.tensor([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]], dtype=torch.float64))
+    True
+    >>> torch.allclose(quat_to_rotmat(2 * q), R)  # the norm does not matter
+    True
+    """
     w, x, y, z = normalize_quat(q).unbind(-1)
     row0 = torch.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], dim=-1)
     row1 = torch.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], dim=-1)
@@ -40,6 +62,13 @@ def rotmat_to_quat(R: torch.Tensor) -> torch.Tensor:
     Shepperd's method: of the four algebraically equivalent formulas the one with the largest
     square-root argument is used, so the division is always by a number ≥ 1/2 and the gradient
     stays finite. The sign is chosen per branch (q and −q are the same rotation).
+
+    >>> import torch
+    >>> rotmat_to_quat(torch.eye(3)).tolist()
+    [1.0, 0.0, 0.0, 0.0]
+    >>> q = normalize_quat(torch.tensor([0.9, 0.1, -0.3, 0.2], dtype=torch.float64))
+    >>> torch.allclose(rotmat_to_quat(quat_to_rotmat(q)), q)  # w is the largest part, so the same sign
+    True
     """
     m00, m01, m02 = R[..., 0, 0], R[..., 0, 1], R[..., 0, 2]
     m10, m11, m12 = R[..., 1, 0], R[..., 1, 1], R[..., 1, 2]

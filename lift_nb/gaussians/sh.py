@@ -33,7 +33,11 @@ MAX_SH_DEGREE = 3
 
 
 def num_sh_bases(degree: int) -> int:
-    """Number of coefficients of an SH expansion up to `degree`: (degree + 1)²."""
+    """Number of coefficients of an SH expansion up to `degree`: (degree + 1)².
+
+    >>> [num_sh_bases(d) for d in range(4)]
+    [1, 4, 9, 16]
+    """
     return (int(degree) + 1) ** 2
 
 
@@ -42,6 +46,13 @@ def sh_degree_from_bases(num_bases: int) -> int:
 
     Raises:
         LiftDataError: if `num_bases` is not a square between 1 and 16.
+
+    >>> sh_degree_from_bases(9)
+    2
+    >>> sh_degree_from_bases(10)
+    Traceback (most recent call last):
+        ...
+    lift_nb.errors.LiftDataError: SH coefficient count 10 is not (L+1)² for a degree L in 0..3
     """
     degree = int(round(num_bases**0.5)) - 1
     if degree < 0 or num_sh_bases(degree) != num_bases or degree > MAX_SH_DEGREE:
@@ -58,6 +69,12 @@ def sh_basis(degree: int, dirs: torch.Tensor) -> torch.Tensor:
 
     Returns:
         (..., (degree + 1)²) basis values, same dtype and device as `dirs`.
+
+    >>> import torch
+    >>> sh_basis(0, torch.tensor([[0.0, 0.0, 1.0]], dtype=torch.float64)).tolist()  # C0 = 1 / (2·sqrt(pi))
+    [[0.28209479177387814]]
+    >>> sh_basis(3, torch.zeros(5, 3)).shape
+    torch.Size([5, 16])
     """
     if not 0 <= degree <= MAX_SH_DEGREE:
         raise LiftDataError(f"sh degree must be in 0..{MAX_SH_DEGREE}, got {degree}")
@@ -101,6 +118,15 @@ def eval_sh(degree: int, coeffs: torch.Tensor, dirs: torch.Tensor) -> torch.Tens
 
     Returns:
         (..., 3) values.
+
+    A DC-only expansion is the same from every direction:
+
+    >>> import torch
+    >>> coeffs = torch.zeros(16, 3, dtype=torch.float64)
+    >>> coeffs[0] = torch.tensor([1.0, -1.0, 0.0])
+    >>> dirs = torch.tensor([[0.0, 0.0, 1.0], [1.0, 1.0, 0.0]], dtype=torch.float64)  # not unit: normalised
+    >>> torch.allclose(eval_sh(3, coeffs, dirs), torch.tensor([[C0, -C0, 0.0]] * 2, dtype=torch.float64))
+    True
     """
     n = num_sh_bases(degree)
     if coeffs.shape[-2] < n:
@@ -115,10 +141,23 @@ def sh_to_rgb(degree: int, coeffs: torch.Tensor, dirs: torch.Tensor) -> torch.Te
 
 
 def rgb_to_sh_dc(rgb: torch.Tensor) -> torch.Tensor:
-    """DC coefficient whose colour is `rgb` (any shape): (rgb − 0.5) / C0."""
+    """DC coefficient whose colour is `rgb` (any shape): (rgb − 0.5) / C0.
+
+    >>> import torch
+    >>> rgb_to_sh_dc(torch.tensor(0.5)).item()  # mid grey is the zero coefficient
+    0.0
+    >>> rgb = torch.tensor([0.0, 0.25, 1.0], dtype=torch.float64)
+    >>> torch.allclose(sh_dc_to_rgb(rgb_to_sh_dc(rgb)), rgb)
+    True
+    """
     return (rgb - 0.5) / C0
 
 
 def sh_dc_to_rgb(dc: torch.Tensor) -> torch.Tensor:
-    """Colour of a DC-only expansion (any shape), before the clamp: 0.5 + C0·dc."""
+    """Colour of a DC-only expansion (any shape), before the clamp: 0.5 + C0·dc.
+
+    >>> import torch
+    >>> round(sh_dc_to_rgb(torch.tensor(1.0, dtype=torch.float64)).item(), 6)  # 0.5 + C0
+    0.782095
+    """
     return 0.5 + C0 * dc

@@ -11,6 +11,9 @@ The defaults of this tree are the ``fast`` preset; ``paper`` and the ablations a
 in :mod:`lift_nb.method.presets`. Every setting has a dotted path (``refine.views_per_step``), shown
 with its default and description by ``lift config --show``. The root ``seed`` seeds every node whose
 own ``seed`` is None; :meth:`LiftConfig.resolved` fills them in, and run.json records that tree.
+
+Why the ``fast`` defaults and the tracker's choices (registered centres, hypotheses, photometric
+ranking and its gate), with the measured numbers: lift_nb/method/design.md.
 """
 
 from __future__ import annotations
@@ -55,8 +58,8 @@ class SegmentConfig(ConfigNode):
 
 
 def _fast_light_field_points() -> PointCloudConfig:
-    # The central cross of views for D_s: ~4x cheaper than all views (reports/disparity.md); a failed
-    # affine fit falls back to the prior instead of ending a sequence.
+    # D_s on the central cross of views; a failed affine fit falls back instead of ending a sequence.
+    # Why: lift_nb/method/design.md#fast-preset.
     return PointCloudConfig(sparse=StructureTensorConfig(views="cross"), on_bad_fit="fallback")
 
 
@@ -79,7 +82,8 @@ class PointsConfig(ConfigNode):
 
 
 def _fast_gaussians() -> GaussiansConfig:
-    # Every frame is fitted from scratch, so fewer, smaller and shorter than a one-off reconstruction.
+    # Every frame is fitted from scratch, so fewer, smaller and shorter than a one-off reconstruction
+    # (lift_nb/method/design.md#fast-preset).
     return GaussiansConfig(init=SHInitConfig(max_gaussians=2048),
                            train=TrainConfig(steps=100, views_per_step=8, n_heldout=0, max_side=96))
 
@@ -88,20 +92,27 @@ def _fast_gaussians() -> GaussiansConfig:
 class CoarseConfig(ConfigNode):
     """Coarse frame-to-frame motion (paper §3.3, first step) and the hypotheses it is chosen from.
 
+    Why each default: lift_nb/method/design.md (sections "Registered centres" to "Large-motion gate").
+
     Attributes:
         registration: FPFH + RANSAC + colored ICP settings.
-        register_on: which Gaussian centres are registered: "initial" (the SH-initialised ones,
-            with their fitted ambient colour) or "trained" (after online training, the paper).
-        selection: "photometric" (rank the hypotheses by the refinement objective on fixed views)
-            or "fitness" (the registration with the higher point fitness).
+        register_on: which Gaussian centres are registered: "initial" (the SH-initialised ones, with
+            their fitted ambient colour; a departure) or "trained" (the paper; design.md#registered-centres).
+        colour: colour features of colored ICP: "rgb" (ambient colour rendered from the DC
+            coefficient; a departure) or "dc-minmax" (the DC coefficient min-max normalised per cloud,
+            the authors' code).
+        selection: "photometric" (rank the hypotheses by the refinement objective on fixed views),
+            "fitness" (the registration with the higher point fitness) or "global" (the paper: FPFH
+            + RANSAC + colored ICP only).
         selection_views: subviews per frame used by the photometric ranking (evenly spread; None: all).
         photometric_max_deg: the photometric ranking is used only while the predicted rotation per
-            frame is below this (degrees); faster motion is chosen by fitness.
+            frame is below this (degrees); above it, by fitness (design.md#large-motion-gate).
         hypotheses: which hypotheses the photometric ranking compares (subset of HYPOTHESES).
     """
 
     registration: RegistrationConfig = field(default_factory=lambda: RegistrationConfig(scale_to_object=True))
     register_on: str = "initial"
+    colour: str = "rgb"
     selection: str = "photometric"
     selection_views: int | None = 16
     photometric_max_deg: float = 5.0
@@ -109,7 +120,8 @@ class CoarseConfig(ConfigNode):
 
     def check(self) -> None:
         one_of("coarse.register_on", self.register_on, ("initial", "trained"))
-        one_of("coarse.selection", self.selection, ("photometric", "fitness"))
+        one_of("coarse.colour", self.colour, ("rgb", "dc-minmax"))
+        one_of("coarse.selection", self.selection, ("photometric", "fitness", "global"))
         bad = [h for h in self.hypotheses if h not in HYPOTHESES]
         if bad or not self.hypotheses:
             raise LiftDataError(f"coarse.hypotheses must be a non-empty subset of {HYPOTHESES}, got {self.hypotheses!r}")
@@ -118,8 +130,8 @@ class CoarseConfig(ConfigNode):
 
 
 def _fast_refine() -> RefineConfig:
-    # 20 steps of 6 views on 96-px object crops. Translation at 0.3x the rotation rate (paper 0.1x):
-    # Adam moves a coordinate by about one learning rate per step (design note: lift_nb/method/design.md).
+    # 20 steps of 6 views on 96-px object crops; translation at 0.3x the rotation rate (paper 0.1x).
+    # Why: lift_nb/method/design.md#fast-preset.
     return RefineConfig(steps=20, views_per_step=6, translation_lr_scale=0.3, max_side=96)
 
 
@@ -159,9 +171,11 @@ class LiftConfig(ConfigNode):
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
 
     def resolved(self) -> "LiftConfig":
-        """A validated copy with every unset node seed replaced by the root seed."""
+        """A validated copy with every unset node seed replaced by the root seed and the dense prior
+        "auto" replaced by the one used."""
         out = copy.deepcopy(self)
         resolve_seeds(out, self.seed)
+        out.points.lightfield.prior = out.points.lightfield.concrete_prior()  # run.json states the prior used
         return out.validate()
 
     @staticmethod

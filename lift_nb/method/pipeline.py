@@ -81,6 +81,13 @@ def _foundation_models(model_dir, detector, segmenter, device):
                                                    device=device))
 
 
+def _is_plain(v) -> bool:
+    """Whether a value can go into a frame's JSON log as it is."""
+    if isinstance(v, (str, int, float, bool)) or v is None:
+        return True
+    return isinstance(v, (list, tuple)) and len(v) <= 256 and all(_is_plain(x) for x in v)
+
+
 def segment_frame(ctx: FrameContext, previous_masks: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
     """Masks in every subview (node ``segment``); sets ``ctx.lf`` to the light field with them.
 
@@ -117,6 +124,7 @@ def segment_frame(ctx: FrameContext, previous_masks: np.ndarray | None = None) -
         res = segment_lightfield(lf, backend=cfg.backend, prompt=cfg.prompt, config=backend_cfg,
                                  previous=previous_masks, disparity=disparity, **extra)
         masks = res.masks
+        info.update({k: v for k, v in res.info.items() if _is_plain(v)})
         info["foreground_share"] = float(masks.mean())
     ctx.lf = LightField(lf.images, lf.K, lf.baseline, lf.poses, masks=masks, depth=lf.depth, meta=lf.meta)
     info["seconds"] = time.perf_counter() - t0
@@ -175,8 +183,9 @@ def frame_gaussians(ctx: FrameContext, cloud: PointCloud) -> tuple[GaussianFit, 
     and the info reports their PSNR before and after training (a fair test of unseen directions).
 
     Returns:
-        (GaussianFit, info with "n_points", "n_gaussians_init", "n_gaussians", "train" (final loss,
-        held-out PSNRs), "dc_share_median", "visible_views_median" and seconds "init" / "train").
+        (GaussianFit, info with "n_points", "n_gaussians_init", "n_gaussians", "train" (final loss;
+        held-out PSNRs), seconds "init" / "train", and with held-out views "dc_share_median" and
+        "visible_views_median" of the SH fit).
     """
     from ..fitting.sh_init import init_gaussians
     from ..fitting.train import train_gaussians
@@ -189,12 +198,15 @@ def frame_gaussians(ctx: FrameContext, cloud: PointCloud) -> tuple[GaussianFit, 
     train_views, held = split_views(lf, cfg.train.n_heldout)
     init = init_gaussians(lf, lf.masks[lf.centre_index], cloud, cfg.init, views=train_views if len(held) else None)
     g = init.gaussians
-    if not cfg.sh_init:
-        g = Gaussians(g.means, g.quats, g.log_scales, g.opacity_logits, torch.zeros_like(g.sh))  # colourless
+    if not cfg.sh_init:  # colourless, also for registration on the initial centres (no SH-fit colour leaks)
+        g = Gaussians(g.means, g.quats, g.log_scales, g.opacity_logits, torch.zeros_like(g.sh))
+    initial = g
     t1 = time.perf_counter()
     info: dict = {"seconds": {"init": t1 - t0}, "n_points": len(init.cloud), "n_gaussians_init": len(g),
-                  "dc_share_median": float(np.median(init.diagnostics()["dc_share"])),
-                  "visible_views_median": float(np.median(init.rays.n_visible)), "heldout_views": held.tolist()}
+                  "heldout_views": held.tolist()}
+    if len(held):  # an evaluation run: the SH fit's diagnostics too (not needed, so not paid, when tracking)
+        info.update(dc_share_median=float(np.median(init.diagnostics()["dc_share"])),
+                    visible_views_median=float(np.median(init.rays.n_visible)))
     if cfg.train.steps > 0:
         res = train_gaussians(lf, g, cfg.train)
         g = res.gaussians
@@ -204,7 +216,7 @@ def frame_gaussians(ctx: FrameContext, cloud: PointCloud) -> tuple[GaussianFit, 
                                  heldout_psnr_native=float(res.heldout_psnr_native))
     info["seconds"]["train"] = time.perf_counter() - t1
     info["n_gaussians"] = len(g)
-    return GaussianFit(init.gaussians.detach(), g.detach()), info
+    return GaussianFit(initial.detach(), g.detach()), info
 
 
 @dataclass
@@ -229,15 +241,25 @@ class FrameModel:
     def masks(self) -> np.ndarray:
         return self.lf.masks
 
-    def registration_points(self, which: str = "trained") -> tuple[np.ndarray, np.ndarray]:
-        """(N, 3) float64 points and (N, 3) RGB used for registration: Gaussian centres with their
-        ambient (DC) colour (of the trained Gaussians, or of the SH-initialised ones with
-        ``which="initial"``), or the raw cloud when there are no Gaussians."""
+    def registration_points(self, which: str = "trained", colour: str = "rgb") -> tuple[np.ndarray, np.ndarray]:
+        """(N, 3) float64 points and (N, 3) float64 colour features used for registration.
+
+        Args:
+            which: Gaussian centres of the "trained" Gaussians or of the SH-initialised ones
+                ("initial"); without Gaussians, the raw coloured cloud.
+            colour: "rgb" (the ambient colour rendered from the DC coefficient, clamped to [0, 1])
+                or "dc-minmax" (the DC coefficient itself, min-max normalised over this cloud, as the
+                authors' code feeds colored ICP). The raw cloud always gives its RGB.
+        """
         if self.gaussians is None:
             return self.cloud.points.astype(np.float64), self.cloud.colors.astype(np.float64)
         g = (self.initial if which == "initial" and self.initial is not None else self.gaussians).detach()
-        rgb = sh_dc_to_rgb(g.sh[:, 0]).clamp(0, 1)
-        return g.means.double().numpy(), rgb.double().numpy()
+        if colour == "dc-minmax":
+            dc = g.sh[:, 0].double()
+            features = (dc - dc.min()) / (dc.max() - dc.min() + 1e-8)
+        else:
+            features = sh_dc_to_rgb(g.sh[:, 0]).clamp(0, 1).double()
+        return g.means.double().numpy(), features.numpy()
 
 
 def build_frame_model(lf: LightField, config: LiftConfig, previous_masks: np.ndarray | None = None,
@@ -286,18 +308,22 @@ def _better(a: RegistrationResult, b: RegistrationResult) -> bool:
 
 
 def motion_hypotheses(prev: FrameModel, curr: FrameModel, prediction: np.ndarray,
-                      config: LiftConfig) -> tuple[dict, RegistrationResult, RegistrationResult]:
-    """The coarse hypotheses of :func:`coarse_motion` and the two registrations behind them.
+                      config: LiftConfig) -> tuple[dict, RegistrationResult | None, RegistrationResult]:
+    """The coarse hypotheses of :func:`coarse_motion` and the registrations behind them.
 
     Returns:
-        ({name: (4, 4) motion} for the names in ``coarse.hypotheses``, the local registration, the
-        global one).
+        ({name: (4, 4) motion} for the names in ``coarse.hypotheses``, the local registration (None
+        with ``coarse.selection == "global"``, which runs only the paper's global one), the global one).
     """
     cfg = config.resolved().coarse
-    src, cs = prev.registration_points(cfg.register_on)
-    tgt, ct = curr.registration_points(cfg.register_on)
-    local = register_point_clouds(src, tgt, cs, ct, cfg.registration, init=prediction, global_stage=False)
+    src, cs = prev.registration_points(cfg.register_on, cfg.colour)
+    tgt, ct = curr.registration_points(cfg.register_on, cfg.colour)
+    local = None
+    if cfg.selection != "global":
+        local = register_point_clouds(src, tgt, cs, ct, cfg.registration, init=prediction, global_stage=False)
     glob = register_point_clouds(src, tgt, cs, ct, cfg.registration, init=prediction, global_stage=True)
+    if local is None:
+        return {"global": glob.transform}, None, glob
     pred = np.asarray(prediction, dtype=np.float64)
     centroid = pred.copy()
     centroid[:3, 3] = tgt.mean(0) - pred[:3, :3] @ src.mean(0)
@@ -309,13 +335,14 @@ def coarse_motion(prev: FrameModel, curr: FrameModel, prediction: np.ndarray, co
                   views: tuple[ViewSet, ViewSet] | None = None) -> tuple[np.ndarray, dict]:
     """Frame-t → t+1 motion from registering the two frames' points, checked photometrically (node ``coarse``).
 
-    Two registrations start from the prediction: colored ICP alone ("local"), and FPFH + RANSAC then
-    colored ICP ("global", the paper's pipeline). With ``coarse.selection == "photometric"``, when
-    both frames have Gaussians and the predicted rotation is below ``coarse.photometric_max_deg``,
-    the prediction itself and the prediction's rotation with a centroid shift join them, and the
-    hypothesis with the lowest refinement objective on ``coarse.selection_views`` fixed subviews
-    wins. Otherwise the registration with the higher fitness (then lower inlier RMSE) wins. Why:
-    lift_nb/method/design.md.
+    ``coarse.selection == "global"`` is the paper: FPFH + RANSAC then colored ICP, nothing else.
+    Otherwise two registrations start from the prediction: colored ICP alone ("local"), and FPFH +
+    RANSAC then colored ICP ("global"). With ``"photometric"``, when both frames have Gaussians and
+    the predicted rotation is below ``coarse.photometric_max_deg``, the prediction itself and the
+    prediction's rotation with a centroid shift join them, and the hypothesis with the lowest
+    refinement objective on ``coarse.selection_views`` fixed subviews wins. Otherwise (and with
+    ``"fitness"``) the registration with the higher fitness (then lower inlier RMSE) wins. Why:
+    lift_nb/method/design.md#coarse-hypotheses and the two sections after it.
 
     Args:
         prev, curr: the two frames' models.
@@ -324,16 +351,19 @@ def coarse_motion(prev: FrameModel, curr: FrameModel, prediction: np.ndarray, co
         views: (frame t, frame t+1) views from :func:`motion_views`; built here when needed and None.
 
     Returns:
-        ((4, 4) motion, info with "chosen", the better registration's fitness and inlier RMSE, both
-        registrations' fitness, "candidate_losses" when ranked photometrically, and "seconds").
+        ((4, 4) motion, info with "chosen", the chosen registration's fitness and inlier RMSE, each
+        registration's fitness, "candidate_losses" when ranked photometrically, and "seconds").
     """
     t0 = time.perf_counter()
     config = config.resolved()
     cfg = config.coarse
     candidates, local, glob = motion_hypotheses(prev, curr, prediction, config)
-    best_reg, best_name = (local, "local") if _better(local, glob) else (glob, "global")
+    if local is None:
+        best_reg, best_name = glob, "global"
+    else:
+        best_reg, best_name = (local, "local") if _better(local, glob) else (glob, "global")
     info = {"chosen": best_name, "fitness": best_reg.fitness, "inlier_rmse": best_reg.inlier_rmse,
-            "local_fitness": local.fitness, "global_fitness": glob.fitness,
+            "local_fitness": None if local is None else local.fitness, "global_fitness": glob.fitness,
             "ransac_fitness": glob.ransac_fitness}
     motion = best_reg.transform
     predicted_deg = rotation_angle_deg(np.asarray(prediction, dtype=np.float64)[:3, :3])

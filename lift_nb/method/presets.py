@@ -1,9 +1,15 @@
-"""Presets and ablations as data: rows of dotted overrides applied to the config tree.
+"""Presets, departures and ablations as data: rows of dotted overrides applied to the config tree.
 
 Every command with ``--preset`` / ``--ablation`` (``lift track``, ``lift splat``, ``lift segment``,
-``lift disparity``, ``lift bench``, ``lift config``) and the notebooks read these two tables through
-:func:`build_config`. ``fast`` is the tree's own defaults (the CPU setting); ``paper`` sets the step
-counts, view counts and resolutions the paper gives (its other departures are issue 17's switches).
+``lift disparity``, ``lift bench``, ``lift config``) and the notebooks read these tables through
+:func:`build_config`.
+
+* ``fast`` is the tree's own defaults: the CPU setting, with every measured departure from the paper.
+* ``paper`` is the paper: its budget (:data:`PAPER_BUDGET`) and every departure switched back
+  (:data:`DEPARTURES`; where the paper is silent, the authors' code's value; their bugs stay out).
+* Each row of :data:`DEPARTURES` is one named switch: what ``fast`` sets against the paper. The table
+  with the paper's text, the reason and the measured effect is docs/departures.md
+  (benchmarks/departures.py measures it).
 """
 
 from __future__ import annotations
@@ -11,27 +17,51 @@ from __future__ import annotations
 from ..errors import LiftDataError
 from .config import LiftConfig
 
+# The paper's compute budget: 1000 training steps on every subview at full resolution, 400 refinement
+# steps on every full-size view (StepLR x0.1 every 20 steps), no object crops.
+PAPER_BUDGET: dict = {
+    "gaussians.init.max_gaussians": 15_000,  # the authors' config (their code applies no cap)
+    "gaussians.train.steps": 1000,
+    "gaussians.train.views_per_step": None,
+    "gaussians.train.crop_to_object": False,
+    "gaussians.train.max_side": None,
+    "gaussians.train.eval_every": 100,
+    "coarse.selection_views": None,
+    "refine.steps": 400,
+    "refine.views_per_step": None,
+    "refine.max_side": None,
+}
+
+# Departure name -> (the paper's values, fast's values). `fast` = the tree's defaults = every second entry.
+DEPARTURES: dict[str, tuple[dict, dict]] = {
+    "register-on-initial": ({"coarse.register_on": "trained"}, {"coarse.register_on": "initial"}),
+    "rgb-colour-features": ({"coarse.colour": "dc-minmax"}, {"coarse.colour": "rgb"}),
+    "object-scaled-distances": ({"coarse.registration.scale_to_object": False},
+                                {"coarse.registration.scale_to_object": True}),
+    "motion-prior": ({"tracking.constant_velocity": False}, {"tracking.constant_velocity": True}),
+    "ranked-hypotheses": ({"coarse.selection": "global"}, {"coarse.selection": "photometric"}),
+    "both-frame-supervision": ({"refine.supervision": "t"}, {"refine.supervision": "both"}),
+    "translation-rate": ({"refine.translation_lr_scale": 0.1}, {"refine.translation_lr_scale": 0.3}),
+    "unpenalised-dc-ridge": ({"gaussians.init.dc_ridge_weight": 1.0, "gaussians.init.ridge_lambda": 1e-4},
+                             {"gaussians.init.dc_ridge_weight": 0.0, "gaussians.init.ridge_lambda": 1e-2}),
+    "tuned-opacity-and-colour-rates": (
+        {"gaussians.init.init_opacity": 0.1, "gaussians.train.lr_sh_dc": 1e-4, "gaussians.train.lr_sh_rest": 1e-4},
+        {"gaussians.init.init_opacity": 0.7, "gaussians.train.lr_sh_dc": 1e-2, "gaussians.train.lr_sh_rest": 5e-4}),
+    "plane-sweep-prior": ({"points.lightfield.prior": "auto"}, {"points.lightfield.prior": "plane-sweep"}),
+}
+
+
+def paper_values() -> dict:
+    """Every departure switched back to the paper (one dict of overrides)."""
+    out: dict = {}
+    for paper, _fast in DEPARTURES.values():
+        out.update(paper)
+    return out
+
+
 PRESETS: dict[str, dict] = {
     "fast": {},
-    "paper": {
-        # Gaussians: 1000 steps on every subview at full resolution, up to 15 000 Gaussians.
-        "gaussians.init.max_gaussians": 15_000,
-        "gaussians.train.steps": 1000,
-        "gaussians.train.views_per_step": None,
-        "gaussians.train.crop_to_object": False,
-        "gaussians.train.max_side": None,
-        "gaussians.train.eval_every": 100,
-        # D_s on all views.
-        "points.lightfield.sparse.views": "all",
-        # Registration at the supplementary's metric distances; hypotheses ranked on every view.
-        "coarse.registration.scale_to_object": False,
-        "coarse.selection_views": None,
-        # Refinement: 400 steps on every full-size view, translation at 0.1x the rotation rate.
-        "refine.steps": 400,
-        "refine.views_per_step": None,
-        "refine.translation_lr_scale": 0.1,
-        "refine.max_side": None,
-    },
+    "paper": {**PAPER_BUDGET, **paper_values()},
 }
 
 ABLATIONS: dict[str, dict] = {
@@ -46,6 +76,15 @@ ABLATION_HELP = {
     "no-sh-init": "ablation: colourless Gaussians trained from scratch (no SH initialisation)",
     "icp-only": "ablation: colored ICP on the raw light-field point clouds (no Gaussians)",
 }
+
+
+def departure_row(name: str, base: str = "paper") -> dict:
+    """The overrides that switch one departure to its `fast` value (base "paper") or back to the
+    paper's (base "fast")."""
+    if name not in DEPARTURES:
+        raise LiftDataError(f"unknown departure {name!r}; choose one of {', '.join(DEPARTURES)}")
+    paper, fast = DEPARTURES[name]
+    return dict(fast if base == "paper" else paper)
 
 
 def build_config(preset: str = "fast", ablation: str = "full", overrides: dict | None = None) -> LiftConfig:
@@ -66,4 +105,5 @@ def build_config(preset: str = "fast", ablation: str = "full", overrides: dict |
     return LiftConfig().with_overrides({**PRESETS[preset], **ABLATIONS[ablation], **(overrides or {})})
 
 
-__all__ = ["PRESETS", "ABLATIONS", "ABLATION_HELP", "build_config"]
+__all__ = ["PRESETS", "ABLATIONS", "ABLATION_HELP", "DEPARTURES", "PAPER_BUDGET", "build_config", "departure_row",
+           "paper_values"]

@@ -16,6 +16,7 @@ from ..lightfield import LightField
 from .config import LiftConfig
 from .pipeline import FrameModel, build_frame_model, coarse_motion, motion_views, refine_motion
 
+# Failure signs, logged as flags only (heuristics, see lift_nb/method/design.md#failure-flags):
 FITNESS_WARNING = 0.5  # registration fitness under this is logged as a failure sign
 LOSS_JUMP = 1.5  # refinement loss above this × the previous frame's is logged as a failure sign
 

@@ -9,30 +9,21 @@ error. We minimise
 
 over the subviews (ambient colour only: SH degree 0), and keep the pose of the minimum-loss step.
 
-Parametrisation: A(ξ) = C · exp(ξ) · C⁻¹ · A₀, with C the translation to G_t's centroid, so ξ's
-rotation turns the object about its own centre and does not drag it sideways; ξ = (ρ, ω) is the
-se(3) vector of lift_nb.refine.se3. The coarse estimate A₀ is the starting point (ξ = 0, no random
-perturbation, so runs repeat).
+Parametrisation: A(ξ) = C · exp(ξ) · C⁻¹ · A₀, with C the translation to G_t's centroid (rotation about
+the object's centre) and ξ = (ρ, ω) the se(3) vector of lift_nb.refine.se3; the coarse estimate A₀ is
+the start (ξ = 0). Frames: every motion is in the centre-camera frame (metres); rel maps frame-t points
+onto frame-t+1 points (docs/conventions.md).
 
-Supervision (`supervision`): "t" is the paper's equation (L_t only); "t+1" renders the union moved
-forward, rel·G_t ∪ G_{t+1}, against L_{t+1}; "both" sums the two (what the reference code does, with
-162 cameras) and is our default. Why: with L_t alone the loss has a degenerate direction — pushing
-G_{t+1} slightly *behind* G_t hides it, and G_t alone already reproduces L_t — so "t" drifts in depth.
-The second term penalises exactly that (then rel·G_t is in front and must match L_{t+1}). Measured on
-the procedural 9×9 box (1° / 1.7 mm ADD start error, 40 steps of 8 views, pose only): "both" 0.45 mm,
-"t" 2.1 mm.
+Departures from the paper / reference code (lift6dof-paper-and-code.md §2.8), one line each; the
+reasons and the measured numbers are in lift_nb/refine/design.md:
 
-Where we differ from the reference code (lift6dof-paper-and-code.md §2.8): we optimise what the paper
-says — ξ together with G_{t+1}'s ambient colour (SH DC), log-scales, opacities and quaternions
-(`optimise_appearance`; the reference silently updates only ξ, available as `optimise_appearance=False`),
-at the rates the reference configures but never applies (appearance lr×0.1, opacity ×0.5: at the full
-base rate the colours absorb the misalignment and the pose gains less: on the tests' 5×5 procedural
-box, 24 steps from a 1.68 mm ADD error, pose only → 0.85 mm, appearance at ×0.1 → 0.91 mm, at ×1 →
-1.37 mm, and supervision "t" → 2.13 mm);
-the learning rate really decays ×0.1 every 20 steps (the reference passes the loss as the epoch, so it
-never decays); no per-image standardisation (our colours share one exposure); the loss is L1 against
-the masked images plus a soft-Dice coverage term against the true masks (the reference's alpha term
-compares with all-ones masks).
+* the start is not randomly perturbed, so runs repeat. Why: lift_nb/refine/design.md#parametrisation
+* `supervision="both"` (L_t and L_{t+1}, like the code; the paper's equation is "t").
+  Why: lift_nb/refine/design.md#supervision
+* appearance (SH DC, log-scales, opacities, quaternions) is optimised, as the paper says, at the code's
+  configured rates (the code updates only ξ: `optimise_appearance=False`). Why: lift_nb/refine/design.md#appearance
+* the learning rate really decays ×0.1 every 20 steps. Why: lift_nb/refine/design.md#learning-rate-decay
+* no per-image standardisation; the soft Dice is against the true masks. Why: lift_nb/refine/design.md#loss
 """
 
 from __future__ import annotations
@@ -57,6 +48,8 @@ SUPERVISION = ("t", "t+1", "both")
 class RefineConfig(ConfigNode):
     """Pose refinement settings (node ``refine`` of the method's tree; presets in lift_nb.method.presets).
 
+    Why each default: lift_nb/refine/design.md.
+
     Attributes:
         max_side: longest side of the refinement views (object crop of both frames), pixels; None:
             the full subviews.
@@ -69,12 +62,12 @@ class RefineConfig(ConfigNode):
     appearance_lr_scale: float = 0.1  # colour, scale, quaternion lr = lr × this (the reference's intended 1e-4)
     decay_every: int = 20  # StepLR period in steps ...
     decay_gamma: float = 0.1  # ... and factor
-    supervision: str = "both"  # "both" (default; see module doc), "t" (the paper's equation), "t+1"
+    supervision: str = "both"  # "both" (L_t + L_{t+1}), "t" (the paper's equation), "t+1"; see design.md#supervision
     optimise_appearance: bool = True  # paper: also colour, scales, opacities, quats; False: pose only
     mask_weight: float = 0.5  # weight of the soft-Dice coverage term
     views_per_step: int | None = None  # random subviews per step (None: all)
     backend: str = "auto"  # rasterizer backend
-    torch_threads: int | None = 1  # torch intra-op threads while refining (None: leave alone); see below
+    torch_threads: int | None = 1  # torch intra-op threads while refining (None: leave alone); see design.md#threads
     max_side: int | None = None
     seed: int | None = None
 
@@ -131,6 +124,9 @@ def joint_loss(prev: Gaussians, curr: Gaussians, views_prev: ViewSet | None, vie
 
     Returns:
         The loss (L1 + w_mask·(1 − Dice)), summed over the supervised frames.
+
+    Raises:
+        LiftDataError: an unknown supervision, missing views for it, or a non-finite / non-(4, 4) `rel`.
     """
     from ..fitting.threads import torch_threads
 
@@ -170,11 +166,12 @@ def refine_relative_pose(prev: Gaussians, curr: Gaussians, views_prev: ViewSet, 
         callback: optional f(step, loss, rel (4, 4) numpy) called after every step.
 
     Returns:
-        RefineResult with the minimum-loss motion.
+        RefineResult with the minimum-loss motion (centre-camera frame, frame t → t+1).
 
-    The tensors are small (thousands of Gaussians, a few crops), so torch runs single-threaded by
-    default (`torch_threads`): with torch's pool on a loaded 2-core machine 5 steps took 7.7 s
-    instead of 1.0 s; the numba rasterizer keeps its own threads.
+    Raises:
+        LiftDataError: an unknown supervision, missing views for it, or an empty Gaussian set.
+
+    Torch runs with ``config.torch_threads`` intra-op threads (default 1). Why: lift_nb/refine/design.md#threads
     """
     from ..fitting.threads import torch_threads
 

@@ -11,7 +11,15 @@ import torch
 
 
 def hat(w: torch.Tensor) -> torch.Tensor:
-    """(..., 3) → (..., 3, 3) skew-symmetric matrices, hat(w) @ x = w × x."""
+    """(..., 3) → (..., 3, 3) skew-symmetric matrices, hat(w) @ x = w × x.
+
+    >>> import torch
+    >>> hat(torch.tensor([1.0, 2.0, 3.0])).tolist()
+    [[0.0, -3.0, 2.0], [3.0, 0.0, -1.0], [-2.0, 1.0, 0.0]]
+    >>> w, x = torch.tensor([0.3, -0.1, 0.2]), torch.tensor([1.0, 2.0, -1.0])
+    >>> torch.allclose(hat(w) @ x, torch.linalg.cross(w, x))
+    True
+    """
     z = torch.zeros_like(w[..., 0])
     return torch.stack([
         torch.stack([z, -w[..., 2], w[..., 1]], -1),
@@ -32,7 +40,17 @@ def _coefficients(theta2: torch.Tensor):
 
 
 def so3_exp(w: torch.Tensor) -> torch.Tensor:
-    """(..., 3) rotation vectors (radians) → (..., 3, 3) rotation matrices."""
+    """(..., 3) rotation vectors (radians) → (..., 3, 3) rotation matrices (Rodrigues).
+
+    A quarter turn about +z maps +x onto +y:
+
+    >>> import math, torch
+    >>> R = so3_exp(torch.tensor([0.0, 0.0, math.pi / 2], dtype=torch.float64))
+    >>> torch.allclose(R, torch.tensor([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]], dtype=torch.float64))
+    True
+    >>> so3_exp(torch.zeros(3)).tolist()  # the zero vector is the identity
+    [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    """
     A, B, _ = _coefficients((w * w).sum(-1))
     W = hat(w)
     eye = torch.eye(3, dtype=w.dtype, device=w.device).expand(W.shape)
@@ -40,7 +58,24 @@ def so3_exp(w: torch.Tensor) -> torch.Tensor:
 
 
 def se3_exp(xi: torch.Tensor) -> torch.Tensor:
-    """(..., 6) tangent vectors (ρ, ω) → (..., 4, 4) rigid transforms."""
+    """(..., 6) tangent vectors (ρ, ω) → (..., 4, 4) rigid transforms [[R, V ρ], [0, 1]].
+
+    Args:
+        xi: (..., 6) float tensor: ρ (translation part, metres when applied to metric points) then
+            ω (rotation vector, radians).
+
+    Returns:
+        (..., 4, 4) transforms, same dtype and device as `xi`, acting on column vectors.
+
+    With ω = 0 the translation is ρ itself; batches keep their leading shape:
+
+    >>> import torch
+    >>> T = se3_exp(torch.tensor([0.1, 0.2, 0.3, 0.0, 0.0, 0.0], dtype=torch.float64))
+    >>> T[:3, 3].tolist(), torch.equal(T[:3, :3], torch.eye(3, dtype=torch.float64))
+    ([0.1, 0.2, 0.3], True)
+    >>> se3_exp(torch.zeros(5, 6)).shape
+    torch.Size([5, 4, 4])
+    """
     rho, w = xi[..., :3], xi[..., 3:]
     A, B, C = _coefficients((w * w).sum(-1))
     W = hat(w)
@@ -56,7 +91,19 @@ def se3_exp(xi: torch.Tensor) -> torch.Tensor:
 
 
 def se3_log(T: torch.Tensor) -> torch.Tensor:
-    """(..., 4, 4) rigid transforms → (..., 6) tangent vectors (ρ, ω); rotation angle < π."""
+    """(..., 4, 4) rigid transforms → (..., 6) tangent vectors (ρ, ω); rotation angle < π.
+
+    The inverse of :func:`se3_exp` (for rotation angles below π):
+
+    >>> import math, torch
+    >>> xi = torch.tensor([0.1, -0.2, 0.3, 0.4, 0.5, -0.6], dtype=torch.float64)
+    >>> torch.allclose(se3_log(se3_exp(xi)), xi)
+    True
+    >>> T = torch.eye(4, dtype=torch.float64)  # a quarter turn about +z
+    >>> T[:3, :3] = torch.tensor([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    >>> [round(v, 6) for v in se3_log(T)[3:].tolist()] == [0.0, 0.0, round(math.pi / 2, 6)]
+    True
+    """
     R, t = T[..., :3, :3], T[..., :3, 3]
     cos = ((R.diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2).clamp(-1 + 1e-7, 1 - 1e-7)
     theta = torch.acos(cos)

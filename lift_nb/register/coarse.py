@@ -4,14 +4,11 @@ Inputs are two coloured point sets in the centre-camera frame (metres); the resu
 points onto target points: `target ≈ T @ source` (docs/conventions.md). For tracking, source = frame
 t, target = frame t+1, so T is the relative motion `rel` with `obj_to_cam[t+1] = rel @ obj_to_cam[t]`.
 
-Where we differ from the reference code (lift6dof-paper-and-code.md §2.7):
-* RANSAC is **seeded and repeatable**: Open3D's RANSAC is not deterministic across threads even with
-  `o3d.utility.random.seed`, so it runs single-threaded under the seed (`deterministic=True`).
-* The RANSAC confidence is a real probability (0.999), so it can stop early; the reference passes
-  1000, which Open3D clamps to 1.0 and which disables early termination (always 100 000 iterations).
-* Colours are used as given (RGB in [0, 1]); the reference min-max-normalises raw SH coefficients.
-* Distances can be scaled to the object's size (`scale_to_object`): the supplementary's 0.02 m voxel
-  leaves only tens of points on a 10 cm object.
+Where we differ from the reference code (lift6dof-paper-and-code.md §2.7), one line each:
+* RANSAC is seeded and repeatable (single-threaded under the seed). Why: lift_nb/register/design.md#seeded-ransac
+* RANSAC confidence 0.999, so it can stop early. Why: lift_nb/register/design.md#ransac-confidence
+* colours are RGB in [0, 1] as given (not min-max-normalised SH). Why: lift_nb/register/design.md#colours
+* distances can scale with the object (`scale_to_object`). Why: lift_nb/register/design.md#scale-to-object
 """
 
 from __future__ import annotations
@@ -29,7 +26,10 @@ from ..geometry import bounding_box_diagonal
 
 @dataclass
 class RegistrationConfig(ConfigNode):
-    """Distances in metres at the reference object size `reference_diagonal` (supplementary values)."""
+    """Distances in metres at the reference object size `reference_diagonal` (supplementary values).
+
+    Departures from the reference code (seeding, confidence, scaling): lift_nb/register/design.md.
+    """
 
     voxel: float = 0.02  # downsampling voxel for FPFH + RANSAC
     normal_radius: float = 0.04  # normals: radius ...

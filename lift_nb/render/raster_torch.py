@@ -96,7 +96,6 @@ def rasterize_torch(proj: ProjectedGaussians, width: int, height: int, backgroun
     C = proj.means2d.shape[0]
     ntx, _ = num_tiles(width, height, ts)
     dtype, device = proj.means2d.dtype, proj.means2d.device
-    P = ts * ts
     py, px = torch.meshgrid(torch.arange(ts, device=device), torch.arange(ts, device=device), indexing="ij")
     local = torch.stack([px.reshape(-1), py.reshape(-1)], dim=-1)  # (P, 2) offsets (x, y) inside a tile
     out_rgb, out_alpha, out_D = [], [], []

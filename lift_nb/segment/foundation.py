@@ -1,8 +1,8 @@
 """`foundation`: text prompt → Grounding DINO box in the centre view → SAM2 masks in every subview.
 
 * Detection: `transformers.GroundingDinoForObjectDetection` and its processor on the centre view;
-  the best-scoring box is kept (the reference code keeps the first box of the top-left view and
-  crashes when there is none; we use the centre view, the best score, and raise a LiftDataError).
+  the best-scoring box is kept, and no box raises a LiftDataError (the reference code keeps the first
+  box of the top-left view and crashes). Why: lift_nb/segment/design.md#foundation-backend-detection.
 * Segmentation: `transformers.Sam2Model` prompted with a box in every subview. The centre view gets
   the detector's box; every other view gets the box of the centre mask moved by the object's median
   disparity d: by (−(t − t_c)·d, −(s − s_c)·d) (docs/conventions.md). On later frames each view is

@@ -14,12 +14,10 @@ Steps (paper §3.1 asks for object masks in all subviews; this is our weight-fre
    background in a band of `band_px` around the edge, sure background outside — and a short graph
    cut on the same features. "frozen" reuses the centre view's colour models (one appearance model
    for all 81 views, no re-learning), "grabcut" re-learns them per view, "none" keeps the warped
-   masks. With an estimated disparity (the normal case) the cut helps: on the procedural scene
-   with `lift_nb.disparity.dense_disparity` mean IoU rises by about 0.01 ("none" → "frozen");
-   with exact disparity it costs 0.007 (0.967 → 0.960), see reports/bench_segment.md. Part of the
-   gain is a cancellation: the estimate shaves about a pixel off the object's outline and the cut
-   tends to add one on the side the view uncovers. It costs time: on HCI cotton at 512² the whole
-   call takes ~7 s with "none" and ~22 s with "frozen" on 2 cores.
+   masks. Why "frozen" by default, with the measured IoU and time: lift_nb/segment/design.md#per-view-refinement.
+
+The reference code instead runs one offline SAM2 video track through all subviews of all frames.
+Why: lift_nb/segment/design.md#propagation-instead-of-a-video-track.
 """
 
 from __future__ import annotations
@@ -146,11 +144,10 @@ def keep_component(mask: np.ndarray, anchor: np.ndarray | None = None) -> np.nda
 class FeatureMap:
     """The 3-channel 8-bit image GrabCut sees: two colour axes and disparity.
 
-    OpenCV's GrabCut models 8-bit 3-channel pixels. Colour alone often cannot tell a textured object
-    from a textured background (the procedural scene is such a case: GrabCut on RGB drops the whole
-    box), while the light field's disparity separates them at once. So the features are the two main
-    principal axes of the centre view's colours plus disparity, each mapped to [0, 255]. The map is
-    fitted once on the centre view and reused for every subview, so frozen colour models stay valid.
+    OpenCV's GrabCut models 8-bit 3-channel pixels: the features are the two main principal axes of
+    the centre view's colours plus disparity, each mapped to [0, 255]. The map is fitted once on the
+    centre view and reused for every subview, so frozen colour models stay valid. Why disparity:
+    lift_nb/segment/design.md#grabcut-features-colour-and-disparity.
 
     Attributes:
         mean: (3,) mean RGB of the centre view.

@@ -7,6 +7,7 @@ is `(min x, min y, max x, max y)` of its pixels, and a one-pixel box has x0 == x
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,6 +15,7 @@ import numpy as np
 from ..errors import LiftDataError
 
 PROMPT_KINDS = ("auto", "box", "point", "text")
+_NUMERIC = re.compile(r"^[\s,]*[-+]?(\d+\.?\d*|\.\d+)([\s,]+[-+]?(\d+\.?\d*|\.\d+))*[\s,]*$")
 
 
 @dataclass(frozen=True)
@@ -49,8 +51,9 @@ def parse_prompt(prompt, width: int, height: int) -> Prompt:
     """Normalise a user prompt and check it against a width × height view.
 
     Args:
-        prompt: None (automatic), a str (text), 4 numbers (box x0, y0, x1, y1), 2 numbers (point x, y),
-            a dict with one of the keys "box", "point", "text", or a Prompt.
+        prompt: None (automatic), a str (text; or "x0,y0,x1,y1" a box and "x,y" a point, in
+            pixels), 4 numbers (box x0, y0, x1, y1), 2 numbers (point x, y), a dict with one of the
+            keys "box", "point", "text", or a Prompt.
         width, height: view size, pixels.
 
     Returns:
@@ -64,6 +67,15 @@ def parse_prompt(prompt, width: int, height: int) -> Prompt:
         p = prompt
     elif prompt is None:
         p = Prompt("auto")
+    elif isinstance(prompt, str) and _NUMERIC.match(prompt):
+        values = [v for v in re.split(r"[,\s]+", prompt.strip()) if v]
+        if len(values) == 4:
+            p = Prompt("box", box=_numbers([float(v) for v in values], 4, "prompt box"))
+        elif len(values) == 2:
+            p = Prompt("point", point=_numbers([float(v) for v in values], 2, "prompt point"))
+        else:
+            raise LiftDataError(f"prompt {prompt!r}: numbers make a box 'x0,y0,x1,y1' or a point 'x,y', "
+                                f"not {len(values)} values")
     elif isinstance(prompt, str):
         p = Prompt("text", text=prompt)
     elif isinstance(prompt, dict):
@@ -154,20 +166,6 @@ def box_pixels(box, width: int, height: int) -> tuple[int, int, int, int]:
     if c1 < c0 or r1 < r0:
         raise LiftDataError(f"box {tuple(box)} holds no pixel centre of the {width}x{height} image")
     return c0, r0, c1, r1
-
-
-def box_mask(box, width: int, height: int) -> np.ndarray:
-    """(H, W) bool: the pixels whose centres lie in the box."""
-    c0, r0, c1, r1 = box_pixels(box, width, height)
-    m = np.zeros((height, width), bool)
-    m[r0:r1 + 1, c0:c1 + 1] = True
-    return m
-
-
-def shift_box(box, dx: float, dy: float):
-    """Translate a box by (dx, dy) pixels."""
-    x0, y0, x1, y1 = box
-    return x0 + dx, y0 + dy, x1 + dx, y1 + dy
 
 
 def view_boxes(box, offsets: np.ndarray, disparity: float) -> np.ndarray:

@@ -209,12 +209,6 @@ class Room:
         return kernels.room_radiance(self._levels_arr, self._rlev, *self._box,
                                      np.ascontiguousarray(P, dtype=np.float32), d, r)
 
-    def ambient(self, n: np.ndarray) -> np.ndarray:
-        """(n, 3) diffuse ambient radiance for unit normals n (base frame): the cosine-blurred room."""
-        from . import kernels
-
-        return kernels.equirect_lookup(self._irr, np.ascontiguousarray(n, dtype=np.float32))
-
 
 def dot_pattern(rng: np.random.Generator, width: int, height: int, density: float = 0.09,
                 sigma: float = 0.7) -> np.ndarray:

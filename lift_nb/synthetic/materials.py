@@ -1,6 +1,7 @@
 """Materials and the reflectance model: Lambert diffuse + GGX (Trowbridge-Reitz) microfacet specular
 with Schlick Fresnel and height-correlated Smith visibility, an optional clear coat, and the split-sum
-approximation for environment reflections.
+approximation for environment reflections. The shading itself runs in kernels.py (numba); `ggx_d` and
+`smith_visibility` here are its numpy references, checked by the tests.
 
 Roughness is perceptual (α = roughness²). Dielectric F0 = 0.08·specular (0.5 → 0.04); metals take
 F0 = 0.3 + 0.7·albedo (coloured, never darker than 30 %, like foil or metallic paint). All functions work on (n,) / (n, 3) float32 arrays.
@@ -74,22 +75,3 @@ def smith_visibility(n_dot_v: np.ndarray, n_dot_l: np.ndarray, alpha: np.ndarray
     return 0.5 / (gv + gl + 1e-7)
 
 
-def schlick(f0: np.ndarray, cos_theta: np.ndarray) -> np.ndarray:
-    """Schlick Fresnel; f0 (n, 3) or (n,), cos_theta (n,)."""
-    m = (1.0 - np.clip(cos_theta, 0, 1)) ** 5
-    if f0.ndim == 2:
-        m = m[:, None]
-    return f0 + (1.0 - f0) * m
-
-
-def env_brdf_approx(f0: np.ndarray, roughness: np.ndarray, n_dot_v: np.ndarray) -> np.ndarray:
-    """Split-sum environment BRDF (Karis' analytic fit of the pre-integrated DFG term)."""
-    c0 = np.array([-1.0, -0.0275, -0.572, 0.022], np.float32)
-    c1 = np.array([1.0, 0.0425, 1.04, -0.04], np.float32)
-    r = roughness[:, None] * c0 + c1
-    a004 = np.minimum(r[:, 0] * r[:, 0], np.exp2(-9.28 * n_dot_v)) * r[:, 0] + r[:, 1]
-    A = -1.04 * a004 + r[:, 2]
-    B = 1.04 * a004 + r[:, 3]
-    if f0.ndim == 2:
-        return f0 * A[:, None] + B[:, None]
-    return f0 * A + B

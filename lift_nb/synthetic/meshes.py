@@ -28,10 +28,6 @@ class Mesh:
     normals: np.ndarray
     part: np.ndarray
 
-    @property
-    def n_triangles(self) -> int:
-        return len(self.triangles)
-
     def with_part(self, part: int) -> "Mesh":
         return Mesh(self.vertices, self.triangles, self.normals, np.full(len(self.triangles), part, np.int32))
 

@@ -7,7 +7,7 @@ a part index; each :class:`Part` has a material and a texture evaluated in the p
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -44,15 +44,6 @@ class SceneObject:
     mesh: M.Mesh
     parts: list
     prompt: str
-
-    def with_material(self, material: Material, parts: tuple[str, ...] | None = None) -> "SceneObject":
-        """A copy whose `parts` (default: the object's 'variant' parts) use another material."""
-        names = parts if parts is not None else self.variant_parts
-        return replace(self, parts=[replace(p, material=material) if p.name in names else p for p in self.parts])
-
-    @property
-    def variant_parts(self) -> tuple[str, ...]:
-        return tuple(p.name for p in self.parts if p.name.startswith("body"))
 
     def vertex_colours(self) -> np.ndarray:
         """(N, 3) sRGB albedo at the mesh vertices (for object.ply)."""

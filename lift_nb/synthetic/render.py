@@ -312,7 +312,6 @@ class LightFieldRenderer:
             rng = np.random.default_rng([self.seed, 1 << 20])
             geom = object_geometry(None, self.set_surfaces, self.cam_to_base, None, self.room, self.cfg.lights)
             h = geom.cast(self.cache_cam.origin, self.cache_cam.dirs())
-            cfg = self.cfg
             # Keep which shadow / AO rays are blocked, so that a frame only has to test the same rays
             # against the object.
             self._bg_occ, self._bg_ao_occ, vis, ao = self._cache_lighting(geom, h, np.arange(len(h.t)))

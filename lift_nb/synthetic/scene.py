@@ -109,8 +109,6 @@ class SceneGeometry:
         self.light_pos = np.array([base_to_cam[:3, :3] @ np.asarray(l.position) + base_to_cam[:3, 3] for l in lights])
         self.light_rgb = np.array([np.asarray(l.colour) * l.power for l in lights], np.float32)
         self.light_radius = np.array([l.radius for l in lights], np.float32)
-        self.object_corners: np.ndarray | None = None   # (8, 3) box corners of the object, set by object_geometry
-        self.object_sphere: tuple | None = None         # (centre (3,), radius) bounding the object
         self.object_vertices: np.ndarray | None = None  # (n, 3) object mesh vertices, centre-camera frame
 
     # --- ray casting ----------------------------------------------------------------------------
@@ -183,13 +181,6 @@ def object_geometry(obj: SceneObject | None, set_surfaces: list[Surface], cam_to
         transforms.append(base_to_cam @ obj_to_base)
     geom = SceneGeometry(surfaces, transforms, cam_to_base, room, lights)
     if obj is not None:
-        lo, hi = obj.mesh.bounds()
-        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
         T = base_to_cam @ obj_to_base
-        geom.object_corners = corners @ T[:3, :3].T + T[:3, 3]
         geom.object_vertices = obj.mesh.vertices @ T[:3, :3].T + T[:3, 3]
-        geom.object_sphere = (0.5 * (lo + hi) @ T[:3, :3].T + T[:3, 3], 0.5 * float(np.linalg.norm(hi - lo)))
-    else:
-        geom.object_corners = None
-        geom.object_sphere = None
     return geom

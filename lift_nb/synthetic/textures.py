@@ -114,13 +114,6 @@ class Canvas:
         (tw, _), _ = cv2.getTextSize(s, cv2.FONT_HERSHEY_DUPLEX, scale, th)
         return tw / 2
 
-    def blend(self, layer: np.ndarray, alpha: float):
-        """Mix an sRGB float (h, w, 3) layer over the canvas."""
-        import cv2
-
-        big = cv2.resize(layer.astype(np.float32), (2 * self.w, 2 * self.h), interpolation=cv2.INTER_LINEAR)
-        self.img = np.clip(self.img * (1 - alpha) + 255 * big * alpha, 0, 255).astype(np.uint8)
-
     def modulate(self, gain: np.ndarray):
         """Multiply by an (h, w) gain (paper grain, dirt)."""
         import cv2

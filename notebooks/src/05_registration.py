@@ -30,6 +30,7 @@ frame = 1  # sequence only: source frame t, target t + 1, and t - 1 feeds the pr
 depth_source = "gt"  # sequence only: depth maps read, gt (exact depth_gt) or sensor (the simulated sensor)
 speed = 3.0  # procedural box only: motion per frame as a multiple of the tracker tests motion
 train_steps = 200  # Gaussian training steps per frame, smoke uses at most 20
+register_on = "initial"  # centres registered: initial (SH-initialised, the method) or trained (the paper)
 voxel = 0.02  # FPFH voxel in metres at the reference object diagonal of 0.2 m
 ransac_confidence = 0.999  # RANSAC stops once it is this sure to have drawn an all-inlier sample
 scale_to_object = True  # scale every distance by the object diagonal over 0.2 m
@@ -79,14 +80,14 @@ else:
     vertices = scene.box_mesh()[0]
 config = build_config("fast", overrides={
     "seed": seed, "points.source": "sensor", "gaussians.train.device": device,
-    "gaussians.train.steps": min(train_steps, 20) if smoke else train_steps,
+    "gaussians.train.steps": min(train_steps, 20) if smoke else train_steps, "coarse.register_on": register_on,
     "coarse.registration.voxel": voxel, "coarse.registration.normal_radius": 2 * voxel,
     "coarse.registration.fpfh_radius": 5 * voxel, "coarse.registration.ransac_distance": 2.5 * voxel,
     "coarse.registration.icp_distance": voxel, "coarse.registration.ransac_confidence": ransac_confidence,
     "coarse.registration.scale_to_object": scale_to_object})
 models = [build_frame_model(lf, config) for lf in lfs]
-src, src_rgb = models[1].registration_points()
-tgt, tgt_rgb = models[2].registration_points()
+src, src_rgb = models[1].registration_points(register_on)  # the points coarse_motion registers
+tgt, tgt_rgb = models[2].registration_points(register_on)
 rel_true = poses[2] @ invert_rigid(poses[1])
 K = lfs[1].K
 print(f"{lfs[1].S}x{lfs[1].T} views of {lfs[1].W}x{lfs[1].H} px; Gaussians per frame:",
@@ -217,9 +218,11 @@ nb.savefig(fig, "overlay_stages",
 # answer is rough — often degrees off — and colored ICP does the fine work.
 #
 # Registration is only as good as the points. Gaussian training optimises the *images*, and it
-# lets the centres drift off the surface: in the top view, the box faces are bands several
-# millimetres thick, and the two frames' bands differ. Set `train_steps = 0` to register the
-# SH-initialised centres, which still lie on the surface, and compare the ICP row.
+# lets the centres drift off the surface: with `register_on = "trained"` (the paper's choice) the
+# box faces in the top view become bands several millimetres thick, and the two frames' bands
+# differ. That is why the method registers the SH-initialised centres, which still lie on the
+# surface (`coarse.register_on = "initial"`, the default); set `register_on = "trained"` and
+# compare the ICP row.
 
 # %% [markdown]
 # ## The voxel size and `scale_to_object`
@@ -273,7 +276,7 @@ nb.savefig(fig, "voxel_variants", caption="Frame t's points left for FPFH at eac
 # motion leaves a small prediction error.)
 
 # %%
-prev, prev_rgb = models[0].registration_points()
+prev, prev_rgb = models[0].registration_points(register_on)
 prediction = register_point_clouds(prev, src, prev_rgb, src_rgb, reg_config).transform
 runs = {}
 for start_name, init in (("no motion", np.eye(4)), ("prediction", prediction)):
@@ -324,7 +327,7 @@ nb.savefig(fig, "overlay_prediction",
 #   error changes?
 # * `speed = 1` (the tracker tests' slow motion) and `speed = 6`: when does ICP from no motion stop
 #   being enough, and does the prediction rescue it?
-# * `train_steps = 0` against `train_steps = 200` (with `smoke = False`): how much does training
+# * `register_on = "trained"` against `"initial"` (with `smoke = False`): how much does training
 #   cost the registration, and does the prediction still help?
 # * `smoke = False`: 9×9 views of 128×96 px and full Gaussian training, or `path` set to a LiFT
 #   sequence (with `object_poses/`, `depth/`, masks and `object.ply`).

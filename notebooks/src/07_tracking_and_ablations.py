@@ -43,14 +43,15 @@ from lift_nb.synthetic.procedural import ProceduralScene, procedural_trajectory,
 from lift_nb.harness.run import track_sequence
 
 out = nb.setup(out_dir, seed=seed)
-options = {"preset": preset, "depth": depth, "seed": seed}
+options = {"preset": preset, "points.source": depth, "seed": seed}  # method options: dotted config paths
 if smoke:
     sequence = str(out / "_tmp" / "procedural_seq")
     runs_dir = str(out / "_tmp" / "runs")
     if not Path(sequence, "metadata.json").is_file():
         write_procedural_sequence(sequence, 3, ProceduralScene(size=(64, 48), views=(5, 5), fov_deg=26),
                                   procedural_trajectory(3, step_t=(0.003, 0.0, 0.0), step_rotvec=(0.0, 0.03, 0.0)))
-    options.update(depth="sensor", train_steps=10, refine_steps=4, max_gaussians=600)
+    options.update({"points.source": "sensor", "gaussians.train.steps": 10, "refine.steps": 4,
+                    "gaussians.init.max_gaussians": 600})
 seq = LiftSequence(sequence)
 print(f"{Path(sequence).name}: {len(seq)} frames of {seq.S}x{seq.T} views")
 

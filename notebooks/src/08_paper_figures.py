@@ -41,7 +41,8 @@ if smoke:
     for name, step in (("slide", (0.003, 0.0, 0.0)), ("depth", (0.0, 0.0, 0.004))):
         if not Path(suite_dir, name, "metadata.json").is_file():
             write_procedural_sequence(Path(suite_dir) / name, 3, scene, procedural_trajectory(3, step_t=step))
-    tiny = {"depth": "sensor", "train_steps": 8, "refine_steps": 3, "max_gaussians": 500}
+    tiny = {"points.source": "sensor", "gaussians.train.steps": 8, "refine.steps": 3,
+            "gaussians.init.max_gaussians": 500}
     run_bench(suite_dir, ["lift", "lift-icp-only", "icp", "colored-icp"], bench_dir, "sensor",
               options={"lift": tiny, "lift-icp-only": tiny})
     run_bench(suite_dir, ["lift", "icp"], bench_dir, "gt", options={"lift": tiny})

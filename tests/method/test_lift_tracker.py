@@ -49,13 +49,31 @@ def test_every_mode_tracks_the_procedural_box(sequence, mode):
         assert set(info["seconds"]) >= {"segment", "points", "register", "total"}
 
 
+@pytest.mark.parametrize("ablation", ["full", "icp-only"])
+def test_the_paper_preset_tracks_the_procedural_box(sequence, ablation):
+    """The paper's method (no motion prior, FPFH + RANSAC + colored ICP on the trained centres with DC
+    features, L_t supervision) at a tiny budget on all views of the small rig."""
+    scene, poses, lfs = sequence
+    cfg = build_config("paper", ablation, {**TINY, "gaussians.train.max_side": None, "refine.max_side": None})
+    assert cfg.coarse.selection == "global" and not cfg.tracking.constant_velocity
+    est, infos = _track(LiftTracker(cfg), poses, lfs)
+    V, _ = scene.box_mesh()
+    add = add_errors(est, poses, V)
+    still = add_errors(np.repeat(poses[:1], 3, 0), poses, V)
+    assert np.all(add[1:] < 0.35 * still[1:]), (ablation, add, still)
+    assert all(info["registration"]["chosen"] == "global" and info["registration"]["local_fitness"] is None
+               for info in infos)
+
+
 def test_colourless_mode_really_starts_without_colour(sequence):
     from lift_nb.method import build_frame_model
 
     _, _, lfs = sequence
     cfg = _tiny("no-sh-init", **{"gaussians.train.steps": 0})
-    g = build_frame_model(lfs[0], cfg).gaussians
-    assert float(g.sh.abs().max()) == 0.0
+    model = build_frame_model(lfs[0], cfg)
+    assert float(model.gaussians.sh.abs().max()) == 0.0
+    _, colours = model.registration_points("initial")  # registration sees no SH-fit colour either
+    assert np.all(colours == colours[0])
     g_init = build_frame_model(lfs[0], _tiny("no-online-training")).gaussians
     assert float(g_init.sh[:, 0].abs().mean()) > 0.05  # the SH fit put colour into DC
 

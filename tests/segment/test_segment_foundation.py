@@ -151,3 +151,29 @@ def test_foundation_needs_text_or_box(models, small_lf):
                            models=models)
     with pytest.raises(LiftDataError, match="text prompt or a box"):
         segment_lightfield(small_lf, "foundation", config=FoundationConfig(device="cpu"), models=models)
+
+
+def test_lift_track_runs_the_foundation_backend_from_a_model_dir(tiny_model_dir, tmp_path, capsys):
+    """`lift track --segmentation foundation --model-dir DIR` loads the models once from the folder
+    and segments every frame with them (the tiny random models: the masks are arbitrary, so only the
+    plumbing is checked; icp-only keeps it cheap)."""
+    import json
+
+    from lift_nb.cli import main
+    from lift_nb.synthetic.procedural import ProceduralScene, procedural_trajectory, write_procedural_sequence
+
+    seq = write_procedural_sequence(tmp_path / "seq", 2, ProceduralScene(size=(48, 36), views=(5, 5)),
+                                    procedural_trajectory(2))
+    out = tmp_path / "run"
+    rc = main(["track", str(seq), "--out", str(out), "--method", "lift-icp-only", "--depth", "sensor",
+               "--depth-source", "gt", "--segmentation", "foundation", "--model-dir", str(tiny_model_dir),
+               "--prompt", "box", "--set", "segment.foundation.device=cpu",
+               "--set", "segment.foundation.box_threshold=0", "--set", "segment.foundation.text_threshold=0"])
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "AttributeError" not in err
+    assert rc == 0, err
+    records = [json.loads(line) for line in (out / "frames.jsonl").read_text().splitlines()]
+    assert [r["info"]["segment"]["backend"] for r in records] == ["foundation", "foundation"]
+    assert records[0]["info"]["segment"]["seed"] == "text" and records[1]["info"]["segment"]["seed"] == "previous"
+    run = json.loads((out / "run.json").read_text())
+    assert run["config"]["segment"]["foundation"]["model_dir"] == str(tiny_model_dir)
