@@ -31,7 +31,7 @@ from ..segment.foundation import FoundationConfig
 from ..segment.lf_grabcut import LFGrabCutConfig
 
 HYPOTHESES = ("prediction", "centroid", "local", "global")  # coarse motion hypotheses (pipeline.coarse_motion)
-SEGMENTATIONS = ("gt", "lf-grabcut", "foundation")
+SEGMENTATIONS = ("auto", "gt", "lf-grabcut", "foundation")
 POINT_SOURCES = ("lightfield", "sensor")
 
 
@@ -40,15 +40,17 @@ class SegmentConfig(ConfigNode):
     """Masks in every subview (paper §3.1, first step).
 
     Attributes:
-        backend: "gt" (the dataset's masks), "lf-grabcut" (weight-free; frame 0 from the prompt or
-            the nearest compact disparity layer, later frames seeded by the previous masks) or
-            "foundation" (Grounding DINO + SAM2 from local weights, see foundation.model_dir).
-        prompt: centre-view prompt of frame 0: text (foundation), or None (automatic / the sequence's).
+        backend: "auto" (the dataset's masks when the frame has them, else "lf-grabcut"), "gt" (the
+            dataset's masks), "lf-grabcut" (weight-free; frame 0 from the prompt or the nearest
+            compact disparity layer, later frames seeded by the previous masks) or "foundation"
+            (Grounding DINO + SAM2 from local weights, see foundation.model_dir).
+        prompt: centre-view prompt of frame 0: "x0,y0,x1,y1" (a box, pixels), "x,y" (a point), text
+            (foundation), or None (automatic; foundation: the sequence's gdino_prompt.txt).
         lf_grabcut: settings of the weight-free backend.
         foundation: settings of the foundation backend (model_dir, device, thresholds).
     """
 
-    backend: str = "gt"
+    backend: str = "auto"
     prompt: str | None = None
     lf_grabcut: LFGrabCutConfig = field(default_factory=LFGrabCutConfig)
     foundation: FoundationConfig = field(default_factory=FoundationConfig)

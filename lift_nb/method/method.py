@@ -14,7 +14,7 @@ import numpy as np
 from ..errors import LiftDataError
 from ..harness.base import Frame, Method, Option
 from ..harness.registry import register_method, register_variant
-from .config import POINT_SOURCES, SEGMENTATIONS, LiftConfig
+from .config import SEGMENTATIONS, LiftConfig
 from .presets import ABLATION_HELP, ABLATIONS, PRESETS, build_config
 from .tracker import LiftTracker
 
@@ -89,4 +89,4 @@ for _ablation in ABLATIONS:
     if _ablation != "full":
         register_variant(f"lift-{_ablation}", "lift", {"ablation": _ablation}, ABLATION_HELP[_ablation])
 
-__all__ = ["LiftMethod", "SHORTCUTS", "lift_config", "POINT_SOURCES"]
+__all__ = ["LiftMethod", "SHORTCUTS", "lift_config"]

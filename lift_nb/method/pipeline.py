@@ -91,6 +91,8 @@ def _is_plain(v) -> bool:
 def segment_frame(ctx: FrameContext, previous_masks: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
     """Masks in every subview (node ``segment``); sets ``ctx.lf`` to the light field with them.
 
+    Backend "auto" takes the frame's own masks (the dataset's) when it has them, else "lf-grabcut".
+
     Args:
         ctx: the frame.
         previous_masks: (S, T, H, W) bool masks of the previous frame (they seed lf-grabcut and
@@ -104,8 +106,9 @@ def segment_frame(ctx: FrameContext, previous_masks: np.ndarray | None = None) -
     """
     cfg, lf = ctx.config.segment, ctx.lf
     t0 = time.perf_counter()
-    info: dict = {"backend": cfg.backend}
-    if cfg.backend == "gt":
+    backend = cfg.backend if cfg.backend != "auto" else ("gt" if lf.masks is not None else "lf-grabcut")
+    info: dict = {"backend": backend}
+    if backend == "gt":
         if lf.masks is None:
             raise LiftDataError("segmentation 'gt' needs the sequence's masks/ (none for this frame)",
                                 lf.meta.get("path"))
@@ -113,7 +116,7 @@ def segment_frame(ctx: FrameContext, previous_masks: np.ndarray | None = None) -
     else:
         from ..segment import segment_lightfield
 
-        if cfg.backend == "foundation":
+        if backend == "foundation":
             f = cfg.foundation
             models = _foundation_models(f.model_dir, f.detector, f.segmenter, f.device)
             backend_cfg, extra = f, {"models": models}
@@ -121,7 +124,7 @@ def segment_frame(ctx: FrameContext, previous_masks: np.ndarray | None = None) -
         else:
             backend_cfg, extra = cfg.lf_grabcut, {}
             disparity = ctx.dense_disparity() if cfg.lf_grabcut.disparity_source in ("auto", "estimate") else None
-        res = segment_lightfield(lf, backend=cfg.backend, prompt=cfg.prompt, config=backend_cfg,
+        res = segment_lightfield(lf, backend=backend, prompt=cfg.prompt, config=backend_cfg,
                                  previous=previous_masks, disparity=disparity, **extra)
         masks = res.masks
         info.update({k: v for k, v in res.info.items() if _is_plain(v)})

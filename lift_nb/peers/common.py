@@ -46,6 +46,12 @@ class PeerConfig(ConfigNode):
     max_jump_deg: float = 60.0
     max_jump_m: float = 0.1
 
+    def check(self) -> None:
+        if self.min_points < 3 or self.outlier_neighbours < 1:
+            raise LiftDataError("min_points must be >= 3 and outlier_neighbours >= 1")
+        if not (self.max_jump_deg > 0 and self.max_jump_m > 0 and self.outlier_std > 0 and self.depth_band >= 0):
+            raise LiftDataError("max_jump_deg, max_jump_m and outlier_std must be > 0 and depth_band >= 0")
+
 
 @dataclass
 class Observation:

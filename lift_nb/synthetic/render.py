@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..config import ConfigNode
 from ..geometry import unproject
 from .environment import DEFAULT_LIGHTS, Room
 from .lighting import LightCache, ao_occlusion, light_occlusion, visibility_and_ao
@@ -38,7 +39,7 @@ __all__ = ["RenderConfig", "Camera", "ViewState", "LightFieldRender", "LightFiel
 
 
 @dataclass
-class RenderConfig:
+class RenderConfig(ConfigNode):
     """How the RGB subviews are rendered.
 
     Attributes:

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..config import ConfigNode
 from ..geometry import unproject
 from .environment import dot_pattern
 from .render import Camera
@@ -27,7 +28,7 @@ from .shading import Lighting, shade
 
 
 @dataclass
-class SensorConfig:
+class SensorConfig(ConfigNode):
     """Active-stereo sensor parameters (metres unless stated).
 
     Attributes:

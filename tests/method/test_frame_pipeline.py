@@ -3,6 +3,7 @@ the tracker's own frame model (one frame, one pipeline)."""
 
 from __future__ import annotations
 
+import json
 import shutil
 
 import numpy as np
@@ -88,8 +89,13 @@ def test_cli_prints_its_report_and_reports_bad_input(tiny_seq, tmp_path, capsys)
     shutil.copytree(tiny_seq, copy)
     for m in copy.glob("LF_*/masks"):
         shutil.rmtree(m)
-    rc = main(["splat", str(copy), "--out", str(tmp_path / "x.ply"), "--depth", "sensor"])
+    rc = main(["splat", str(copy), "--out", str(tmp_path / "x.ply"), "--depth", "sensor", "--segmentation", "gt"])
     assert rc == 2 and "masks" in capsys.readouterr().err
+    # the default segmentation, "auto", falls back to the weight-free backend without masks
+    rc = main(["splat", str(copy), "--out", str(tmp_path / "auto.ply"), "--depth", "sensor", "--json",
+               "--train-steps", "2"])
+    report = json.loads(capsys.readouterr().out)
+    assert rc == 0 and report["segment"]["backend"] == "lf-grabcut" and report["n_gaussians"] > 50
     rc = main(["splat", str(tiny_seq), "--out", str(tmp_path / "x.ply"), "--frame", "7"])
     assert rc == 2 and "out of range" in capsys.readouterr().err
     rc = main(["splat", str(tiny_seq), "--out", str(tmp_path / "x.ply"), "--set", "gaussians.train.stepz=3"])

@@ -59,3 +59,21 @@ def test_icp_only_variant_runs_through_the_loop(seq, tmp_path):
     assert res.complete and res.metrics["ADDS_AUC"] > 0.9
     rec = json.loads((tmp_path / "icp" / "frames.jsonl").read_text().splitlines()[1])
     assert "refine" not in rec["info"]
+
+
+def test_cli_set_reaches_any_setting_and_run_json_records_the_resolved_tree(seq, tmp_path, capsys):
+    from lift_nb.cli import main
+
+    out = tmp_path / "cli"
+    sets = ["points.source=sensor", "gaussians.train.steps=4", "refine.steps=2", "refine.views_per_step=2",
+            "coarse.registration.voxel=0.03", "seed=5"]
+    rc = main(["track", str(seq), "--out", str(out), "--max-frames", "2", *sum((["--set", s] for s in sets), [])])
+    assert rc == 0, capsys.readouterr().err
+    run = json.loads((out / "run.json").read_text())
+    cfg = run["config"]
+    assert cfg["refine"]["views_per_step"] == 2 and cfg["coarse"]["registration"]["voxel"] == 0.03
+    assert cfg["refine"]["seed"] == cfg["gaussians"]["train"]["seed"] == cfg["coarse"]["registration"]["seed"] == 5
+    assert run["preset"] == "fast" and run["overrides"]["refine.views_per_step"] == "2"
+    rc = main(["track", str(seq), "--out", str(tmp_path / "bad"), "--set", "refine.view_per_step=2"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "did you mean refine.views_per_step" in err and "Traceback" not in err
