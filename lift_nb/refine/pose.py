@@ -69,6 +69,7 @@ class RefineConfig(ConfigNode):
     backend: str = "auto"  # rasterizer backend
     torch_threads: int | None = 1  # torch intra-op threads while refining (None: leave alone); see design.md#threads
     max_side: int | None = None
+    stop_below: float | None = 1e-6  # on fixed views: stop once the decayed rates bound all later pose updates below this
     seed: int | None = None
 
     def check(self) -> None:
@@ -179,6 +180,34 @@ def refine_relative_pose(prev: Gaussians, curr: Gaussians, views_prev: ViewSet, 
         return _refine(prev, curr, views_prev, views_curr, rel_init, config or RefineConfig(), callback)
 
 
+def remaining_pose_update(step: int, cfg: RefineConfig) -> float:
+    """An upper bound on how far every later step can still move any pose coordinate (rad or m).
+
+    Adam moves a coordinate by at most its learning rate per step when (1 − β1) ≤ sqrt(1 − β2)
+    (Kingma & Ba 2015, §2.1; here 0.1 and 0.1), so the bound is the sum of the scheduled pose
+    learning rates from `step` to the last step.
+
+    >>> cfg = RefineConfig(steps=400, lr=1e-3, decay_every=20, decay_gamma=0.1, translation_lr_scale=0.1)
+    >>> remaining_pose_update(80, cfg) > 1e-6 > remaining_pose_update(100, cfg)
+    True
+    """
+    scale = max(1.0, cfg.translation_lr_scale)
+    return float(sum(cfg.lr * scale * cfg.decay_gamma ** (j // cfg.decay_every) for j in range(step, cfg.steps)))
+
+
+def _settled(step: int, cfg: RefineConfig, n_views: int) -> bool:
+    """Whether the remaining steps cannot change the result by more than ``cfg.stop_below``.
+
+    Only when every step renders the same views (``views_per_step`` None or all of them, as the
+    paper does): later steps then move the pose, and with the same decayed rates the appearance, so
+    little that their losses equal the last one's up to near-ties, and the min-loss pose is the same
+    to ``stop_below``. With random view subsets the losses of later steps differ by which views they
+    drew, so every step is run.
+    """
+    same_views = cfg.views_per_step is None or cfg.views_per_step >= n_views
+    return cfg.stop_below is not None and same_views and remaining_pose_update(step, cfg) < cfg.stop_below
+
+
 def _refine(prev, curr, views_prev, views_curr, rel_init, cfg: RefineConfig, callback) -> RefineResult:
     if cfg.supervision not in SUPERVISION:
         raise LiftDataError(f"supervision must be one of {SUPERVISION}, got {cfg.supervision!r}")
@@ -234,7 +263,7 @@ def _refine(prev, curr, views_prev, views_curr, rel_init, cfg: RefineConfig, cal
         history.append(torch.linalg.inv(A.detach()).double().numpy())
         if callback is not None:
             callback(step, losses[-1], history[-1])
-        if step == cfg.steps:
+        if step == cfg.steps or _settled(step, cfg, len(views_prev)):
             break  # the last pose is evaluated, not stepped past
         opt.zero_grad(set_to_none=True)
         loss.backward()

@@ -20,6 +20,7 @@ bench_dir = "reports/bench"  # what lift bench wrote
 suite_dir = "data/synthetic"  # the sequences (for the qualitative figure)
 depth_sources = ["sensor", "gt"]  # bench tables drawn; the first also gives Table 3 and the qualitative figure
 qualitative_sequence = "box_shiny_slide"  # sequence of the qualitative figure
+departures_csv = "reports/departures/departures.csv"  # what benchmarks/departures.py wrote
 
 # %%
 import csv
@@ -135,6 +136,43 @@ else:
     print(f"sequence {seq_path} not found: run make data, then lift bench")
 
 # %% [markdown]
+# ## Departures from the paper, one at a time
+#
+# `benchmarks/departures.py` runs the `paper` preset (every departure switched back, at a reduced CPU
+# budget), then one departure at a time switched to what `fast` does (docs/departures.md lists them).
+# The bars are the mean ADD AUC of each row; the line is the `paper` row. In smoke mode three rows run
+# on the tiny procedural sequence.
+
+# %%
+from lift_nb.harness import departures
+
+if smoke:
+    tiny_budget = {**departures.BUDGET, "gaussians.train.steps": 8, "refine.steps": 3, "gaussians.init.max_gaussians": 500,
+                   "points.source": "sensor"}
+    table, _same = departures.rows(tiny_budget)
+    table = {k: table[k] for k in ("paper", "paper + motion-prior", "paper + both-frame-supervision")}
+    dep_out = out / "_tmp" / "departures"
+    results, failures, seconds = departures.run_departures([Path(suite_dir) / "slide"], dep_out, table, 3)
+    departures.write_report(results, list(table), ["slide"], dep_out, 3, failures, seconds, 1, [])
+    departures_csv = str(dep_out / "departures.csv")
+if Path(departures_csv).is_file():
+    dep = [r for r in departures.read_csv(departures_csv) if r["sequence"] == "mean" and r["ADD_AUC"] is not None]
+    fig, ax = plt.subplots(figsize=(7, 0.35 * len(dep) + 1))
+    ax.barh([r["row"] for r in dep][::-1], [r["ADD_AUC"] for r in dep][::-1], color="tab:blue")
+    base = next((r["ADD_AUC"] for r in dep if r["row"] == "paper"), None)
+    if base is not None:
+        ax.axvline(base, color="k", lw=1, ls="--", label="paper")
+        ax.legend(loc="lower right")
+    ax.set_xlabel("mean ADD AUC")
+    ax.set_xlim(min(r["ADD_AUC"] for r in dep) - 0.05, 1.0)
+    fig.tight_layout()
+    nb.savefig(fig, "departures", caption="Mean ADD AUC of the paper preset with one departure at a time "
+               "(benchmarks/departures.py); dashed: the paper row")
+else:
+    print(f"{departures_csv} not found: run python benchmarks/departures.py")
+
+# %% [markdown]
 # ## What to try
 # * `depth_sources = ["gt"]`: Table 3 and the qualitative figure on exact depth.
+# * One departure by hand: `lift track SEQ --preset paper --set coarse.register_on=initial`.
 # * Compare shiny and diffuse twins (`box_shiny_slide` / `box_diffuse_slide`) in Table 1.

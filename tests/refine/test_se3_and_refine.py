@@ -103,3 +103,26 @@ def test_joint_loss_is_the_refinement_objective_and_ranks_motions(two_frames):
         joint_loss(g0, g1, v0, None, rel_true, RefineConfig(supervision="both"))
     with pytest.raises(LiftDataError, match="finite"):
         joint_loss(g0, g1, v0, v1, np.full((4, 4), np.nan))
+
+
+def test_refinement_stops_when_the_schedule_cannot_move_the_pose(two_frames):
+    """With the paper's StepLR the pose stops moving long before the last step: stopping once the
+    remaining learning rates bound every update below 1e-6 keeps the same pose (to 1e-6) for a
+    fraction of the rasterizer calls. All views every step, as the paper does (with random view
+    subsets every step is run); the decay is every 4 steps here to keep the test small."""
+    from lift_nb.refine.pose import remaining_pose_update
+
+    g0, g1, v0, v1, rel_true = two_frames
+    rel_init = make_pose(rotvec_to_matrix([0.0, 0.0, np.radians(1.0)]), [0.0015, -0.001, 0.0]) @ rel_true
+    base = dict(steps=80, views_per_step=None, decay_every=4, decay_gamma=0.1, supervision="t")
+    full = refine_relative_pose(g0, g1, v0, v1, rel_init, RefineConfig(**base, stop_below=None))
+    short = refine_relative_pose(g0, g1, v0, v1, rel_init, RefineConfig(**base, stop_below=1e-6))
+    assert len(full.losses) == 81 and len(short.losses) < 81 / 3
+    assert remaining_pose_update(len(short.losses) - 1, RefineConfig(**base)) < 1e-6
+    np.testing.assert_allclose(short.rel, full.rel, atol=1e-6)
+    # every later pose of the full run is within the bound of the last pose the short run evaluated
+    last = short.rel_history[-1]
+    assert max(np.abs(h - last).max() for h in full.rel_history[len(short.losses):]) < 1e-6
+    # random view subsets: no early stop
+    sampled = refine_relative_pose(g0, g1, v0, v1, rel_init, RefineConfig(**{**base, "views_per_step": 4}))
+    assert len(sampled.losses) == 81
