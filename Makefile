@@ -9,11 +9,10 @@ PIP    := $(VENV)/bin/pip -q --disable-pip-version-check
 STAMP  := $(VENV)/.installed
 export HF_HUB_OFFLINE := 1
 export TRANSFORMERS_OFFLINE := 1
-export MPLBACKEND := Agg
 export VTK_DEFAULT_OPENGL_WINDOW := vtkEGLRenderWindow
 export PYTHONWARNINGS := ignore::DeprecationWarning
 
-.PHONY: demo test lab data reports reports-smoke notebooks benchmarks clean-venv syslibs
+.PHONY: demo test lab browser data bench reports reports-smoke notebooks benchmarks clean-venv syslibs
 
 $(STAMP): requirements.txt pyproject.toml
 	@$(MAKE) --no-print-directory syslibs
@@ -39,12 +38,26 @@ syslibs:
 demo: $(STAMP)
 	$(PY) -m lift_nb.demo
 
-test: $(STAMP)
+# Debian's chromium for the real-browser test (tests/browser/), when root and missing (~100 MB, ~30 s);
+# without it (not root, no network) that one test skips and says why.
+browser:
+	@if ! command -v chromium >/dev/null && [ ! -x /usr/lib/chromium/chromium ]; then \
+	  if [ "$$(id -u)" = "0" ] && command -v apt-get >/dev/null; then \
+	    echo "installing chromium (for tests/browser) ..."; \
+	    (apt-get install -y -qq --no-install-recommends chromium || (apt-get update -qq && \
+	      apt-get install -y -qq --no-install-recommends chromium)) >/dev/null 2>&1 || \
+	      echo "warning: apt-get install chromium failed: the browser test will skip"; \
+	  else echo "note: chromium is missing and cannot be installed (not root): the browser test will skip"; fi; \
+	fi
+
+test: $(STAMP) browser
 	$(PY) tools/build_notebooks.py --check
 	$(PY) -m pytest -q
 
+# A free loopback port, --allow-root only as root, the URL printed; figures inline (no MPLBACKEND here:
+# lift_nb.notebook.setup picks inline under JupyterLab, Agg headless).
 lab: $(STAMP)
-	$(VENV)/bin/jupyter lab --no-browser --ip=127.0.0.1 notebooks/
+	$(PY) -m lift_nb.lab
 
 notebooks: $(STAMP)
 	$(PY) tools/build_notebooks.py
@@ -52,7 +65,15 @@ notebooks: $(STAMP)
 data: $(STAMP)
 	$(PY) -m lift_nb.synthetic.suite --out data/synthetic
 
-# Full run regenerates the committed reports/; SMOKE=1 (or reports-smoke) runs tiny data into reports/_smoke/.
+# The lift bench runs that notebooks 07 and 08 read (reports/bench/runs/, not committed; needs
+# `make data`; resumable: rerun after an interruption). Commands as in reports/bench/README.md.
+bench: $(STAMP)
+	$(VENV)/bin/lift bench data/synthetic --methods icp,colored-icp,rgbd-odometry,cv-odometry --out reports/bench --depth-source sensor
+	$(VENV)/bin/lift bench data/synthetic --methods icp,colored-icp,rgbd-odometry,cv-odometry --out reports/bench --depth-source gt
+	LIFT=$(VENV)/bin/lift benchmarks/bench_lift_suite.sh data/synthetic reports/bench
+
+# Full run regenerates the committed reports/ from data/ and the bench runs (on a clean clone it stops
+# in one line naming `make data` / `make bench`); SMOKE=1 (or reports-smoke) runs tiny data into reports/_smoke/.
 reports: $(STAMP)
 	$(VENV)/bin/lift reports $(if $(SMOKE),--smoke,)
 

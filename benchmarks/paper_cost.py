@@ -49,6 +49,8 @@ def stage_costs(seq_path: str, preset: str, steps: int) -> dict:
         cloud, _ = frame_points(ctx)
         out.setdefault("points", []).append(time.process_time() - c)
         costs = []
+        ctx.config = cfg_with(1)
+        frame_gaussians(ctx, cloud)  # warm-up: compiles the rasterizer kernels, not counted
         for n in (1, 1 + steps):
             ctx.config = cfg_with(n)
             c = time.process_time()
@@ -64,28 +66,35 @@ def stage_costs(seq_path: str, preset: str, steps: int) -> dict:
     rel, _ = coarse_motion(models[0], models[1], np.eye(4), cfg, views)
     out["coarse"] = time.process_time() - c
     costs = []
+    refine_motion(models[0], models[1], rel, cfg_with(1), views)  # warm-up
     for n in (1, 1 + steps):
         c = time.process_time()
         refine_motion(models[0], models[1], rel, cfg_with(n), views)
         costs.append(time.process_time() - c)
     out["refine_per_step"] = (costs[1] - costs[0]) / steps
     mean = {k: (sum(v) / len(v) if isinstance(v, list) else v) for k, v in out.items()}
+    from lift_nb.refine.pose import _settled
+
+    # steps the refinement really runs: the paper's fixed views stop once the schedule cannot move the pose
+    run = next((s for s in range(full.refine.steps + 1) if s == full.refine.steps or _settled(s, full.refine, 10**9)))
+    mean["refine_steps_run"] = run
     mean["frame"] = (mean["points"] + mean["init"] + mean["train_per_step"] * out["train_steps"]
-                     + mean["coarse"] + mean["refine_per_step"] * out["refine_steps"])
+                     + mean["coarse"] + mean["refine_per_step"] * run)
     return mean
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--sequence", default="data/synthetic/box_shiny_slide")
-    p.add_argument("--steps", type=int, default=3)
+    p.add_argument("--steps", type=int, default=3, help="timed steps of the paper preset (fast: 10x as many)")
     p.add_argument("--out", default="reports/paper_cost.md")
     args = p.parse_args(argv)
     if not Path(args.sequence, "metadata.json").is_file():
         print(f"{args.sequence}: no LiFT sequence; run `make data` first")
         return 2
     load = os.getloadavg()[0]
-    rows = {preset: stage_costs(args.sequence, preset, args.steps) for preset in ("fast", "paper")}
+    rows = {preset: stage_costs(args.sequence, preset, args.steps * (10 if preset == "fast" else 1))
+            for preset in ("fast", "paper")}
     lines = ["# Cost of one tracked frame: fast and paper presets", "",
              f"`python benchmarks/paper_cost.py --sequence {args.sequence} --steps {args.steps}`: one tracked frame "
              f"(0 → 1) with each preset's settings, {args.steps} training and refinement steps timed and scaled "
@@ -95,10 +104,12 @@ def main(argv=None) -> int:
              "per frame |", "|---|---|---|---|---|---|---|"]
     for preset, r in rows.items():
         lines.append(f"| {preset} | {r['points']:.1f} | {r['init']:.1f} | {r['train_per_step']:.3f} × "
-                     f"{r['train_steps']} | {r['coarse']:.1f} | {r['refine_per_step']:.3f} × {r['refine_steps']} | "
-                     f"{r['frame']:.0f} s ({r['frame'] / 3600:.2f} h) |")
+                     f"{r['train_steps']} | {r['coarse']:.1f} | {r['refine_per_step']:.3f} × {r['refine_steps_run']} "
+                     f"(of {r['refine_steps']}) | {r['frame']:.0f} s ({r['frame'] / 3600:.2f} h) |")
     ratio = rows["paper"]["frame"] / rows["fast"]["frame"]
-    lines += ["", f"The paper preset costs {ratio:.0f}× the fast preset per frame on this CPU."]
+    lines += ["", f"The paper preset costs {ratio:.0f}× the fast preset per frame on this CPU. Its refinement on "
+              "fixed views stops once the decayed learning rates cannot move the pose by 1e-6 "
+              "(`refine.stop_below`), so it runs the steps shown of the 400."]
     Path(args.out).write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0

@@ -1,30 +1,107 @@
-"""Glue for the notebooks: interactive or headless, and where figures go.
+"""Glue for the notebooks: interactive or headless, where the repository is, and where figures go.
 
-Open3D-tutorial style: every notebook calls `setup(out_dir)` once. Under CI, papermill or any
-non-interactive run (`CI` set, or `interactive=False`), widgets and 3D views fall back to saved PNGs.
+Open3D-tutorial style: every notebook calls `setup(out_dir)` once. It decides, once, how figures
+show (see :func:`decide_interactive`):
+
+* **interactive** — a person at JupyterLab (or any frontend that can answer `input()`): matplotlib's
+  inline backend, so figures render in the notebook, and widgets / 3D views are displayed.
+* **headless** — papermill, nbclient, `lift reports`, CI, a plain `python` run: matplotlib's Agg
+  backend (no display needed); widgets and 3D windows are replaced by the PNGs the notebook saves.
+
+`setup` also moves the kernel to the repository root (:func:`repo_root`), wherever the kernel was
+started (JupyterLab starts it in `notebooks/`), so the notebooks' relative paths (`reports/...`,
+`../shared/data/...`) mean the same in Lab, under papermill and in CI.
 """
 
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
-_STATE = {"out_dir": Path("reports/_scratch"), "interactive": False}
+_STATE = {"out_dir": Path("reports/_scratch"), "interactive": False, "backend": None}
+
+
+def _looks_like_repo(p: Path) -> bool:
+    return (p / "lift_nb" / "__init__.py").is_file() and (p / "notebooks").is_dir()
+
+
+def repo_root(start: str | Path | None = None) -> Path:
+    """The lift_nb checkout: the first of `start` (default: the working directory) and its parents
+    that holds lift_nb/ and notebooks/, else the folder above the imported package (an editable
+    install), else the working directory (an installed package outside a checkout)."""
+    here = Path(start or os.getcwd()).resolve()
+    for p in (here, *here.parents):
+        if _looks_like_repo(p):
+            return p
+    pkg = Path(__file__).resolve().parents[1]
+    return pkg if _looks_like_repo(pkg) else here
+
+
+def decide_interactive(interactive: bool | None = None) -> bool:
+    """Whether figures and widgets are for a person (True) or saved headless (False).
+
+    In order: the argument when not None; the environment variable LIFT_INTERACTIVE (1/0); False
+    outside an IPython kernel; False when the kernel's frontend cannot take input — nbclient and
+    papermill (so `lift reports` and the notebook tests) execute with stdin disabled, while
+    JupyterLab, Notebook and VS Code enable it; True otherwise.
+    """
+    if interactive is not None:
+        return bool(interactive)
+    env = os.environ.get("LIFT_INTERACTIVE", "").strip().lower()
+    if env in ("1", "true", "yes", "on"):
+        return True
+    if env in ("0", "false", "no", "off"):
+        return False
+    kernel = _kernel()
+    if kernel is None:
+        return False
+    return bool(getattr(kernel, "_allow_stdin", False))
+
+
+def _kernel():
+    """The running ipykernel, or None (plain Python, a terminal IPython)."""
+    if "IPython" not in sys.modules:
+        return None
+    try:
+        from IPython import get_ipython
+
+        ip = get_ipython()
+    except Exception:  # noqa: BLE001 (IPython missing or broken: not a kernel)
+        return None
+    return getattr(ip, "kernel", None) if ip is not None else None
+
+
+def _use_backend(interactive: bool) -> str:
+    """Select matplotlib's backend: inline under a kernel with a person at it, Agg otherwise."""
+    import matplotlib
+
+    if interactive and _kernel() is not None:
+        from IPython import get_ipython
+
+        get_ipython().run_line_magic("matplotlib", "inline")
+    else:
+        matplotlib.use("Agg", force=True)
+    return matplotlib.get_backend()
 
 
 def setup(out_dir: str | Path, interactive: bool | None = None, seed: int = 0) -> Path:
-    """Create out_dir, choose interactive mode (default: off when CI is set), seed numpy and torch.
+    """Move to the repository root, create out_dir (relative paths are from the root), choose
+    interactive or headless once (:func:`decide_interactive`), seed numpy and torch.
 
     Returns:
-        The output folder as a Path.
+        The output folder as an absolute Path.
     """
     import numpy as np
 
+    root = repo_root()
+    os.chdir(root)
     out = Path(out_dir)
+    out = (out if out.is_absolute() else root / out).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    if interactive is None:
-        interactive = "CI" not in os.environ and "PAPERMILL_EXECUTION" not in os.environ
-    _STATE.update(out_dir=out, interactive=bool(interactive))
+    interactive = decide_interactive(interactive)
+    backend = _use_backend(interactive)
+    _STATE.update(out_dir=out, interactive=interactive, backend=backend)
     np.random.seed(seed)
     try:
         import torch
@@ -32,10 +109,6 @@ def setup(out_dir: str | Path, interactive: bool | None = None, seed: int = 0) -
         torch.manual_seed(seed)
     except ImportError:
         pass
-    if not interactive:
-        import matplotlib
-
-        matplotlib.use("Agg")
     return out
 
 
@@ -45,6 +118,21 @@ def is_interactive() -> bool:
 
 def out_dir() -> Path:
     return Path(_STATE["out_dir"])
+
+
+def progress(iterable=None, **kwargs):
+    """A tqdm.auto progress bar (a widget in Lab, text on stderr headless; ETA included)."""
+    from tqdm.auto import tqdm
+
+    return tqdm(iterable, **kwargs)
+
+
+def show(widget_or_figure) -> None:
+    """Display a widget (or figure) when interactive; headless runs only save figures."""
+    if widget_or_figure is not None and is_interactive():
+        from IPython.display import display
+
+        display(widget_or_figure)
 
 
 def _record_caption(filename: str, caption: str | None) -> None:

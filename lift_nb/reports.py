@@ -49,6 +49,59 @@ def load_params(params_dir: Path, stem: str) -> dict:
     return data
 
 
+# What a full run reads that a clean clone does not have, and the command that makes it (in the
+# order to run them). Times: 2 CPU cores (issue #15's measurement on a fresh machine).
+PREREQUISITES = (
+    ("data/", "make data", "the synthetic suite, about 35 min"),
+    ("reports/bench/runs", "make bench", "the lift bench runs, about 47 min; needs make data"),
+    ("../shared/data/real", "put the real light fields (HCI 4D benchmark) at ../shared/data/real",
+     "or change the path in reports/params/"),
+)
+PATH_KEYS = ("path", "sequence", "suite_dir", "runs_dir", "bench_dir")
+
+
+def missing_inputs(notebooks: list[Path], params_dir: Path, root: Path = ROOT) -> list[tuple[str, Path]]:
+    """(notebook, path) for every input a full run's parameters name that does not exist: the
+    values of PATH_KEYS, and `runs/` under a bench_dir (the notebooks read finished bench runs)."""
+    out = []
+    for nb in notebooks:
+        params = load_params(params_dir, nb.stem)
+        for key in PATH_KEYS:
+            value = params.get(key)
+            if not isinstance(value, str) or not value:
+                continue
+            paths = [Path(value)] + ([Path(value) / "runs"] if key == "bench_dir" else [])
+            for p in paths:
+                full = p if p.is_absolute() else root / p
+                if not full.exists():
+                    out.append((nb.stem, p))
+    return out
+
+
+def check_inputs(notebooks: list[Path], params_dir: Path, root: Path = ROOT) -> None:
+    """Refuse a full run in one line when its inputs are missing (a clean clone has no data/ and no
+    bench runs), naming the first command to run (see PREREQUISITES)."""
+    missing = missing_inputs(notebooks, params_dir, root)
+    if not missing:
+        return
+
+    def rank(item):
+        text = item[1].as_posix()
+        return next((k for k, (prefix, *_r) in enumerate(PREREQUISITES) if text.startswith(prefix)),
+                    len(PREREQUISITES))
+
+    nb, path = min(missing, key=rank)
+    k = rank((nb, path))
+    if k < len(PREREQUISITES):
+        _, cmd, what = PREREQUISITES[k]
+        then = " then `make bench` (about 47 min)," if cmd == "make data" and any(
+            rank(m) == 1 for m in missing) else ""
+        fix = f"run `{cmd}` first ({what}),{then} or `make reports-smoke` for the tiny-data run"
+    else:
+        fix = "create it or change the path in reports/params/"
+    raise LiftDataError(f"{len(missing)} input(s) of the full run are missing, first {path} (notebook {nb}): {fix}")
+
+
 def execute_notebook(nb_path: Path, out_dir: Path, parameters: dict, timeout: int = 3600) -> Path:
     """Execute one notebook with papermill into out_dir (its executed copy is out_dir/<name>.ipynb).
 
@@ -74,8 +127,10 @@ def _describe_failure(exc) -> str:
 
 def run_reports(smoke: bool = False, out: Path | None = None, notebooks_dir: Path | None = None,
                 params_dir: Path | None = None, only: list[str] | None = None, write_index: bool = True,
-                log=print) -> list[NotebookRun]:
-    """Run every notebook (sorted by name) and index the results; stops at the first failure."""
+                log=print, check: bool = True) -> list[NotebookRun]:
+    """Run every notebook (sorted by name) and index the results; stops at the first failure. A full
+    run first checks that its inputs exist (check_inputs: one line naming `make data` / `make bench`
+    on a clean clone)."""
     notebooks_dir = notebooks_dir or ROOT / "notebooks"
     params_dir = params_dir or ROOT / "reports" / "params"
     out = Path(out) if out is not None else ROOT / "reports" / ("_smoke" if smoke else "")
@@ -84,6 +139,8 @@ def run_reports(smoke: bool = False, out: Path | None = None, notebooks_dir: Pat
         notebooks = [p for p in notebooks if any(p.stem.startswith(o) for o in only)]
     if not notebooks:
         raise LiftDataError("no notebooks to run", notebooks_dir)
+    if not smoke and check:
+        check_inputs(notebooks, params_dir)
     runs: list[NotebookRun] = []
     t_all = time.perf_counter()
     for nb in notebooks:
@@ -102,6 +159,7 @@ def run_reports(smoke: bool = False, out: Path | None = None, notebooks_dir: Pat
             log(f"[{nb.stem}] FAILED after {runs[-1].seconds:.1f} s\n{runs[-1].error}")
             shutil.rmtree(tmp, ignore_errors=True)
             break
+        _keep_browser_shots(final, tmp)
         shutil.rmtree(final, ignore_errors=True)
         tmp.rename(final)
         runs.append(NotebookRun(nb.stem, final, time.perf_counter() - t0, True))
@@ -131,6 +189,24 @@ def _md_title(path: Path) -> str:
     return "(no caption)"
 
 
+def _keep_browser_shots(old: Path, new: Path) -> None:
+    """Carry the browser test's screenshots (browser_*.png, made by `make test`, not by the notebook)
+    and their captions from the folder being replaced into its replacement."""
+    shots = sorted(old.glob("browser_*.png")) if old.is_dir() else []
+    if not shots:
+        return
+    captions_old = old / "captions.json"
+    old_caps = json.loads(captions_old.read_text()) if captions_old.is_file() else {}
+    new_caps_path = new / "captions.json"
+    new_caps = json.loads(new_caps_path.read_text()) if new_caps_path.is_file() else {}
+    for shot in shots:
+        if not (new / shot.name).exists():
+            shutil.copy2(shot, new / shot.name)
+            if shot.name in old_caps:
+                new_caps.setdefault(shot.name, old_caps[shot.name])
+    new_caps_path.write_text(json.dumps(dict(sorted(new_caps.items())), indent=1, ensure_ascii=True) + "\n")
+
+
 def write_index_file(out: Path, runs: list[NotebookRun], total_seconds: float, smoke: bool,
                      partial: bool = False) -> Path:
     """reports/README.md: every figure and table of every notebook folder with its caption, then the
@@ -142,7 +218,10 @@ def write_index_file(out: Path, runs: list[NotebookRun], total_seconds: float, s
              f"{what} {total_seconds / 60:.1f} min on this machine.", "",
              "Notebooks 07 and 08 reuse the `lift bench` runs under `bench/runs/` when they are up to date "
              "(finished runs are read, not tracked again); `bench/README.md` says how those were made and "
-             "what they cost.", ""]
+             "what they cost.", "",
+             "From a clean clone the full chain is `make data` (the synthetic suite, about 35 min), `make bench` "
+             "(the bench runs, about 47 min), then `make reports` (the time above), on 2 CPU cores; `make reports` "
+             "stops in one line naming the step that is missing (`data/README.md`).", ""]
     failed = [r for r in runs if not r.ok]
     if failed:
         lines += [f"**Incomplete run**: `{failed[0].name}` failed; later notebooks were not run.", ""]

@@ -77,3 +77,23 @@ def test_index_lists_benchmark_tables_and_says_when_a_run_was_partial(project):
     assert "the run of 02_b took" in index
     assert "[bench_sensor.md](bench/bench_sensor.md) — Peer trackers on the suite" in index
     assert "[rasterizer.md](rasterizer.md) — Rasterizer speed" in index
+
+
+def test_replacing_a_report_folder_keeps_the_browser_screenshots(tmp_path):
+    """`lift reports` replaces reports/<notebook>/ with the new run; the browser test's screenshots
+    (made by `make test`, not by the notebook) and their captions survive it."""
+    import json
+
+    from lift_nb.reports import _keep_browser_shots
+
+    old, new = tmp_path / "old", tmp_path / "new"
+    old.mkdir()
+    new.mkdir()
+    (old / "browser_x.png").write_bytes(b"png")
+    (old / "stale.png").write_bytes(b"old figure")
+    (old / "captions.json").write_text(json.dumps({"browser_x.png": "a shot", "stale.png": "old"}))
+    (new / "fig.png").write_bytes(b"new")
+    (new / "captions.json").write_text(json.dumps({"fig.png": "new figure"}))
+    _keep_browser_shots(old, new)
+    assert (new / "browser_x.png").read_bytes() == b"png" and not (new / "stale.png").exists()
+    assert json.loads((new / "captions.json").read_text()) == {"browser_x.png": "a shot", "fig.png": "new figure"}

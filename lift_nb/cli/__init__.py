@@ -13,7 +13,10 @@ from ..errors import LiftDataError
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .. import __version__
+
     parser = argparse.ArgumentParser(prog="lift", description="lift_nb: light-field 6DoF object tracking workbench")
+    parser.add_argument("--version", action="version", version=f"lift_nb {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for mod in sorted(pkgutil.iter_modules(__path__), key=lambda m: m.name):
@@ -29,6 +32,10 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except LiftDataError as exc:
         print(f"lift {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a file the readers did not wrap: still one line with the path, never a traceback
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"lift {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
 
 

@@ -13,9 +13,24 @@ def run(args) -> int:
     if not methods:
         raise LiftDataError("--methods is empty")
     seqs = [s.strip() for s in args.only.split(",")] if args.only else None
-    res = run_bench(args.suite, methods, args.out, depth_source=args.depth_source, sequences=seqs,
-                    options=bench_options(methods, args), max_frames=args.max_frames,
-                    log=lambda s: print(s, flush=True))
+    from ..harness.bench import find_sequences
+    from .progress import FrameLog, bar, say
+
+    n_seq = len(seqs) if seqs else len(find_sequences(args.suite))
+    runs = bar(n_seq * len(methods), "bench", unit="run", quiet=args.quiet)
+
+    def line(s: str) -> None:
+        say(s, runs)
+        if runs is not None and s.startswith("[bench]"):
+            runs.update(1)
+
+    try:
+        res = run_bench(args.suite, methods, args.out, depth_source=args.depth_source, sequences=seqs,
+                        options=bench_options(methods, args), max_frames=args.max_frames, log=line,
+                        track_log=lambda seq, method: FrameLog(f"  {method} {seq}", quiet=args.quiet, leave=False))
+    finally:
+        if runs is not None:
+            runs.close()
     print(res.markdown)
     print(f"wrote {res.md_path} and {res.csv_path}")
     return 0
@@ -23,6 +38,7 @@ def run(args) -> int:
 
 def register(sub) -> None:
     from .cmd_track import add_method_arguments, add_set_argument
+    from .progress import add_quiet_argument
 
     p = sub.add_parser("bench", help="run methods on every sequence of a suite and tabulate the metrics")
     p.add_argument("suite", help="folder of LiFT sequences (e.g. data/synthetic)")
@@ -32,5 +48,6 @@ def register(sub) -> None:
     p.add_argument("--only", default=None, help="comma-separated subset of sequence names")
     p.add_argument("--max-frames", type=int, default=None, help="track only the first N frames of each sequence")
     add_set_argument(p)
+    add_quiet_argument(p)
     add_method_arguments(p)
     p.set_defaults(func=run)

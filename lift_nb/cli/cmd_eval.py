@@ -9,7 +9,7 @@ from ..errors import LiftDataError
 
 def evaluate_sequence(seq_path, poses_path, mesh=None) -> dict:
     from ..io import LiftSequence
-    from ..io.mesh import read_mesh_vertices
+    from ..io.mesh import check_model_points, read_mesh_vertices
     from ..io.results import read_poses
     from ..metrics import evaluate
 
@@ -19,8 +19,7 @@ def evaluate_sequence(seq_path, poses_path, mesh=None) -> dict:
     est = read_poses(poses_path)
     if len(est) != len(seq):
         raise LiftDataError(f"{len(est)} poses for a sequence of {len(seq)} frames", poses_path)
-    mesh = mesh or seq.mesh_path
-    points = read_mesh_vertices(mesh) if mesh is not None else None
+    points = check_model_points(read_mesh_vertices(mesh), mesh) if mesh is not None else seq.mesh_points()
     return evaluate(est, seq.obj_to_cam, points)
 
 
@@ -38,10 +37,13 @@ def format_metrics(m: dict) -> str:
 def run(args) -> int:
     from ..io.results import write_json
 
+    if args.out and Path(args.out).is_dir():
+        raise LiftDataError("--out is a folder; give the metrics file to write, e.g. "
+                            f"{Path(args.out) / 'metrics.json'}", args.out)
     m = evaluate_sequence(args.seq, args.poses, args.mesh)
     print(format_metrics(m))
     if args.out:
-        print(f"wrote {write_json(Path(args.out), m)}")
+        print(f"wrote {write_json(Path(args.out), m, 'metrics file')}")
     return 0
 
 

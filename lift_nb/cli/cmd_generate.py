@@ -34,17 +34,37 @@ def run_generate(args) -> int:
         raise LiftDataError("give a SCENE and --out DIR (or --list)")
     spec = SequenceSpec.preset(args.scene, args.preset, size=args.size, frames=args.frames, views=args.views,
                                seed=args.seed)
+    from .progress import bar, say
+
     t0 = time.perf_counter()
-    st = generate_sequence(spec, args.out, overwrite=args.overwrite,
-                           progress=lambda i, n, s: print(f"frame {i + 1}/{n}: {s:.1f} s", flush=True))
+    frames = bar(spec.frames, f"generate {spec.scene}", quiet=args.quiet)
+    if frames is not None:  # the set and room are built and the empty set rendered before frame 0
+        frames.set_postfix_str("building the set, rendering the background", refresh=True)
+
+    made = []
+
+    def progress(i, n, sec):
+        made.append(i)
+        if frames is not None:
+            frames.set_postfix_str(f"last frame {sec:.1f} s", refresh=False)
+            frames.update(1)
+
+    try:
+        st = generate_sequence(spec, args.out, overwrite=args.overwrite, progress=progress)
+    finally:
+        if frames is not None:
+            frames.close()
     sm = st["summary"]
-    print(f"wrote {args.out}: {spec.frames} frames of {spec.views[0]}x{spec.views[1]} views at "
-          f"{spec.size[0]}x{spec.size[1]} in {time.perf_counter() - t0:.1f} s; object {sm['width_px_median']:.0f} px "
-          f"wide (median); sensor depth valid on {100 * (sm['sensor_valid_on_object_mean'] or 0):.0f} % of the object")
+    what = "wrote" if made else "already complete (reused; --overwrite regenerates):"
+    say(f"{what} {args.out}: {spec.frames} frames of {spec.views[0]}x{spec.views[1]} views at "
+        f"{spec.size[0]}x{spec.size[1]} in {time.perf_counter() - t0:.1f} s; object {sm['width_px_median']:.0f} px "
+        f"wide (median); sensor depth valid on {100 * (sm['sensor_valid_on_object_mean'] or 0):.0f} % of the object")
     return 0
 
 
 def register(sub) -> None:
+    from .progress import add_quiet_argument
+
     p = sub.add_parser("generate", help="render a synthetic LiFT sequence with ground truth (lift generate --list)")
     p.add_argument("scene", nargs="?", help="OBJECT_MATERIAL_MOTION, e.g. box_shiny_slide")
     p.add_argument("--out", help="output folder")
@@ -54,7 +74,10 @@ def register(sub) -> None:
     p.add_argument("--frames", type=int, default=None)
     p.add_argument("--views", type=int, nargs=2, metavar=("S", "T"), default=None, help="view grid")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--overwrite", action="store_true", help="regenerate even if OUT holds this exact spec")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace what OUT holds completely (without it, a folder with other settings is refused; "
+                        "one with this exact spec is reused)")
+    add_quiet_argument(p)
     p.set_defaults(func=run_generate)
 
     from ..synthetic import suite

@@ -58,9 +58,33 @@ def format_info(info: dict) -> str:
     return "\n".join(lines)
 
 
+def check(path, log=None) -> dict:
+    """Decode and validate everything of an input: for a LiFT sequence every view, mask and depth map
+    of every frame and the mesh (poses and headers are checked on open); an HCI scene or grid folder
+    is decoded whole when it is opened. Returns {"problems": [(path, problem)], "decoded": {what: n}}."""
+    from ..io import LiftSequence, open_any
+
+    obj = open_any(path)
+    if isinstance(obj, LiftSequence):
+        return obj.check(log)
+    return {"problems": [], "decoded": {"views": obj.S * obj.T}}
+
+
 def run(args) -> int:
+    import sys
+
     info = describe(args.path)
     print(json.dumps(info, indent=2) if args.json else format_info(info))
+    if not args.check:
+        return 0
+    res = check(args.path, log=lambda s: print(s, file=sys.stderr, flush=True))
+    decoded = ", ".join(f"{n} {what}" for what, n in res["decoded"].items())
+    for where, problem in res["problems"]:
+        print(f"lift info: error: {where}: {problem}", file=sys.stderr)
+    if res["problems"]:
+        print(f"check: {len(res['problems'])} problem(s); valid: {decoded}")
+        return 2
+    print(f"check: everything decoded and valid ({decoded})")
     return 0
 
 
@@ -68,4 +92,7 @@ def register(sub) -> None:
     p = sub.add_parser("info", help="summarise a LiFT sequence, HCI scene or NAME_RR_CC.png folder")
     p.add_argument("path")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.add_argument("--check", action="store_true",
+                   help="decode and validate everything (every view, mask, depth map, pose and the mesh); exit 2 "
+                        "with one line per problem")
     p.set_defaults(func=run)

@@ -4,7 +4,7 @@ over a sequence (resumable)."""
 from __future__ import annotations
 
 import argparse
-import json
+from pathlib import Path
 
 
 class _Once:
@@ -85,9 +85,21 @@ def run(args) -> int:
         from ..io.results import read_poses
 
         init = read_poses(args.init_pose)[0]
-    res = track_sequence(args.seq, args.out, args.method, method_options(args.method, args),
-                         depth_source=args.depth_source, init_pose=init, max_frames=args.max_frames,
-                         overwrite=args.overwrite, log=lambda s: print(s, flush=True))
+    from .progress import FrameLog
+
+    from ..harness import make_method
+    from .progress import bar
+
+    log = FrameLog(f"{args.method} {Path(args.seq).name}", quiet=args.quiet)
+    method = make_method(args.method, method_options(args.method, args))
+    if args.verbose and not args.quiet and hasattr(method, "step_bar"):
+        method.step_bar = lambda desc, total: bar(total, desc, unit="step", leave=False, position=1)
+    try:
+        res = track_sequence(args.seq, args.out, method,
+                             depth_source=args.depth_source, init_pose=init, max_frames=args.max_frames,
+                             overwrite=args.overwrite, log=log)
+    finally:
+        log.close()
     done = len(res.records)
     print(f"{args.method}: {done} frames logged ({res.computed} computed now) in {res.out}")
     if res.metrics is not None:
@@ -99,6 +111,7 @@ def run(args) -> int:
 
 def register(sub) -> None:
     from ..harness import default_method
+    from .progress import add_quiet_argument
 
     p = sub.add_parser("track", help="track the object through a sequence with a registered method (resumable)")
     p.add_argument("seq", nargs="?", help="LiFT sequence folder")
@@ -111,5 +124,8 @@ def register(sub) -> None:
     p.add_argument("--max-frames", type=int, default=None, help="stop after this many frames (resumable)")
     p.add_argument("--overwrite", action="store_true", help="discard a run with other settings in --out")
     add_set_argument(p)
+    add_quiet_argument(p)
+    p.add_argument("--verbose", "-v", action="store_true",
+                   help="also a bar for each frame's training and refinement steps (methods that have steps)")
     add_method_arguments(p)
     p.set_defaults(func=run)

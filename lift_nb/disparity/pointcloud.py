@@ -79,6 +79,9 @@ class PointCloudConfig(ConfigNode):
 
     def check(self) -> None:
         one_of("points.prior", self.prior, ("plane-sweep", "sensor", "depth-anything", "auto"))
+        one_of("points.on_bad_fit", self.on_bad_fit, BAD_FIT_POLICIES)
+        if not 0 < self.max_mask_share <= 1 or not 0 <= self.min_keep_fraction <= 1:
+            raise LiftDataError("max_mask_share must be in (0, 1] and min_keep_fraction in [0, 1]")
 
     def concrete_prior(self) -> str:
         """The prior actually used ("auto" resolved by whether local Depth Anything weights are given)."""
@@ -86,9 +89,6 @@ class PointCloudConfig(ConfigNode):
             return self.prior
         has_weights = self.depth_anything is not None and self.depth_anything.model_path is not None
         return "depth-anything" if has_weights else "plane-sweep"
-        one_of("points.on_bad_fit", self.on_bad_fit, BAD_FIT_POLICIES)
-        if not 0 < self.max_mask_share <= 1 or not 0 <= self.min_keep_fraction <= 1:
-            raise LiftDataError("max_mask_share must be in (0, 1] and min_keep_fraction in [0, 1]")
 
 
 @dataclass

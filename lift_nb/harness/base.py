@@ -50,25 +50,21 @@ class Frame:
         if self._lf is None:
             if self._sequence is None:
                 raise LiftDataError("this frame was built without its sequence: no light field to load")
-            lf = self._sequence[self.index]
+            lf = self._sequence.load(self.index, depth=False)  # the depth is the frame's own (source, if read)
             self._lf = LightField(lf.images, lf.K, lf.baseline, lf.poses, masks=lf.masks, depth=self.depth,
                                   meta={**lf.meta, "depth_source": self.depth_source})
         return self._lf
 
     @staticmethod
-    def from_sequence(seq, i: int, depth_source: str = "sensor") -> "Frame":
-        """Read frame i of a LiftSequence: centre view, the chosen depth, centre mask (if any)."""
-        from ..io.images import read_mask, read_rgb
-
-        ff = seq.frames[seq._check_index(i)]
-        k = (seq.S // 2) * seq.T + seq.T // 2
-        rgb = read_rgb(ff.views[k])
-        mask = read_mask(ff.masks[k]) if ff.masks is not None else None
-        depth = seq.read_depth(i, depth_source)
-        for what, arr in (("mask", mask), ("depth", depth)):
-            if arr is not None and arr.shape != rgb.shape[:2]:
-                raise LiftDataError(f"frame {i}: {what} is {arr.shape[1]}x{arr.shape[0]} but the centre view is "
-                                    f"{rgb.shape[1]}x{rgb.shape[0]}", ff.folder)
+    def from_sequence(seq, i: int, depth_source: str = "sensor", with_depth: bool = True) -> "Frame":
+        """Read frame i of a LiftSequence: centre view, centre mask (if any, checked by the sequence:
+        size, empty, all foreground, inverted) and, with_depth, the chosen depth map (checked too;
+        without, no depth PNG is opened and `depth` is None)."""
+        i = seq._check_index(i)
+        k = seq.centre_index
+        rgb = seq.read_view(i, k)
+        mask = seq.read_mask(i, k)
+        depth = seq.read_depth(i, depth_source) if with_depth else None
         return Frame(i, rgb, depth, mask, seq.K, depth_source, seq)
 
 
@@ -133,6 +129,12 @@ class Method:
             if value is not None:
                 out[dest] = value
         return out
+
+    def reads_depth(self) -> bool:
+        """Whether init/step read the frames' depth maps: the run loop opens depth PNGs only then
+        (so a broken depth file cannot stop a method that never looks at it). True when "depth" is
+        in `needs`; a method whose settings decide it overrides this."""
+        return "depth" in self.needs
 
     def describe(self) -> dict:
         """JSON-able settings recorded in run.json (a resumed run must match them)."""

@@ -100,8 +100,13 @@ def format_table(rows: list, depth_source: str, note: str = "") -> str:
 
 
 def run_bench(suite_dir, methods: list[str], out, depth_source: str = "sensor", sequences: list[str] | None = None,
-              options: dict | None = None, max_frames: int | None = None, note: str = "", log=None) -> BenchResult:
-    """Run (or resume) every method on every sequence and write the tables (see the module docstring)."""
+              options: dict | None = None, max_frames: int | None = None, note: str = "", log=None,
+              track_log=None) -> BenchResult:
+    """Run (or resume) every method on every sequence and write the tables (see the module docstring).
+
+    log: optional callable(str) for one line per run; track_log: optional callable(sequence name,
+    method) giving the `log` of that run's track_sequence (e.g. a progress bar), which is closed
+    afterwards when it has a close()."""
     from . import get_method, track_sequence
 
     say = log or (lambda s: None)
@@ -120,14 +125,20 @@ def run_bench(suite_dir, methods: list[str], out, depth_source: str = "sensor", 
         for method in methods:
             run_dir = out / "runs" / depth_source / method / seq.name
             t0 = time.perf_counter()
-            res = track_sequence(seq, run_dir, method, (options or {}).get(method), depth_source=depth_source,
-                                 max_frames=max_frames)
+            tlog = track_log(seq.name, method) if track_log is not None else None
+            try:
+                res = track_sequence(seq, run_dir, method, (options or {}).get(method), depth_source=depth_source,
+                                     max_frames=max_frames, log=tlog)
+            finally:
+                if hasattr(tlog, "close"):
+                    tlog.close()
             if res.metrics is None:
                 say(f"[bench] {seq.name} / {method}: no metrics (incomplete run or no ground truth)")
                 continue
             rows.append(_row(seq.name, method, res.metrics))
+            lost = f"; {len(res.untracked)} frames NOT TRACKED: {res.untracked}" if res.untracked else ""
             say(f"[bench] {seq.name} / {method}: ADD AUC {res.metrics['ADD_AUC']:.3f} "
-                f"({res.computed} frames computed, {time.perf_counter() - t0:.1f} s)")
+                f"({res.computed} frames computed, {time.perf_counter() - t0:.1f} s{lost})")
     rows += _mean_rows(rows, methods)
     md = format_table(rows, depth_source, note)
     out.mkdir(parents=True, exist_ok=True)

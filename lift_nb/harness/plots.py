@@ -92,3 +92,147 @@ def per_frame_error_figure(metrics: dict[str, dict]):
     axes[0].legend(fontsize=7)
     fig.tight_layout()
     return fig
+
+
+# --- the tracking viewer: scrub the frames of a run folder ----------------------------------------
+class RunView:
+    """A run folder (lift track --out) with its sequence, ready to draw frame by frame.
+
+    Attributes:
+        run_dir, seq (lift_nb.io.LiftSequence), method (name from run.json), records (frames.jsonl),
+        poses (N, 4, 4) predicted obj_to_cam of the logged frames, gt (N, 4, 4) or None,
+        vertices (model points for the boxes), errors {name: (N,) per-frame values} (from
+        metrics.json when the run is complete, else computed here), flags [list of str per frame].
+    """
+
+    def __init__(self, run_dir, seq=None):
+        import json
+        from pathlib import Path
+
+        from ..errors import LiftDataError
+        from ..io import LiftSequence
+        from ..io.results import FrameLog
+
+        self.run_dir = Path(run_dir)
+        run_json = self.run_dir / "run.json"
+        if not run_json.is_file():
+            raise LiftDataError("not a run folder (no run.json): give the --out of a `lift track` run", self.run_dir)
+        self.settings = json.loads(run_json.read_text())
+        self.method = self.settings.get("method", "?")
+        seq_path = seq if seq is not None else self.settings.get("sequence")
+        self.seq = seq_path if isinstance(seq_path, LiftSequence) else LiftSequence(
+            seq_path, depth_source=self.settings.get("depth_source", "sensor"))
+        self.records = FrameLog(self.run_dir).read()
+        if not self.records:
+            raise LiftDataError("the run has no logged frame yet (frames.jsonl is empty)", self.run_dir)
+        self.poses = np.stack([np.array(r["pose"], dtype=np.float64).reshape(4, 4) for r in self.records])
+        n = len(self.poses)
+        self.gt = None if self.seq.obj_to_cam is None else self.seq.obj_to_cam[:n]
+        pts = self.seq.mesh_points()
+        self.vertices = pts if pts is not None else np.array([[-0.05, -0.05, -0.05], [0.05, 0.05, 0.05]])
+        self.flags = [list((r.get("info") or {}).get("flags") or []) for r in self.records]
+        self.errors = self._errors()
+        self._views: dict[int, np.ndarray] = {}
+
+    def __len__(self) -> int:
+        return len(self.poses)
+
+    def _errors(self) -> dict:
+        import json
+
+        m = self.run_dir / "metrics.json"
+        if m.is_file():
+            pf = json.loads(m.read_text()).get("per_frame", {})
+            if pf and len(next(iter(pf.values()))) == len(self):
+                return {k: np.asarray(v, dtype=np.float64) for k, v in pf.items()}
+        if self.gt is None:
+            return {}
+        from ..metrics import evaluate
+
+        return {k: np.asarray(v, dtype=np.float64) for k, v in evaluate(self.poses, self.gt, self.vertices)
+                .get("per_frame", {}).items()}
+
+    def centre_view(self, i: int) -> np.ndarray:
+        if i not in self._views:
+            self._views[i] = self.seq.read_view(i, self.seq.centre_index)
+        return self._views[i]
+
+
+def draw_tracking_frame(fig, view: RunView, i: int, show_time: bool = True) -> None:
+    """Frame i of a run on `fig`: the centre view with the GT box (white) and the predicted one
+    (orange) on the left; per-frame ADD and rotation error with frame i marked, and the frame's
+    errors, timing and flags on the right."""
+    img = view.centre_view(i)
+    gs = fig.add_gridspec(2, 3, width_ratios=[1.25, 1, 0.42], height_ratios=[1, 1])
+    ax = fig.add_subplot(gs[:, 0])
+    ax.imshow(img)
+    if view.gt is not None:
+        draw_pose(ax, view.seq.K, view.gt[i], view.vertices, "white", "ground truth")
+    draw_pose(ax, view.seq.K, view.poses[i], view.vertices, "#ffb000", view.method)
+    ax.set_xlim(0, img.shape[1] - 1)
+    ax.set_ylim(img.shape[0] - 1, 0)
+    ax.axis("off")
+    ax.legend(fontsize=7, loc="lower left")
+    ax.set_title(f"{view.seq.root.name}: frame {i} of {len(view.seq)} ({len(view)} tracked)", fontsize=9)
+    n = np.arange(len(view))
+    for k, (key, scale, label) in enumerate((("ADD_m", 1000.0, "ADD (mm)"), ("R_abs_deg", 1.0, "ΔR_abs (°)"))):
+        a = fig.add_subplot(gs[k, 1])
+        if key in view.errors:
+            v = view.errors[key] * scale
+            a.plot(n, v, ".-", color="#ffb000", lw=1)
+            a.plot([i], [v[i]], "o", color="red")
+        flagged = [j for j, f in enumerate(view.flags) if f]
+        for j in flagged:
+            a.axvspan(j - 0.5, j + 0.5, color="red", alpha=0.12, lw=0)
+        a.axvline(i, color="k", lw=0.6)
+        a.set_ylabel(label, fontsize=8)
+        a.tick_params(labelsize=7)
+        if k == 1:
+            a.set_xlabel("frame (red bands: flagged)", fontsize=8)
+    rec = view.records[i]
+    lines = [f"frame {i}"]
+    for key, scale, unit in (("ADD_m", 1000, "mm ADD"), ("R_abs_deg", 1, "° ΔR"), ("t_abs_m", 1000, "mm Δt")):
+        if key in view.errors:
+            lines.append(f"{view.errors[key][i] * scale:.2f} {unit}")
+    if show_time and rec.get("step_s") is not None:
+        lines.append(f"{rec['step_s']:.2f} s")
+    lines += ["flags:"] + ([f" {f}" for f in view.flags[i]] or [" none"])
+    t = fig.add_subplot(gs[:, 2])
+    t.axis("off")
+    t.text(0.0, 1.0, "\n".join(lines), ha="left", va="top", fontsize=8, family="monospace", transform=t.transAxes)
+
+
+def tracking_viewer_figure(view: RunView, i: int | None = None):
+    """One frame of the tracking viewer as a pyplot figure (notebooks and saved reports)."""
+    import matplotlib.pyplot as plt
+
+    i = len(view) // 2 if i is None else i
+    fig = plt.figure(figsize=(11, 4.2))
+    draw_tracking_frame(fig, view, i, show_time=False)  # no seconds: the saved figure is reproducible
+    fig.tight_layout()
+    return fig
+
+
+def tracking_viewer(view: RunView, width: str = "900px"):
+    """JupyterLab widget: a frame slider (with play button) over :func:`draw_tracking_frame`.
+    None without ipywidgets."""
+    try:
+        import ipywidgets as widgets
+    except ImportError:
+        return None
+    from ..lightfield_plots import figure_png
+
+    frame = widgets.IntSlider(value=0, min=0, max=len(view) - 1, description="frame", continuous_update=False,
+                              layout=widgets.Layout(width="420px"))
+    frame.add_class("lift-track-frame")
+    play = widgets.Play(value=0, min=0, max=len(view) - 1, interval=700)
+    widgets.jslink((play, "value"), (frame, "value"))
+    image = widgets.Image(value=b"", format="png", layout=widgets.Layout(width=width))
+    image.add_class("lift-track-image")
+
+    def draw(*_):
+        image.value = figure_png(lambda fig: draw_tracking_frame(fig, view, frame.value), size=(11, 4.2))
+
+    frame.observe(draw, "value")
+    draw()
+    return widgets.VBox([widgets.HBox([play, frame]), image])

@@ -13,13 +13,21 @@ and writes the result files of lift_nb.io.results into OUT:
 A rerun of the same command resumes after the last logged frame: earlier frames are not recomputed;
 the method restarts from the logged pose and motion (Method.resume). A rerun with different settings
 is refused unless `overwrite` (start over in any case) or `restart_on_change` (start over only then).
+
+One writer per run folder: the run holds an exclusive lock on OUT/.lock (io.results.RunLock) from
+before it reads anything there until it is done; a second writer is refused, naming the holder's pid.
+Every frames.jsonl record carries the settings hash (io.results.settings_hash) of its run: records
+of another run are never taken over, and a run.json lost or cut short beside valid frames is
+rewritten from them. A frame the method could not really track (it kept the prediction: a flag of
+UNTRACKED_FLAGS, or "registered": false in its info) is said on the console and counted in
+metrics.json ("untracked_frames", "untracked_frame_indices"; every flag in "flagged_frames").
 """
 
 from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -32,10 +40,14 @@ from .registry import make_method
 RUN_VERSION = 1
 
 
+# Flags of a method's per-frame info that mean the frame was not registered (the pose is the prediction).
+UNTRACKED_FLAGS = ("fallback_to_prediction", "too_few_points", "registration_error")
+
+
 @dataclass
 class RunResult:
-    """Outcome of track_sequence: poses (N_done, 4, 4), metrics (or None), the folder, and how many
-    frames this call computed (0 when the run was already complete)."""
+    """Outcome of track_sequence: poses (N_done, 4, 4), metrics (or None), the folder, how many frames
+    this call computed (0 when the run was already complete), and the frames that were not tracked."""
 
     out: Path
     poses: np.ndarray
@@ -43,6 +55,7 @@ class RunResult:
     computed: int
     complete: bool
     records: list
+    untracked: list = field(default_factory=list)
 
 
 def _settings(method: Method, seq, depth_source: str) -> dict:
@@ -54,18 +67,50 @@ def _pose16(P: np.ndarray) -> list:
     return [float(v) for v in np.asarray(P, dtype=np.float64).reshape(-1)]
 
 
-def _valid_prefix(records: list, n: int) -> int:
-    """Number of leading records that are frames 0, 1, 2, ... with a rigid pose."""
+def untracked_reasons(info: dict | None) -> list[str]:
+    """Why a frame's info says it was not really tracked ([] when it was)."""
+    info = info or {}
+    why = [f for f in (info.get("flags") or []) if f in UNTRACKED_FLAGS]
+    if info.get("registered") is False and not why:
+        why = ["not_registered"]
+    return why
+
+
+def _valid_prefix(records: list, n: int, digest: str | None = None, allow_unhashed: bool = True) -> int:
+    """Number of leading records that are frames 0, 1, 2, ... with a rigid pose (and, given digest,
+    this run's settings hash; records without one only when allow_unhashed)."""
     k = 0
     for r in records:
         if r.get("frame") != k or not isinstance(r.get("pose"), list) or len(r["pose"]) != 16 or k >= n:
             break
+        if digest is not None:
+            h = r.get("settings_hash")
+            if h != digest and not (h is None and allow_unhashed):
+                break
         try:
             check_rigid(np.array(r["pose"], dtype=np.float64).reshape(4, 4), "logged pose")
         except (LiftDataError, TypeError, ValueError):
             break
         k += 1
     return k
+
+
+def _read_run_json(path: Path) -> tuple[dict | None, str | None]:
+    """(settings recorded in run.json, None) or (None, what is wrong with it / None when absent)."""
+    from ..io.files import read_bytes
+
+    if not path.exists():
+        return None, "missing"
+    try:
+        old = json.loads(read_bytes(path, "run.json").decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        return None, "unreadable (cut short or damaged)"
+    if not isinstance(old, dict):
+        return None, "not a JSON object"
+    return old, None
+
+
+RESULT_FILES = ("frames.jsonl", "poses.npy", "poses.txt", "metrics.json", "results_bop.csv")
 
 
 def track_sequence(seq_path, out, method: str | Method = "icp", options: dict | None = None,
@@ -85,55 +130,79 @@ def track_sequence(seq_path, out, method: str | Method = "icp", options: dict | 
             folder such as the demo's, after the method gained an option); a finished run with the
             same settings is still reused. Without it (and without overwrite) other settings raise.
         log: optional callable(str) for progress lines.
+
+    Raises:
+        LiftDataError: bad input, a bad `out`, another writer holding `out`, or other settings there.
     """
     from ..io import LiftSequence
-    from ..io.results import FrameLog, write_json
+    from ..io.results import RunLock, prepare_run_folder
 
     if depth_source not in ("sensor", "gt"):
         raise LiftDataError(f"--depth-source must be 'sensor' or 'gt', got {depth_source!r}")
     seq = LiftSequence(seq_path, depth_source=depth_source)
     m = method if isinstance(method, Method) else make_method(method, options)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = prepare_run_folder(out)
+    with RunLock(out):
+        return _track_locked(seq, out, m, depth_source, init_pose, max_frames, overwrite, restart_on_change,
+                             log or (lambda s: None))
+
+
+def _track_locked(seq, out: Path, m: Method, depth_source: str, init_pose, max_frames, overwrite: bool,
+                  restart_on_change: bool, say) -> RunResult:
+    from ..io.results import FrameLog, settings_hash, to_json_data, write_json
+
     settings = _settings(m, seq, depth_source)
+    digest = settings_hash(settings)
+    canon = to_json_data(settings)
     run_json = out / "run.json"
     flog = FrameLog(out)
-    if run_json.is_file():
-        try:
-            old = json.loads(run_json.read_text())
-        except json.JSONDecodeError:
-            old = {}
-        same = {k: v for k, v in old.items() if k not in ("state", "updated")} == json.loads(json.dumps(settings))
-        if not same or overwrite:
-            if not overwrite and not restart_on_change:
-                raise LiftDataError(f"holds a run with other settings ({old.get('method')}, depth "
-                                    f"{old.get('depth_source')}, {old.get('sequence')}); use --overwrite or another --out",
-                                    out)
-            for f in ("frames.jsonl", "poses.npy", "poses.txt", "metrics.json", "results_bop.csv"):
-                (out / f).unlink(missing_ok=True)
+    records, n_lines, clean_end, damage = flog.scan()
+    old, run_json_problem = _read_run_json(run_json)
+    if old is not None:
+        same = {k: v for k, v in old.items() if k not in ("state", "updated", "settings_hash")} == canon
+        theirs = f"{old.get('method')}, depth {old.get('depth_source')}, {old.get('sequence')}"
+    elif records:  # run.json missing or cut short beside logged frames: the frames say whose they are
+        same = records[0].get("settings_hash") == digest
+        theirs = (f"settings hash {records[0].get('settings_hash')}, this run's {digest}"
+                  if records[0].get("settings_hash") else "records without a settings hash, from an older lift_nb")
+        if same and not overwrite:
+            say(f"{run_json}: {run_json_problem}; rewritten from the {_valid_prefix(records, len(seq), digest, False)} "
+                "frames of frames.jsonl logged with these settings")
+    else:
+        same, theirs = True, ""
+    if not same or overwrite:
+        if not same and not overwrite and not restart_on_change:
+            where = "" if old is not None else f"run.json is {run_json_problem} and frames.jsonl "
+            raise LiftDataError(f"{where}holds a run with other settings ({theirs}); use --overwrite or another --out",
+                                out)
+        for f in RESULT_FILES:
+            (out / f).unlink(missing_ok=True)
+        records, n_lines, clean_end, damage = [], 0, True, None
     if init_pose is None:
         if seq.obj_to_cam is None:
             raise LiftDataError("the sequence has no object_poses/ to start from; give an initial pose", seq.root)
         init_pose = seq.obj_to_cam[0]
     init_pose = check_rigid(init_pose, "initial pose")
+    points = seq.mesh_points() if seq.obj_to_cam is not None else None  # a broken mesh fails now, not at the end
     missing = [w for w in m.needs if w in ("depth", "mask")]
+    with_depth = m.reads_depth()
     n = len(seq)
-    records = flog.read()
-    k = _valid_prefix(records, n)
-    if flog.path.is_file():
-        text = flog.path.read_text()
-        lines = [ln for ln in text.splitlines() if ln.strip()]
-        if len(lines) != k or (text and not text.endswith("\n")):
-            flog.truncate(k)  # drop a record cut short by an interruption (and anything after it)
+    k = _valid_prefix(records, n, digest, allow_unhashed=old is not None)
+    if n_lines != k or not clean_end:
+        dropped = n_lines - k
+        if damage or dropped > (0 if clean_end else 1):
+            why = damage or (f"{dropped} record(s) of another run or out of order" if dropped else "")
+            say(f"{flog.path}: {why}; kept the first {k} frames, the rest is recomputed")
+        flog.rewrite(records[:k])  # drop a record cut short by an interruption (and anything after it)
     records = records[:k]
-    write_json(run_json, {**settings, "state": "running" if k < n else "complete", "updated": time.time()})
+    write_json(run_json, {**settings, "settings_hash": digest, "state": "running" if k < n else "complete",
+                          "updated": time.time()}, "run.json")
     stop = n if max_frames is None else min(n, max(int(max_frames), 1))
     computed = 0
-    say = log or (lambda s: None)
 
     def load(i: int) -> tuple[Frame, float]:
         t0 = time.perf_counter()
-        fr = Frame.from_sequence(seq, i, depth_source)
+        fr = Frame.from_sequence(seq, i, depth_source, with_depth=with_depth)
         for w in missing:
             if getattr(fr, w) is None:
                 what = {"depth": f"{'depth' if depth_source == 'sensor' else 'depth_gt'}/{i:04d}.png",
@@ -148,7 +217,7 @@ def track_sequence(seq_path, out, method: str | Method = "icp", options: dict | 
             info = m.init(fr, init_pose) or {}
             dt, dc = time.perf_counter() - t0, time.process_time() - c0
             rec = {"frame": 0, "pose": _pose16(init_pose), "rel": None, "step_s": dt, "step_cpu_s": dc,
-                   "load_s": t_load, "time": time.time(), "info": info}
+                   "load_s": t_load, "time": time.time(), "settings_hash": digest, "info": info}
             flog.append(rec)
             records.append(rec)
             computed += 1
@@ -170,20 +239,27 @@ def track_sequence(seq_path, out, method: str | Method = "icp", options: dict | 
             prev = np.array(records[-1]["pose"]).reshape(4, 4)
             rel = pose @ np.linalg.inv(prev)
             rec = {"frame": i, "pose": _pose16(pose), "rel": _pose16(rel), "step_s": dt, "step_cpu_s": dc,
-                   "load_s": t_load, "time": time.time(), "info": info or {}}
+                   "load_s": t_load, "time": time.time(), "settings_hash": digest, "info": info or {}}
             flog.append(rec)
             records.append(rec)
             computed += 1
-            say(f"frame {i}/{n}: {dt:.2f} s")
+            why = untracked_reasons(info)
+            flags = [f for f in (info or {}).get("flags") or [] if f not in why]
+            say(f"frame {i}/{n}: {dt:.2f} s" + (f"  NOT TRACKED ({', '.join(why)}): kept the prediction" if why else "")
+                + (f"  flags: {', '.join(map(str, flags))}" if flags else ""))
     complete = len(records) == n
+    untracked = [r["frame"] for r in records[1:] if untracked_reasons(r.get("info"))]
+    if untracked:
+        say(f"{len(untracked)} of {len(records) - 1} frames were not tracked (the method kept its prediction): "
+            f"frames {', '.join(map(str, untracked))} (details in {flog.path})")
     poses = np.stack([np.array(r["pose"]).reshape(4, 4) for r in records]) if records else np.zeros((0, 4, 4))
-    metrics = _finish(out, seq, poses, records, settings) if complete else None
-    write_json(run_json, {**settings, "state": "complete" if complete else "running", "updated": time.time()})
-    return RunResult(out, poses, metrics, computed, complete, records)
+    metrics = _finish(out, seq, poses, records, settings, points) if complete else None
+    write_json(run_json, {**settings, "settings_hash": digest, "state": "complete" if complete else "running",
+                          "updated": time.time()}, "run.json")
+    return RunResult(out, poses, metrics, computed, complete, records, untracked)
 
 
-def _finish(out: Path, seq, poses: np.ndarray, records: list, settings: dict) -> dict | None:
-    from ..io.mesh import read_mesh_vertices
+def _finish(out: Path, seq, poses: np.ndarray, records: list, settings: dict, points=None) -> dict | None:
     from ..io.results import write_bop_csv, write_metrics, write_poses
     from ..metrics import evaluate
 
@@ -192,14 +268,19 @@ def _finish(out: Path, seq, poses: np.ndarray, records: list, settings: dict) ->
     write_bop_csv(out / "results_bop.csv", poses, times=times)
     if seq.obj_to_cam is None:
         return None
-    points = read_mesh_vertices(seq.mesh_path) if seq.mesh_path is not None else None
     metrics = evaluate(poses, seq.obj_to_cam, points)
     steps = times[1:] if len(times) > 1 else times
     cpu = [r.get("step_cpu_s") for r in records[1:]]
+    untracked = [r["frame"] for r in records[1:] if untracked_reasons(r.get("info"))]
+    flagged: dict = {}
+    for r in records[1:]:
+        for f in (r.get("info") or {}).get("flags") or []:
+            flagged.setdefault(str(f), []).append(r["frame"])
     metrics.update(method=settings["method"], depth_source=settings["depth_source"], sequence=Path(seq.root).name,
                    seconds_per_frame=float(np.mean(steps)) if len(steps) else None,
                    cpu_seconds_per_frame=float(np.mean(cpu)) if cpu and None not in cpu else None,
                    seconds_init=float(times[0]) if len(times) else None,
-                   mesh=str(seq.mesh_path) if seq.mesh_path is not None else None)
+                   mesh=str(seq.mesh_path) if seq.mesh_path is not None else None,
+                   untracked_frames=len(untracked), untracked_frame_indices=untracked, flagged_frames=flagged)
     write_metrics(out, metrics)
     return metrics

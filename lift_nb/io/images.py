@@ -9,15 +9,32 @@ import numpy as np
 from ..errors import LiftDataError
 
 
+def _quiet_imdecode(data: np.ndarray):
+    """cv2.imdecode without OpenCV's own log lines on stderr for a broken file (the LiftDataError
+    raised for it is the one line the user sees)."""
+    import cv2
+
+    try:
+        from cv2.utils import logging as cvlog
+    except ImportError:  # an OpenCV build without the logging utilities
+        return cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+    prev = cvlog.getLogLevel()
+    cvlog.setLogLevel(cvlog.LOG_LEVEL_SILENT)
+    try:
+        return cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+    finally:
+        cvlog.setLogLevel(prev)
+
+
 def _imread_raw(path: Path) -> np.ndarray:
     import cv2
 
-    if not path.is_file():
-        raise LiftDataError("image file is missing", path)
-    data = np.fromfile(str(path), dtype=np.uint8)
+    from .files import read_bytes
+
+    data = np.frombuffer(read_bytes(path, "image file"), dtype=np.uint8)
     if data.size == 0:
         raise LiftDataError("image file is empty", path)
-    img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+    img = _quiet_imdecode(data)
     if img is None:
         raise LiftDataError("cannot decode image (not a valid PNG/JPEG, or truncated)", path)
     return img
@@ -85,7 +102,10 @@ def _imwrite(path: Path, img: np.ndarray) -> None:
     ok, buf = cv2.imencode(".png", img)
     if not ok:
         raise LiftDataError("cannot encode PNG", path)
-    buf.tofile(str(path))
+    try:
+        buf.tofile(str(path))
+    except OSError as exc:
+        raise LiftDataError(f"cannot write the image ({exc.strerror or exc})", path) from None
 
 
 def to_uint8(rgb: np.ndarray) -> np.ndarray:

@@ -1,43 +1,75 @@
-"""The LiFT-6DoF sequence folder: reader (lazy, validated) and writer.
+"""The LiFT-6DoF sequence folder: reader (validated on open, frames loaded lazily) and writer.
 
 Layout (see ../shared/reference/lift6dof-paper-and-code.md §1 and docs/conventions.md)::
 
     SEQ/
       camera_matrix.txt      3x3 K (whitespace text), one K for all subviews
-      metadata.json          {"n_views": [S, T], "x_spacing": b_metres, ...}
-      camera_poses/VVVV.txt  S*T camera-to-base 4x4 (sorted by name, row-major k = s*T + t)
-      object_poses/NNNN.txt  object-to-base 4x4 per frame (NNNN = frame position)
+      metadata.json          {"n_views": [S, T], "x_spacing": b_metres, "y_spacing": optional, ...}
+      camera_poses/VVVV.txt  S*T camera-to-base 4x4, VVVV = k = s*T + t (row-major)
+      object_poses/NNNN.txt  object-to-base 4x4 per frame (NNNN = the frame's number)
       depth/NNNN.png         uint16 mm, centre view, sensor depth
       depth_gt/NNNN.png      uint16 mm, exact depth (synthetic sequences only; lift_nb extension)
       gdino_prompt.txt       text prompt for the detector
       object.ply             optional object mesh in its own frame, metres (lift_nb extension)
-      LF_NNNN/0000.png ...   S*T subviews of one frame
+      LF_NNNN/0000.png ...   S*T subviews of one frame, VVVV.png as for camera_poses/
       LF_NNNN/masks/0000.png S*T 0/255 masks (optional)
 
-Frames are read on demand: `seq[i]` loads one frame; nothing else is held in memory.
+What opening checks, so that nothing is silently wrong later (each problem is one LiftDataError
+naming the file and what is wrong):
+
+* frames are paired by the number in their folder name: `LF_0000`, `LF_0001`, ... without gaps;
+  unpadded (`LF_2`), duplicate or stray names (`LF_0002_old`) are refused, never sorted as text;
+* subview, mask and camera-pose files are named 0000 ... S*T-1 (an unpadded name would sort out of
+  row-major order);
+* the rig of `camera_poses/` matches `n_views`, `x_spacing` (and `y_spacing` when given): its extent
+  is (T-1)·x_spacing by (S-1)·y_spacing, and every view sits at its row-major grid position (a
+  baseline in millimetres, a swapped n_views or shuffled files are refused);
+* every view and mask has the size of the first view (PNG headers only, nothing is decoded);
+* object poses are rigid; object.ply has a valid header.
+
+When a frame is loaded its masks are checked too (refused when empty, all foreground, or covering
+most of the image border, i.e. inverted), and its depth when a method reads it (refused when all
+zero or in metres instead of millimetres). `check()` decodes and validates everything.
 """
 
 from __future__ import annotations
 
+import io
 import json
+import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
 import numpy as np
 
 from ..errors import LiftDataError
 from ..geometry import check_rigid, invert_rigid
 from ..lightfield import LightField
+from .files import list_dir, png_size, read_text
 from .images import read_depth_mm, read_mask, read_rgb, write_depth_mm, write_mask, write_rgb
+
+# A mask covering more than this share of the image border is refused as inverted (an object mask
+# touches the border along one side at most, ~1/4 of it; an inverted one covers nearly all of it).
+MASK_BORDER_MAX = 0.5
+# Depth (metres) whose median over the valid pixels is below this was written in metres, not mm.
+DEPTH_MEDIAN_MIN = 0.02
+# Rig check: views farther than this many spacings from their grid position are refused; the rig's
+# measured extent must be within this factor of n_views × spacing.
+RIG_POSITION_TOL = 0.3
+RIG_SCALE_TOL = 1.25
+
+
+def _mm(metres: float) -> str:
+    """Metres as millimetres for messages: 5, 0.5, 5000, 120 (no exponent)."""
+    return f"{metres * 1000:.6f}".rstrip("0").rstrip(".")
 
 
 def read_matrix(path: Path, shape: tuple[int, int], what: str) -> np.ndarray:
     """Read a whitespace-separated text matrix and check its shape and finiteness."""
-    if not path.is_file():
-        raise LiftDataError(f"{what} file is missing", path)
+    text = read_text(path, f"{what} file")
     try:
-        M = np.loadtxt(path, dtype=np.float64, ndmin=2)
+        M = np.loadtxt(io.StringIO(text), dtype=np.float64, ndmin=2)
     except ValueError as exc:
         raise LiftDataError(f"{what} is not a whitespace-separated numeric matrix ({exc})", path) from None
     if M.shape != shape:
@@ -55,8 +87,21 @@ def check_intrinsics(K: np.ndarray, path: Path | None) -> np.ndarray:
     return K
 
 
-def _sorted_pngs(folder: Path) -> list[Path]:
-    return sorted(p for p in folder.iterdir() if p.suffix.lower() == ".png" and p.is_file())
+def _numbered_files(folder: Path, suffix: str, n: int, what: str) -> list[Path]:
+    """The n files 0000<suffix> ... of a folder in index order; refuses other counts and names."""
+    files = [p for p in list_dir(folder) if p.suffix.lower() == suffix]
+    if len(files) != n:
+        raise LiftDataError(f"expected S*T = {n} {what}s, found {len(files)}", folder)
+    expected = [f"{k:04d}{suffix}" for k in range(n)]
+    names = {p.name for p in files}
+    if names != set(expected):
+        bad = sorted(names - set(expected))[0]
+        raise LiftDataError(f"{what}s must be named {expected[0]} ... {expected[-1]} (row-major k = s*T + t); "
+                            f"found {bad!r}", folder)
+    for p in files:
+        if not p.is_file():
+            raise LiftDataError(f"{what} is a folder, expected a file", p)
+    return [folder / name for name in expected]
 
 
 @dataclass(frozen=True)
@@ -66,12 +111,40 @@ class FrameFiles:
     masks: list[Path] | None
 
 
+def mask_problem(m: np.ndarray) -> str | None:
+    """Why a (H, W) bool object mask is implausible (empty, all foreground, inverted), or None."""
+    n = int(m.sum())
+    if n == 0:
+        return "mask is empty (no object pixel)"
+    if n == m.size:
+        return "mask is all foreground (every pixel set)"
+    border = np.concatenate([m[0], m[-1], m[1:-1, 0], m[1:-1, -1]])
+    share = float(border.mean())
+    if share > MASK_BORDER_MAX:
+        return (f"mask covers {100 * share:.0f}% of the image border: inverted? (object must be nonzero, "
+                "background 0)")
+    return None
+
+
+def depth_problem(d: np.ndarray) -> str | None:
+    """Why a (H, W) depth map in metres is implausible (all zero, or written in metres), or None."""
+    valid = d[d > 0]
+    if valid.size == 0:
+        return "depth map is all zero (no valid depth)"
+    med = float(np.median(valid))
+    if med < DEPTH_MEDIAN_MIN:
+        return (f"depth values are {1000 * med:.0f} mm (median): depth PNGs hold uint16 millimetres "
+                "(is it written in metres?)")
+    return None
+
+
 class LiftSequence:
-    """A LiFT-6DoF sequence folder, validated on open, frames loaded lazily.
+    """A LiFT-6DoF sequence folder, validated on open, frames loaded lazily (see the module docstring).
 
     Attributes:
         root: the sequence folder.
-        S, T: view grid size; baseline: metres; K: (3, 3) intrinsics.
+        S, T: view grid size; baseline: metres (x_spacing); y_spacing: metres (x_spacing when not
+            given); K: (3, 3) intrinsics.
         camera_poses: (S, T, 4, 4) camera-to-base transforms as stored.
         rig_poses: (S, T, 4, 4) camera-to-centre-camera transforms (identity at the centre).
         obj_to_cam: (N, 4, 4) ground-truth object poses in the centre camera frame, or None.
@@ -87,32 +160,38 @@ class LiftSequence:
     def __init__(self, root: str | Path, depth_source: str = "sensor"):
         root = Path(root)
         if not root.is_dir():
-            raise LiftDataError("sequence folder does not exist", root)
+            raise LiftDataError("sequence folder does not exist" if not root.exists() else
+                                "expected a sequence folder, found a file", root)
         if depth_source not in ("sensor", "gt"):
             raise LiftDataError(f"depth_source must be 'sensor' or 'gt', got {depth_source!r}")
         self.root = root
         self.depth_source = depth_source
         self.K = check_intrinsics(read_matrix(root / "camera_matrix.txt", (3, 3), "camera matrix"),
                                   root / "camera_matrix.txt")
-        self.S, self.T, self.baseline, self.metadata = self._read_metadata(root / "metadata.json")
+        self.S, self.T, self.baseline, self.y_spacing, self.metadata = self._read_metadata(root / "metadata.json")
         self.camera_poses = self._read_camera_poses(root / "camera_poses")
         centre = self.camera_poses[self.S // 2, self.T // 2]
         self.rig_poses = invert_rigid(centre)[None, None] @ self.camera_poses
+        self._check_rig(root / "camera_poses")
         self.frames = self._list_frames()
+        self._size: tuple[int, int] = self._check_image_sizes()
         self.obj_to_cam = self._read_object_poses(root / "object_poses", invert_rigid(centre))
         prompt_path = root / "gdino_prompt.txt"
-        self.prompt = prompt_path.read_text().strip() if prompt_path.is_file() else None
+        self.prompt = read_text(prompt_path, "prompt file").strip() if prompt_path.is_file() else None
         mesh = root / "object.ply"
-        self.mesh_path = mesh if mesh.is_file() else None
-        self._size: tuple[int, int] | None = None
+        self.mesh_path = mesh if mesh.exists() else None
+        if self.mesh_path is not None:
+            from .mesh import check_ply_header
+
+            check_ply_header(mesh)
+        self._mesh_points: np.ndarray | None = None
 
     # --- validation on open ---------------------------------------------------------------------
     @staticmethod
     def _read_metadata(path: Path):
-        if not path.is_file():
-            raise LiftDataError("metadata.json is missing", path)
+        text = read_text(path, "metadata.json")
         try:
-            meta = json.loads(path.read_text())
+            meta = json.loads(text)
         except json.JSONDecodeError as exc:
             raise LiftDataError(f"metadata.json is not valid JSON ({exc.msg} at line {exc.lineno})", path) from None
         if not isinstance(meta, dict):
@@ -121,38 +200,98 @@ class LiftSequence:
         if (not isinstance(nv, list) or len(nv) != 2
                 or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in nv)):
             raise LiftDataError(f"metadata.json 'n_views' must be [S, T] with positive integers, got {nv!r}", path)
-        b = meta.get("x_spacing")
-        if not isinstance(b, (int, float)) or isinstance(b, bool) or not np.isfinite(b) or b <= 0:
-            raise LiftDataError(f"metadata.json 'x_spacing' must be a positive number (metres), got {b!r}", path)
-        return nv[0], nv[1], float(b), meta
+
+        def spacing(key):
+            b = meta.get(key)
+            if not isinstance(b, (int, float)) or isinstance(b, bool) or not np.isfinite(b) or b <= 0:
+                raise LiftDataError(f"metadata.json '{key}' must be a positive number (metres), got {b!r}", path)
+            return float(b)
+
+        bx = spacing("x_spacing")
+        by = spacing("y_spacing") if "y_spacing" in meta else bx
+        return nv[0], nv[1], bx, by, meta
 
     def _read_camera_poses(self, folder: Path) -> np.ndarray:
         if not folder.is_dir():
             raise LiftDataError("camera_poses folder is missing", folder)
-        files = sorted(p for p in folder.iterdir() if p.suffix == ".txt")
-        if len(files) != self.S * self.T:
-            raise LiftDataError(
-                f"expected S*T = {self.S}*{self.T} = {self.S * self.T} camera pose files, found {len(files)}", folder)
+        files = _numbered_files(folder, ".txt", self.S * self.T, "camera pose file")
         poses = np.stack([check_rigid(read_matrix(f, (4, 4), "camera pose"), "camera pose", f) for f in files])
         return poses.reshape(self.S, self.T, 4, 4)
 
+    def _check_rig(self, folder: Path) -> None:
+        """camera_poses/ against n_views and the spacings (see the module docstring)."""
+        S, T, bx, by = self.S, self.T, self.baseline, self.y_spacing
+        off = self.rig_poses[..., :3, 3]  # view centres in the centre camera frame
+        meta = f"n_views [{S}, {T}], x_spacing {_mm(bx)} mm" + (
+            f", y_spacing {_mm(by)} mm" if "y_spacing" in self.metadata else "")
+        for axis, n, b, key in ((0, T, bx, "x_spacing"), (1, S, by, "y_spacing" if "y_spacing" in self.metadata
+                                                            else "x_spacing")):
+            if n < 2:
+                continue
+            span = float(off[..., axis].max() - off[..., axis].min())
+            want = (n - 1) * b
+            if not want / RIG_SCALE_TOL <= span <= want * RIG_SCALE_TOL:
+                raise LiftDataError(
+                    f"the rig of camera_poses/ spans {_mm(span)} mm {'horizontally' if axis == 0 else 'vertically'}"
+                    f", but metadata.json ({meta}) says {n - 1} steps of {_mm(b)} mm = {_mm(want)} mm: "
+                    f"check n_views and {key} (metres) in metadata.json", folder)
+        s = np.arange(S)[:, None] - S // 2
+        t = np.arange(T)[None, :] - T // 2
+        want = np.stack(np.broadcast_arrays(t * bx, s * by, np.zeros((S, T))), -1)
+        err = np.linalg.norm(off - want, axis=-1) / min(bx, by)
+        if err.max() > RIG_POSITION_TOL:
+            si, ti = np.unravel_index(int(np.argmax(err)), err.shape)
+            k = si * T + ti
+            x, y, z = off[si, ti] * 1000
+            raise LiftDataError(
+                f"view {k} (s={si}, t={ti}) sits at ({x:.1f}, {y:.1f}, {z:.1f}) mm from the centre view, but a "
+                f"row-major {S}x{T} grid ({meta}) puts it at ({want[si, ti, 0] * 1000:.1f}, "
+                f"{want[si, ti, 1] * 1000:.1f}, 0) mm: are the files shuffled, or n_views wrong?", folder / f"{k:04d}.txt")
+
     def _list_frames(self) -> list[FrameFiles]:
-        folders = sorted(p for p in self.root.iterdir() if p.is_dir() and "LF_" in p.name)
-        if not folders:
+        entries = [p for p in list_dir(self.root, "sequence folder") if "LF_" in p.name]
+        if not entries:
             raise LiftDataError("no LF_xxxx frame folders", self.root)
+        numbered = {}
+        for p in entries:
+            m = re.fullmatch(r"LF_(\d+)", p.name)
+            if m is None or p.name != f"LF_{int(m[1]):04d}":
+                raise LiftDataError("not a frame folder name: frames are LF_NNNN, numbered from LF_0000 with 4 "
+                                    "or more digits (e.g. LF_0002); rename it or move it out of the sequence", p)
+            if not p.is_dir():
+                raise LiftDataError("is a file, expected a frame folder", p)
+            numbered[int(m[1])] = p
+        numbers = sorted(numbered)
+        if numbers != list(range(len(numbers))):
+            gap = next(i for i in range(len(numbers) + 1) if i not in numbered)
+            raise LiftDataError(f"frames must be LF_0000 ... LF_{len(numbers) - 1:04d} without gaps: LF_{gap:04d} is "
+                                f"missing (found {len(numbers)} frame folders up to LF_{numbers[-1]:04d})", self.root)
         frames = []
         n = self.S * self.T
-        for f in folders:
-            views = _sorted_pngs(f)
-            if len(views) != n:
-                raise LiftDataError(f"expected S*T = {n} subview PNGs, found {len(views)}", f)
+        for i in numbers:
+            f = numbered[i]
+            views = _numbered_files(f, ".png", n, "subview PNG")
             masks = None
             if (f / "masks").is_dir():
-                masks = _sorted_pngs(f / "masks")
-                if len(masks) != n:
-                    raise LiftDataError(f"expected {n} mask PNGs, found {len(masks)}", f / "masks")
+                masks = _numbered_files(f / "masks", ".png", n, "mask PNG")
             frames.append(FrameFiles(f, views, masks))
         return frames
+
+    def _check_image_sizes(self) -> tuple[int, int]:
+        """Every view and mask against the first view's size (PNG headers only)."""
+        first = self.frames[0].views[0]
+        size = png_size(first, "subview")
+        for ff in self.frames:
+            for p in ff.views:
+                wh = png_size(p, "subview")
+                if wh != size:
+                    raise LiftDataError(f"view size {wh[0]}x{wh[1]} differs from {size[0]}x{size[1]} of "
+                                        f"{first.parent.name}/{first.name}", p)
+            for p in ff.masks or ():
+                wh = png_size(p, "mask")
+                if wh != size:
+                    raise LiftDataError(f"mask is {wh[0]}x{wh[1]} but the views are {size[0]}x{size[1]}", p)
+        return size
 
     def _read_object_poses(self, folder: Path, cam_from_base: np.ndarray) -> np.ndarray | None:
         if not folder.is_dir():
@@ -175,55 +314,81 @@ class LiftSequence:
     def has_masks(self) -> bool:
         return all(f.masks is not None for f in self.frames)
 
+    @property
+    def centre_index(self) -> int:
+        """Flat index k = s*T + t of the centre view."""
+        return (self.S // 2) * self.T + self.T // 2
+
     def depth_path(self, i: int, source: str | None = None) -> Path:
         sub = {"sensor": "depth", "gt": "depth_gt"}[source or self.depth_source]
         return self.root / sub / f"{i:04d}.png"
 
     def read_depth(self, i: int, source: str | None = None) -> np.ndarray | None:
-        """(H, W) float32 centre-view depth in metres, or None when the file does not exist."""
+        """(H, W) float32 centre-view depth in metres, or None when the file does not exist. Refused
+        (LiftDataError naming the frame and file) when its size differs from the views', when it is
+        all zero, or when it was written in metres."""
         p = self.depth_path(i, source)
-        return read_depth_mm(p) if p.is_file() else None
+        if not p.exists():
+            return None
+        d = read_depth_mm(p)
+        W, H = self._size
+        if d.shape != (H, W):
+            raise LiftDataError(f"frame {i}: depth is {d.shape[1]}x{d.shape[0]}, views {W}x{H}", p)
+        problem = depth_problem(d)
+        if problem:
+            raise LiftDataError(f"frame {i}: {problem}", p)
+        return d
 
-    def read_views(self, i: int) -> np.ndarray:
-        """(S, T, H, W, 3) float32 views of frame i (checked for equal sizes)."""
-        ff = self.frames[self._check_index(i)]
-        imgs = []
-        for p in ff.views:
-            img = read_rgb(p)
-            if imgs and img.shape != imgs[0].shape:
-                raise LiftDataError(
-                    f"view size {img.shape[1]}x{img.shape[0]} differs from {imgs[0].shape[1]}x{imgs[0].shape[0]} "
-                    f"of {ff.views[0].name}", p)
-            imgs.append(img)
-        size = (imgs[0].shape[1], imgs[0].shape[0])
-        if self._size is not None and size != self._size:
-            raise LiftDataError(f"views are {size[0]}x{size[1]} but earlier frames are {self._size[0]}x{self._size[1]}",
-                                ff.folder)
-        self._size = size
-        return np.stack(imgs).reshape(self.S, self.T, size[1], size[0], 3)
+    def read_view(self, i: int, k: int) -> np.ndarray:
+        """(H, W, 3) float32 subview k (= s*T + t) of frame i."""
+        p = self.frames[self._check_index(i)].views[k]
+        img = read_rgb(p)
+        W, H = self._size
+        if img.shape[:2] != (H, W):
+            raise LiftDataError(f"view size {img.shape[1]}x{img.shape[0]} differs from {W}x{H} of the first view", p)
+        return img
 
-    def read_masks(self, i: int) -> np.ndarray | None:
+    def read_mask(self, i: int, k: int) -> np.ndarray | None:
+        """(H, W) bool mask k of frame i, or None without masks; refused when implausible."""
         ff = self.frames[self._check_index(i)]
         if ff.masks is None:
             return None
-        m = np.stack([read_mask(p) for p in ff.masks])
-        return m.reshape(self.S, self.T, *m.shape[1:])
+        p = ff.masks[k]
+        m = read_mask(p)
+        W, H = self._size
+        if m.shape != (H, W):
+            raise LiftDataError(f"frame {i}: mask is {m.shape[1]}x{m.shape[0]} but the views are {W}x{H}", p)
+        problem = mask_problem(m)
+        if problem:
+            raise LiftDataError(f"frame {i}: {problem}", p)
+        return m
 
-    def __getitem__(self, i: int) -> LightField:
+    def read_views(self, i: int) -> np.ndarray:
+        """(S, T, H, W, 3) float32 views of frame i (checked for equal sizes)."""
         i = self._check_index(i)
-        images = self.read_views(i)
-        masks = self.read_masks(i)
-        if masks is not None and masks.shape != images.shape[:4]:
-            raise LiftDataError(f"masks are {masks.shape[3]}x{masks.shape[2]}, views {images.shape[3]}x{images.shape[2]}",
-                                self.frames[i].folder / "masks")
-        depth = self.read_depth(i)
-        if depth is not None and depth.shape != images.shape[2:4]:
-            raise LiftDataError(f"depth is {depth.shape[1]}x{depth.shape[0]}, views {images.shape[3]}x{images.shape[2]}",
-                                self.depth_path(i))
+        W, H = self._size
+        imgs = [self.read_view(i, k) for k in range(self.S * self.T)]
+        return np.stack(imgs).reshape(self.S, self.T, H, W, 3)
+
+    def read_masks(self, i: int) -> np.ndarray | None:
+        """(S, T, H, W) bool masks of frame i, or None (each checked as in read_mask)."""
+        i = self._check_index(i)
+        if self.frames[i].masks is None:
+            return None
+        W, H = self._size
+        return np.stack([self.read_mask(i, k) for k in range(self.S * self.T)]).reshape(self.S, self.T, H, W)
+
+    def load(self, i: int, depth: bool = True) -> LightField:
+        """Frame i as a LightField; depth=False leaves the depth map unread (None)."""
+        i = self._check_index(i)
         return LightField(
-            images=images, K=self.K, baseline=self.baseline, poses=self.rig_poses, masks=masks, depth=depth,
+            images=self.read_views(i), K=self.K, baseline=self.baseline, poses=self.rig_poses,
+            masks=self.read_masks(i), depth=self.read_depth(i) if depth else None,
             meta={"format": "lift", "path": str(self.frames[i].folder), "frame": i},
         )
+
+    def __getitem__(self, i: int) -> LightField:
+        return self.load(i)
 
     def _check_index(self, i: int) -> int:
         if not -len(self) <= i < len(self):
@@ -231,11 +396,48 @@ class LiftSequence:
         return i % len(self)
 
     def image_size(self) -> tuple[int, int]:
-        """(W, H) of the subviews (decodes one image)."""
-        if self._size is None:
-            img = read_rgb(self.frames[0].views[0])
-            self._size = (img.shape[1], img.shape[0])
+        """(W, H) of the subviews (from the PNG headers, checked on open)."""
         return self._size
+
+    def mesh_points(self) -> np.ndarray | None:
+        """(N, 3) vertices of object.ply (metres; read once and checked), or None without a mesh."""
+        if self.mesh_path is None:
+            return None
+        if self._mesh_points is None:
+            from .mesh import check_model_points, read_mesh_vertices
+
+            self._mesh_points = check_model_points(read_mesh_vertices(self.mesh_path), self.mesh_path)
+        return self._mesh_points
+
+    def check(self, log: Callable[[str], None] | None = None) -> dict:
+        """Decode and validate everything: every view, mask and depth map (both sources where present)
+        of every frame, and the mesh. Returns {"problems": [(path, problem), ...], "decoded": {...}}
+        (poses and headers were checked on open)."""
+        problems: list[tuple[str, str]] = []
+        counts = {"views": 0, "masks": 0, "depth": 0, "depth_gt": 0, "object poses": 0 if self.obj_to_cam is None
+                  else len(self), "camera poses": self.S * self.T}
+
+        def attempt(what, fn):
+            try:
+                fn()
+                counts[what] += 1
+            except LiftDataError as exc:
+                problems.append((str(exc.path or self.root), exc.problem))
+
+        for i, ff in enumerate(self.frames):
+            for k in range(self.S * self.T):
+                attempt("views", lambda: self.read_view(i, k))
+                if ff.masks is not None:
+                    attempt("masks", lambda: self.read_mask(i, k))
+            for source, key in (("sensor", "depth"), ("gt", "depth_gt")):
+                if self.depth_path(i, source).exists():
+                    attempt(key, lambda: self.read_depth(i, source))
+            if log and (i + 1) % 10 == 0:
+                log(f"checked {i + 1}/{len(self)} frames")
+        if self.mesh_path is not None:
+            counts["mesh"] = 0
+            attempt("mesh", self.mesh_points)
+        return {"problems": problems, "decoded": counts}
 
 
 class LiftSequenceWriter:

@@ -28,6 +28,72 @@ def _read_checked(path: str | Path):
     return mesh, V
 
 
+_PLY_SIZES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2, "int16": 2, "uint16": 2,
+              "int": 4, "uint": 4, "int32": 4, "uint32": 4, "float": 4, "float32": 4, "double": 8, "float64": 8}
+
+
+def check_ply_header(path: str | Path) -> int:
+    """Check a PLY file without decoding it (cheap, done when a sequence is opened): the magic line,
+    a known format, an `element vertex N` with N > 0, and for binary files enough bytes for the N
+    vertices. Returns N. LiftDataError naming the path and the problem otherwise."""
+    from .files import os_problem
+
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(65536)
+            size = path.stat().st_size
+    except OSError as exc:
+        raise LiftDataError(f"cannot read the mesh ({os_problem(exc)})", path) from None
+    if not head.startswith(b"ply"):
+        raise LiftDataError("not a PLY file (no 'ply' magic line): write the object mesh as PLY", path)
+    end = head.find(b"end_header")
+    if end < 0:
+        raise LiftDataError("PLY header has no end_header line (truncated or not a PLY file)", path)
+    body_start = head.find(b"\n", end) + 1
+    try:
+        lines = head[:end].decode("ascii").splitlines()
+    except UnicodeDecodeError:
+        raise LiftDataError("PLY header is not ASCII text", path) from None
+    fmt, n_vertices, vertex_bytes, element = None, None, 0, None
+    for line in lines:
+        words = line.split()
+        if not words:
+            continue
+        if words[0] == "format" and len(words) >= 2:
+            fmt = words[1]
+        elif words[0] == "element" and len(words) == 3:
+            element = words[1]
+            if element == "vertex":
+                try:
+                    n_vertices = int(words[2])
+                except ValueError:
+                    raise LiftDataError(f"PLY vertex count {words[2]!r} is not a number", path) from None
+        elif words[0] == "property" and element == "vertex" and vertex_bytes is not None:
+            if words[1] == "list" or words[1] not in _PLY_SIZES:
+                vertex_bytes = None  # unusual layout: the reader decides
+            else:
+                vertex_bytes += _PLY_SIZES[words[1]]
+    if fmt not in ("ascii", "binary_little_endian", "binary_big_endian"):
+        raise LiftDataError(f"PLY format {fmt!r} is not ascii or binary_little/big_endian", path)
+    if not n_vertices or n_vertices <= 0:
+        raise LiftDataError("PLY has no vertices ('element vertex 0' or none)", path)
+    if fmt != "ascii" and vertex_bytes and size < body_start + n_vertices * vertex_bytes:
+        raise LiftDataError(f"PLY is truncated: {size} bytes, its {n_vertices} vertices need "
+                            f"{body_start + n_vertices * vertex_bytes}", path)
+    return n_vertices
+
+
+def check_model_points(V: np.ndarray, path: str | Path | None = None) -> np.ndarray:
+    """Refuse model points that cannot be an object in metres (their box diagonal outside 1 mm–5 m:
+    most likely a mesh in millimetres, or a degenerate one)."""
+    diag = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
+    if not 1e-3 <= diag <= 5.0:
+        hint = " (is it in millimetres? object meshes are in metres)" if diag > 5.0 else ""
+        raise LiftDataError(f"mesh is {diag:.4g} m across{hint}", path)
+    return V
+
+
 def read_mesh_vertices(path: str | Path) -> np.ndarray:
     """(N, 3) float64 vertices of a mesh file (PLY, OBJ, ... anything Open3D reads), metres."""
     return _read_checked(path)[1]

@@ -74,8 +74,18 @@ class LiftMethod(Method):
     def describe(self) -> dict:
         return {"method": self.name, **self.labels, "config": self.config.to_dict()}
 
+    def reads_depth(self) -> bool:
+        """The depth maps are read for sensor points, or for a segmentation told to take its
+        disparity from them."""
+        seg = self.config.segment
+        return (self.config.points.source == "sensor"
+                or (seg.backend in ("auto", "lf-grabcut") and seg.lf_grabcut.disparity_source == "depth")
+                or (seg.backend == "foundation" and seg.foundation.disparity_source == "depth"))
+
+    step_bar = None  # progress-bar factory for the training / refinement steps (lift track --verbose)
+
     def init(self, frame: Frame, pose0: np.ndarray) -> dict:
-        self.tracker = LiftTracker(self.config)
+        self.tracker = LiftTracker(self.config, step_bar=self.step_bar)
         return self.tracker.init(frame.lightfield(), pose0)
 
     def step(self, frame: Frame) -> tuple[np.ndarray, dict]:

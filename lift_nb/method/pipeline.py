@@ -46,11 +46,14 @@ class FrameContext:
         lf: the frame's LightField; :func:`segment_frame` replaces it by a copy with the masks used.
         config: the resolved LiftConfig (see :meth:`LiftConfig.resolved`).
         cache: shared products by name ("dense_disparity", "disparity_range").
+        step_bar: optional ``step_bar(desc, total)`` returning a progress bar (``update()``,
+            ``close()``) for the training steps, or None (``lift track --verbose``).
     """
 
     lf: LightField
     config: LiftConfig
     cache: dict = field(default_factory=dict)
+    step_bar: object = None
 
     def disparity_range(self) -> tuple[float, float]:
         """The light field's disparity search range (px per view step), estimated once."""
@@ -211,7 +214,10 @@ def frame_gaussians(ctx: FrameContext, cloud: PointCloud) -> tuple[GaussianFit, 
         info.update(dc_share_median=float(np.median(init.diagnostics()["dc_share"])),
                     visible_views_median=float(np.median(init.rays.n_visible)))
     if cfg.train.steps > 0:
-        res = train_gaussians(lf, g, cfg.train)
+        bar = ctx.step_bar("training", cfg.train.steps) if ctx.step_bar is not None else None
+        res = train_gaussians(lf, g, cfg.train, callback=None if bar is None else lambda *_: bar.update(1))
+        if bar is not None:
+            bar.close()
         g = res.gaussians
         info["train"] = {"final_loss": float(res.history["loss"][-1]) if res.history.get("loss") else None}
         if len(held):
@@ -266,7 +272,7 @@ class FrameModel:
 
 
 def build_frame_model(lf: LightField, config: LiftConfig, previous_masks: np.ndarray | None = None,
-                      context: FrameContext | None = None) -> FrameModel:
+                      context: FrameContext | None = None, step_bar=None) -> FrameModel:
     """segment → points → Gaussians for one frame.
 
     Args:
@@ -274,8 +280,9 @@ def build_frame_model(lf: LightField, config: LiftConfig, previous_masks: np.nda
         config: the config tree (resolved here).
         previous_masks: the previous frame's masks (seed the segmentation), or None.
         context: an existing FrameContext of this frame (its cached products are reused).
+        step_bar: progress-bar factory for the training steps (see FrameContext), or None.
     """
-    ctx = context or FrameContext(lf, config.resolved())
+    ctx = context or FrameContext(lf, config.resolved(), step_bar=step_bar)
     info: dict = {"seconds": {}}
     _masks, info["segment"] = segment_frame(ctx, previous_masks)
     cloud, info["points"] = frame_points(ctx)
@@ -384,16 +391,21 @@ def coarse_motion(prev: FrameModel, curr: FrameModel, prediction: np.ndarray, co
 
 
 def refine_motion(prev: FrameModel, curr: FrameModel, rel_coarse: np.ndarray, config: LiftConfig,
-                  views: tuple[ViewSet, ViewSet] | None = None) -> tuple[np.ndarray, dict]:
+                  views: tuple[ViewSet, ViewSet] | None = None, step_bar=None) -> tuple[np.ndarray, dict]:
     """Photometric refinement of the coarse motion on object crops of both frames' subviews (node
-    ``refine``; `views` from :func:`motion_views`, built here when None).
+    ``refine``; `views` from :func:`motion_views`, built here when None; `step_bar` as in
+    FrameContext).
 
     Returns:
         ((4, 4) refined motion, info with "initial_loss", "best_loss", "best_step", "steps", "seconds").
     """
     config = config.resolved()
     v_prev, v_curr = views if views is not None else motion_views(prev, curr, config)
-    r = refine_relative_pose(prev.gaussians, curr.gaussians, v_prev, v_curr, rel_coarse, config.refine)
+    bar = step_bar("refinement", config.refine.steps + 1) if step_bar is not None else None
+    r = refine_relative_pose(prev.gaussians, curr.gaussians, v_prev, v_curr, rel_coarse, config.refine,
+                             callback=None if bar is None else lambda *_: bar.update(1))
+    if bar is not None:
+        bar.close()
     return r.rel, {"initial_loss": r.initial_loss, "best_loss": r.best_loss, "best_step": r.best_step,
                    "steps": len(r.losses) - 1, "seconds": r.seconds}
 

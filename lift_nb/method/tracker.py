@@ -26,8 +26,11 @@ class LiftTracker:
 
     name = "lift"
 
-    def __init__(self, config: LiftConfig | None = None):
+    def __init__(self, config: LiftConfig | None = None, step_bar=None):
+        """`step_bar`: optional progress-bar factory ``step_bar(desc, total)`` for the training and
+        refinement steps (see lift_nb.method.pipeline.FrameContext)."""
         self.config = (config or LiftConfig()).resolved()
+        self.step_bar = step_bar
         self.prev: FrameModel | None = None
         self.pose: np.ndarray | None = None
         self.last_rel = np.eye(4)
@@ -35,7 +38,7 @@ class LiftTracker:
 
     def init(self, lf: LightField, pose0: np.ndarray) -> dict:
         t0 = time.perf_counter()
-        self.prev = build_frame_model(lf, self.config)
+        self.prev = build_frame_model(lf, self.config, step_bar=self.step_bar)
         self.pose = np.asarray(pose0, dtype=np.float64)
         self.last_rel = np.eye(4)
         info = {**self.prev.info, "seconds": dict(self.prev.info["seconds"])}  # not the model's own dict
@@ -47,7 +50,7 @@ class LiftTracker:
             raise LiftDataError("LiftTracker.step called before init")
         cfg = self.config
         t0 = time.perf_counter()
-        curr = build_frame_model(lf, cfg, previous_masks=self.prev.masks)
+        curr = build_frame_model(lf, cfg, previous_masks=self.prev.masks, step_bar=self.step_bar)
         info = {**curr.info, "seconds": dict(curr.info["seconds"])}
         prediction = self.last_rel if cfg.tracking.constant_velocity else np.eye(4)
         uses_views = cfg.gaussians.enabled and (cfg.refine.steps > 0 or cfg.coarse.selection == "photometric")
@@ -58,7 +61,7 @@ class LiftTracker:
         if info["registration"]["fitness"] < FITNESS_WARNING:
             flags.append("low_registration_fitness")
         if cfg.gaussians.enabled and cfg.refine.steps > 0:
-            rel, info["refine"] = refine_motion(self.prev, curr, rel, cfg, views)
+            rel, info["refine"] = refine_motion(self.prev, curr, rel, cfg, views, step_bar=self.step_bar)
             info["seconds"]["refine"] = info["refine"]["seconds"]
             if self.last_loss is not None and info["refine"]["best_loss"] > LOSS_JUMP * self.last_loss:
                 flags.append("refinement_loss_jump")

@@ -7,6 +7,7 @@ Tukey robust kernel of one voxel, and the constant-velocity prediction as the in
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,11 +52,33 @@ def _cloud(obs: Observation, voxel: float):
     return obs.cache[key]
 
 
+@contextmanager
+def open3d_threads(n: int):
+    """Limit Open3D's TBB threads to n inside the block (process-wide; the previous limit is restored)."""
+    import open3d as o3d
+
+    prev = o3d.utility.get_max_threads()
+    o3d.utility.set_max_threads(int(n))
+    try:
+        yield
+    finally:
+        o3d.utility.set_max_threads(prev)
+
+
 class _Icp(PeerTracker):
     config_class = IcpConfig
     colored = False
 
     def register(self, prev, curr, init):
+        # Open3D sums the ICP normal equations over its TBB threads (parallel reduction, not in a
+        # fixed order), so runs differed in the last bits (~1e-15) from one run to the next, whatever
+        # OMP_NUM_THREADS says. One thread for the solve makes `--method icp` and `colored-icp`
+        # bitwise reproducible; the clouds are small (no measurable slowdown: ~45 ms/frame either way
+        # on 2 cores at 160x120).
+        with open3d_threads(1):
+            return self._register(prev, curr, init)
+
+    def _register(self, prev, curr, init):
         import open3d as o3d
 
         reg = o3d.pipelines.registration

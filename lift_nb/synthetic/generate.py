@@ -201,10 +201,72 @@ def _is_complete(out: Path, spec: SequenceSpec) -> bool:
         return False
 
 
-def generate_sequence(spec: SequenceSpec, out: str | Path, overwrite: bool = False, progress=None) -> dict:
+_STARTED = ".generating.json"  # the spec of a generation in progress (removed when it completes)
+
+
+def _describe_folder(out: Path) -> str:
+    """What an existing output folder holds, for the refusal message."""
+    for name in ("generation.json", _STARTED):
+        p = out / name
+        if p.is_file():
+            try:
+                k = json.loads(p.read_text())
+                k = k.get("spec", k)
+                state = "" if name == "generation.json" else ", unfinished"
+                return (f"{k.get('scene')}, {k.get('frames')} frames, {k.get('size')} px, {k.get('views')} views, "
+                        f"seed {k.get('seed')}, generator v{k.get('generator_version')}{state}")
+            except (json.JSONDecodeError, AttributeError, OSError):
+                return f"an unreadable {name}"
+    return "files that are not a generated sequence"
+
+
+def _is_generated(out: Path) -> bool:
+    """Whether `out` is safe to delete: empty, or made by this generator (a recorded capture, which
+    has no generation.json, is never deleted)."""
+    if not out.exists():
+        return True
+    if not out.is_dir():
+        return False
+    return not any(out.iterdir()) or (out / "generation.json").is_file() or (out / _STARTED).is_file()
+
+
+def _clear_output(out: Path, spec: SequenceSpec, overwrite: bool, replace_stale: bool) -> None:
+    """Make `out` an empty folder for `spec`: nothing of an earlier sequence may survive (a 2-frame run
+    over a 4-frame one would otherwise leave frames 2-3 behind)."""
+    import shutil
+
+    if out.exists() and not out.is_dir():
+        raise LiftDataError("--out is a file, not a folder", out)
+    if out.is_dir() and any(out.iterdir()):
+        ours = _is_generated(out)
+        if not ours:
+            raise LiftDataError("holds files that lift generate did not make (no generation.json); give an empty "
+                                "or new --out (nothing there is deleted)", out)
+        if not (overwrite or replace_stale or _started_with(out, spec)):
+            raise LiftDataError(f"holds another sequence ({_describe_folder(out)}); use --overwrite to replace it "
+                                "completely, or another --out", out)
+        shutil.rmtree(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / _STARTED).write_text(json.dumps(spec.key()) + "\n")
+
+
+def _started_with(out: Path, spec: SequenceSpec) -> bool:
+    """An interrupted generation of this very spec (safe to redo without --overwrite)."""
+    try:
+        return json.loads((out / _STARTED).read_text()) == spec.key()
+    except (OSError, json.JSONDecodeError):
+        return False
+
+
+def generate_sequence(spec: SequenceSpec, out: str | Path, overwrite: bool = False, progress=None,
+                      replace_stale: bool = False) -> dict:
     """Render and write one sequence; returns (and writes) the generation statistics.
 
     A folder that already holds this exact spec (generation.json) is left alone unless `overwrite`.
+    A folder holding anything else is refused (LiftDataError) unless `overwrite` — or `replace_stale`,
+    for scratch folders such as the suite's and the demo's — and is then replaced completely (nothing
+    of the old sequence survives). A folder that is not a generated sequence is never deleted. An
+    interrupted generation of the same spec is redone.
 
     Args:
         progress: optional callable(frame_index, n_frames, seconds) called after each frame.
@@ -215,6 +277,7 @@ def generate_sequence(spec: SequenceSpec, out: str | Path, overwrite: bool = Fal
     out = Path(out)
     if not overwrite and _is_complete(out, spec):
         return json.loads((out / "generation.json").read_text())
+    _clear_output(out, spec, overwrite, replace_stale)
     obj_name, material, motion = parse_scene(spec.scene)
     t_start = time.perf_counter()
     c_start = time.process_time()
@@ -257,6 +320,7 @@ def generate_sequence(spec: SequenceSpec, out: str | Path, overwrite: bool = Fal
         "summary": _summary(frames),
     }
     (out / "generation.json").write_text(json.dumps(stats, indent=1) + "\n")
+    (out / _STARTED).unlink(missing_ok=True)
     return stats
 
 

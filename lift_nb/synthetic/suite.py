@@ -46,7 +46,8 @@ def _one(job) -> tuple[str, dict, bool]:
         if not quiet:
             print(f"[suite]   {name} frame {i + 1}/{n} in {sec:.1f} s", flush=True)
 
-    st = generate_sequence(spec, Path(out) / name, overwrite=overwrite, progress=progress)
+    # the suite's folder is regenerated when the spec or the generator changed (replace_stale)
+    st = generate_sequence(spec, Path(out) / name, overwrite=overwrite, progress=progress, replace_stale=True)
     return name, st, reused
 
 

@@ -112,10 +112,10 @@ print(ply, f"{ply.stat().st_size / 1e3:.0f} kB,", len(back), "Gaussians, SH degr
 png, how = plots.gaussians_3d_image(result.gaussians, out / "gaussians_3d.png")
 print("3D view rendered with", how, "->", png)
 nb.caption(png, f"Gaussian means coloured by their DC colour ({how})")
-if nb.is_interactive():
-    from IPython.display import Image, display
+if nb.is_interactive():  # in JupyterLab: orbit the Gaussians with sliders (lift_nb.lightfield_plots)
+    from lift_nb.lightfield_plots import point_cloud_widget
 
-    display(Image(filename=str(png)))
+    nb.show(point_cloud_widget(result.gaussians.means.detach().cpu().numpy(), plots.gaussian_colors(result.gaussians)))
 
 # %% [markdown]
 # ## Step 5 · the reference model against the object's mesh

@@ -20,7 +20,10 @@ def _frames(n=3, S=3, T=3, H=12, W=16, seed=0):
     for _ in range(n):
         # Values on the 8-bit grid survive the PNG round trip exactly.
         img = rng.integers(0, 256, (S, T, H, W, 3)).astype(np.float32) / 255
-        masks = rng.random((S, T, H, W)) > 0.5
+        # Plausible object masks (a random blob inside the image; opening refuses empty, full or
+        # inverted ones), random inside so the round trip is still tested bit for bit.
+        masks = np.zeros((S, T, H, W), bool)
+        masks[..., 2:H - 2, 3:W - 3] = rng.random((S, T, H - 4, W - 6)) > 0.3
         depth = np.round(rng.uniform(0.3, 0.8, (H, W)), 3).astype(np.float32)
         frames.append(LightField(img, K, 0.005, masks=masks, depth=depth))
     return frames
@@ -61,9 +64,11 @@ def test_files_match_the_reference_layout(tmp_path):
 
 def test_frames_load_lazily(tmp_path):
     write_lift_sequence(tmp_path / "s", _frames(3), obj_to_cam=_poses(3))
+    # Opening decodes no image (it reads the PNG headers only): a later frame's view whose data is
+    # cut short after a valid header only breaks that frame.
+    p = tmp_path / "s" / "LF_0002" / "0003.png"
+    p.write_bytes(p.read_bytes()[:40])
     seq = LiftSequence(tmp_path / "s")
-    # Opening reads no image; deleting a later frame's view only breaks that frame.
-    (tmp_path / "s" / "LF_0002" / "0003.png").write_bytes(b"garbage")
     assert seq[0].images.shape == (3, 3, 12, 16, 3)
     with pytest.raises(LiftDataError, match="0003.png"):
         seq[2]
@@ -140,10 +145,10 @@ def test_camera_pose_count(good):
 
 
 def test_mixed_image_sizes(good):
-    write_rgb(good / "LF_0000" / "0004.png", np.zeros((10, 16, 3)))
-    seq = LiftSequence(good)
-    with pytest.raises(LiftDataError, match="0004.png.*differs"):
-        seq[0]
+    # Refused when the sequence is opened (PNG headers), not at the frame that has it.
+    write_rgb(good / "LF_0001" / "0004.png", np.zeros((10, 16, 3)))
+    with pytest.raises(LiftDataError, match="LF_0001/0004.png: view size 16x10 differs from 16x12"):
+        LiftSequence(good)
 
 
 def test_unreadable_png(good):

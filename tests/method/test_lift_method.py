@@ -77,3 +77,15 @@ def test_cli_set_reaches_any_setting_and_run_json_records_the_resolved_tree(seq,
     rc = main(["track", str(seq), "--out", str(tmp_path / "bad"), "--set", "refine.view_per_step=2"])
     err = capsys.readouterr().err
     assert rc == 2 and "did you mean refine.views_per_step" in err and "Traceback" not in err
+
+
+def test_verbose_track_shows_the_training_and_refinement_steps(seq, tmp_path, capsys):
+    from lift_nb.cli import main
+
+    rc = main(["track", str(seq), "--out", str(tmp_path / "v"), "--max-frames", "2", "--verbose",
+               "--set", "points.source=sensor", "--set", "gaussians.train.steps=3", "--set", "refine.steps=2"])
+    err = capsys.readouterr().err
+    assert rc == 0 and "training" in err and "refinement" in err and "step" in err
+    quiet = main(["track", str(seq), "--out", str(tmp_path / "q"), "--max-frames", "2", "--verbose", "--quiet",
+                  "--set", "points.source=sensor", "--set", "gaussians.train.steps=3", "--set", "refine.steps=2"])
+    assert quiet == 0 and "training" not in capsys.readouterr().err

@@ -41,8 +41,11 @@ def test_every_mode_tracks_the_procedural_box(sequence, mode):
     V, _ = scene.box_mesh()
     add = add_errors(est, poses, V)
     # Standing still would cost the object's whole motion: ~4 mm translation plus 2.3° per frame.
+    # Measured ADD / standing-still ratio (config seeds 0-2, this motion and one 0.5 mm off it,
+    # OMP_NUM_THREADS 1 and 2 (no difference); issue #15): at most 0.275 (icp-only; full <= 0.22).
+    # Bound 0.4: 1.45x headroom.
     still = add_errors(np.repeat(poses[:1], 3, 0), poses, V)
-    assert add[0] == 0 and np.all(add[1:] < 0.35 * still[1:]), (mode, add, still)
+    assert add[0] == 0 and np.all(add[1:] < 0.4 * still[1:]), (mode, add, still)
     for info in infos:
         assert info["registration"]["fitness"] > 0.8
         assert ("refine" in info) == (mode != "icp-only")
@@ -60,7 +63,10 @@ def test_the_paper_preset_tracks_the_procedural_box(sequence, ablation):
     V, _ = scene.box_mesh()
     add = add_errors(est, poses, V)
     still = add_errors(np.repeat(poses[:1], 3, 0), poses, V)
-    assert np.all(add[1:] < 0.35 * still[1:]), (ablation, add, still)
+    # Measured ratio (spread as above): full <= 0.234, icp-only 0.338-0.339 on this motion (0.30 on the
+    # other): 0.35 kept 3 % headroom; 0.5 keeps 1.45x. (With config seed 1 on the other motion the
+    # paper's icp-only loses the box, ratio 5.4: a weakness of its global stage at this budget.)
+    assert np.all(add[1:] < 0.5 * still[1:]), (ablation, add, still)
     assert all(info["registration"]["chosen"] == "global" and info["registration"]["local_fitness"] is None
                for info in infos)
 

@@ -51,8 +51,11 @@ def test_peer_recovers_a_known_motion_with_exact_depth(method, slide, tmp_path):
     res = track_sequence(slide, tmp_path / method, method, depth_source="gt")
     assert res.complete and res.computed == 4
     dR, dt = _errors(res, slide)
-    # Standing still would be 1.5° and 7 mm off per frame.
-    assert dR < 0.8 and dt < 0.0015, (method, dR, dt)
+    # Standing still would be 1.5° and 7 mm off per frame. Bounds from the measured spread (fixture
+    # seeds 0-3 and image sizes 152x114 / 160x120 / 168x126, OMP_NUM_THREADS and Open3D threads 1 and
+    # 2; issue #15): max dR 0.87° (rgbd-odometry; icp 0.05°), max dt 0.79 mm, ADD AUC >= 0.991.
+    # Bounds: 1.2° (1.4x the worst, still below standing still), 1.5 mm (1.9x), AUC 0.97.
+    assert dR < 1.2 and dt < 0.0015, (method, dR, dt)
     assert res.metrics["ADD_AUC"] > 0.97
 
 
@@ -63,14 +66,21 @@ def test_peer_follows_a_fast_spin_with_exact_depth(method, spin, tmp_path):
     res = track_sequence(spin, tmp_path / method, method, depth_source="gt")
     gt = LiftSequence(spin).obj_to_cam
     dR, dt = relative_pose_errors(res.poses, gt)
-    assert dR.mean() < 2.0 and dR.max() < 3.5 and dt.max() < 0.003, (method, dR, dt)
+    # Standing still would be 8° (and 3 mm: the box turns about its own axis, so translation only
+    # checks that nothing is lost). Measured spread (as above): mean dR <= 2.15°, max dR <= 4.24°,
+    # max dt <= 3.7 mm, all from colored-icp on the 168x126 variant (odometry peers <= 1.1/1.6°/1.2 mm).
+    # Bounds with ~1.4x headroom, all below standing still in rotation.
+    assert dR.mean() < 3.0 and dR.max() < 6.0 and dt.max() < 0.005, (method, dR, dt)
 
 
 def test_peers_track_the_matte_box_with_sensor_depth(slide, tmp_path):
     for method in PEERS:
         res = track_sequence(slide, tmp_path / method, method, depth_source="sensor")
         dR, dt = _errors(res, slide)
-        assert dR < 4.0 and dt < 0.004, (method, dR, dt)
+        # The simulated sensor's noise costs rotation on this small box: measured max dR 0.8-4.7°
+        # (icp, over the spread of the exact-depth test), max dt 0.8-2.9 mm (standing still: 7.2 mm).
+        # Bounds: 7° (1.5x; a lost frame is tens of degrees off) and 4 mm (1.4x, below standing still).
+        assert dR < 7.0 and dt < 0.004, (method, dR, dt)
 
 
 def test_one_step_is_the_ground_truth_motion_not_its_inverse(slide):
@@ -93,6 +103,8 @@ def test_one_step_is_the_ground_truth_motion_not_its_inverse(slide):
         m.init(f0, P0)
         pose, info = m.step(f1)
         (r_true, t_true), (r_inv, t_inv) = errors(pose, P1), errors(pose, P1_inverse)
+        # Measured ratios (spread as above): rotation >= 4.7 (rgbd-odometry; others >= 15), translation
+        # >= 18: the 3x bound keeps 1.5x headroom.
         assert 3 * r_true < r_inv and 3 * t_true < t_inv, (name, r_true, r_inv, t_true, t_inv, info)
 
 
@@ -268,3 +280,17 @@ def test_a_tumbling_throw_is_not_rejected_as_implausible(tmp_path):
     flags = [f for r in res.records[1:] for f in r["info"]["flags"]]
     assert "implausible_jump" not in flags
     assert sum(r["info"]["registered"] for r in res.records[1:]) >= 1
+
+
+@pytest.mark.parametrize("method", ("icp", "colored-icp"))
+def test_icp_peers_are_bitwise_reproducible(method, slide):
+    """Open3D's multi-threaded reduction made repeated ICP runs differ by ~1e-15 (every one of 6
+    repeats distinct); the peers solve with one Open3D thread, so repeats are identical."""
+    seq = LiftSequence(slide)
+    frames = [Frame.from_sequence(seq, i) for i in range(len(seq))]
+    results = []
+    for _ in range(3):
+        m = make_method(method)
+        m.init(frames[0], seq.obj_to_cam[0])
+        results.append(np.stack([m.step(f)[0] for f in frames[1:]]))
+    assert all(np.array_equal(results[0], r) for r in results[1:])
