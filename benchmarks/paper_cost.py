@@ -97,8 +97,8 @@ def main(argv=None) -> int:
             for preset in ("fast", "paper")}
     lines = ["# Cost of one tracked frame: fast and paper presets", "",
              f"`python benchmarks/paper_cost.py --sequence {args.sequence} --steps {args.steps}`: one tracked frame "
-             f"(0 → 1) with each preset's settings, {args.steps} training and refinement steps timed and scaled "
-             f"to the preset's step counts; CPU seconds of one thread (load average {load:.1f} on "
+             f"(0 → 1) with each preset's settings; training and refinement timed at 1 and 1 + {args.steps} steps "
+             f"(fast: 1 + {10 * args.steps}) after a warm-up and scaled to the preset's step counts; CPU seconds of one thread (load average {load:.1f} on "
              f"{os.cpu_count()} cores while it ran). GPU (gsplat) costs are not measured here.", "",
              "| preset | points | SH init | training s/step × steps | coarse | refinement s/step × steps | "
              "per frame |", "|---|---|---|---|---|---|---|"]
