@@ -92,11 +92,16 @@ def main(argv=None) -> int:
     if not Path(args.sequence, "metadata.json").is_file():
         print(f"{args.sequence}: no LiFT sequence; run `make data` first")
         return 2
+    from lift_nb.io import LiftSequence
+
+    seq = LiftSequence(args.sequence)
     load = os.getloadavg()[0]
     rows = {preset: stage_costs(args.sequence, preset, args.steps * (10 if preset == "fast" else 1))
             for preset in ("fast", "paper")}
     lines = ["# Cost of one tracked frame: fast and paper presets", "",
-             f"`python benchmarks/paper_cost.py --sequence {args.sequence} --steps {args.steps}`: one tracked frame "
+             f"`python benchmarks/paper_cost.py --sequence {args.sequence} --steps {args.steps}` "
+             f"({seq.image_size()[0]}×{seq.image_size()[1]}, "
+             f"{seq.S}×{seq.T} views): one tracked frame "
              f"(0 → 1) with each preset's settings; training and refinement timed at 1 and 1 + {args.steps} steps "
              f"(fast: 1 + {10 * args.steps}) after a warm-up and scaled to the preset's step counts; CPU seconds of one thread (load average {load:.1f} on "
              f"{os.cpu_count()} cores while it ran). GPU (gsplat) costs are not measured here.", "",

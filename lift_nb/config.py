@@ -72,6 +72,8 @@ class ConfigNode:
     def with_overrides(self, overrides: dict[str, Any] | None):
         """A validated copy with dotted-path overrides applied (values may be strings to parse)."""
         out = copy.deepcopy(self)
+        if getattr(out, "_resolved", False):
+            out._resolved = False  # changed settings must be resolved again (seeds, "auto" values)
         for path, value in (overrides or {}).items():
             set_path(out, path, value)
         return out.validate()
@@ -330,7 +332,7 @@ def describe(node: ConfigNode, width: int = 100) -> str:
 
 
 def _plain(v):
-    return list(v) if isinstance(v, tuple) else v
+    return _plain_value(v)
 
 
 def resolve_seeds(node: ConfigNode, seed: int) -> None:

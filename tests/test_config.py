@@ -74,7 +74,7 @@ def test_each_node_validates_the_same_way():
     cfg.points.lightfield.fusion.method = "guess"
     with pytest.raises(LiftDataError, match="method"):
         cfg.validate()
-    assert all(callable(n.validate) for n in _nodes(LiftConfig()))
+    assert sum(1 for _ in _nodes(LiftConfig())) > 15  # the walk reaches every node of the tree
 
 
 def test_seed_is_resolved_once_and_explicit_seeds_are_kept():

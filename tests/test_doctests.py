@@ -19,6 +19,7 @@ MODULES = {
     "lift_nb.gaussians.quaternion": 10,  # quaternion ↔ matrix of a known rotation, Hamilton product
     "lift_nb.geometry": 5,           # invert_rigid, rotation_angle_deg
     "lift_nb.metrics": 20,           # ADD of identical poses is 0, AUC of zero errors is 1
+    "lift_nb.refine.pose": 3,        # the Adam step bound and the early-stop bound of the refinement
 }
 
 

@@ -70,7 +70,7 @@ def test_refocus_matches_a_per_pixel_bilinear_sum(d, aperture, rng):
     views = [tuple(v) for v in aperture_views(5, 7, aperture)]
     out = refocus(images, d, aperture)
     ref = _refocus_reference(images, d, views)
-    # measured: at most 5e-8 over 4 seeds x 4 shifts x 3 apertures (float32 rounding); 1e-5 = 200x headroom
+    # float32 rounding: at most 5e-8 measured over the parametrised shifts and apertures; 1e-5 = 200x headroom
     assert np.abs(out - ref).max() < 1e-5
 
 

@@ -26,7 +26,7 @@ def run(args) -> int:
     cfg = build_config(args.preset, "full", {**overrides, **parse_assignments(args.set)}).resolved()
     if not cfg.gaussians.enabled:
         raise LiftDataError("gaussians.enabled is false: there are no Gaussians to write")
-    lf = Frame.from_sequence(seq, args.frame, args.depth_source).lightfield()
+    lf = Frame.from_sequence(seq, args.frame, args.depth_source, with_depth=cfg.points.source == "sensor").lightfield()
     model = build_frame_model(lf, cfg)
     out = save_ply(Path(args.out), model.gaussians)
     info = model.info

@@ -98,7 +98,7 @@ class DepthAnythingConfig(ConfigNode):
     backend: str = "auto"
     input_size: int = 518
     device: str = "auto"
-    _cache: dict = field(default_factory=dict, repr=False)
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
 
 def _resolve_backend(cfg: DepthAnythingConfig) -> tuple[str, Path | str]:

@@ -74,28 +74,23 @@ def _run(task) -> tuple[str, str, dict | None, str]:
 
 
 def _metrics_of_prefix(run_dir: Path, seq: Path, n: int) -> dict | None:
-    """Metrics of the first n frames of a run (a --max-frames run is not 'complete', so score it here)."""
-    import json
-
+    """Metrics of the first n frames of a run (a --max-frames run is not 'complete', so score it here);
+    None while fewer than n readable records exist."""
     import numpy as np
 
     from ..io import LiftSequence
-    from ..io.mesh import read_mesh_vertices
+    from ..io.results import FrameLog
     from ..metrics import evaluate
 
-    log = run_dir / "frames.jsonl"
-    if not log.is_file():
-        return None
-    records = [json.loads(line) for line in log.read_text().splitlines() if line.strip()][:n]
+    records = FrameLog(run_dir).read()[:n]
     if len(records) < n:
         return None
     s = LiftSequence(seq)
     poses = np.stack([np.array(r["pose"]).reshape(4, 4) for r in records])
-    m = evaluate(poses, s.obj_to_cam[:n], read_mesh_vertices(s.mesh_path) if s.mesh_path else None)
+    m = evaluate(poses, s.obj_to_cam[:n], s.mesh_points())
     cpu = [r.get("step_cpu_s") for r in records[1:]]
     m["cpu_seconds_per_frame"] = float(np.mean(cpu)) if cpu and None not in cpu else None
     return m
-
 
 def run_departures(seqs: list[Path], out: Path, table: dict[str, dict], max_frames: int, workers: int = 1,
                    log=print) -> tuple[dict, list, float]:

@@ -112,9 +112,3 @@ def _unlink_quietly(p: Path) -> None:
         p.unlink()
     except OSError:
         pass
-
-
-def write_text_atomic(path: str | Path, text: str, what: str = "file") -> Path:
-    with atomic_path(path, what) as tmp:
-        tmp.write_text(text, encoding="utf-8")
-    return Path(path)

@@ -27,8 +27,6 @@ def _quiet_imdecode(data: np.ndarray):
 
 
 def _imread_raw(path: Path) -> np.ndarray:
-    import cv2
-
     from .files import read_bytes
 
     data = np.frombuffer(read_bytes(path, "image file"), dtype=np.uint8)

@@ -244,7 +244,10 @@ class RunLock:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            holder = os.pread(fd, 64, 0).decode("ascii", "replace").split()
+            try:
+                holder = os.pread(fd, 64, 0).decode("ascii", "replace").split()
+            except OSError:
+                holder = []
             os.close(fd)
             who = f"pid {holder[0]}" if holder else "a process that has not written its pid yet"
             raise LiftDataError(f"another lift run ({who}) is writing this run folder; wait for it to finish or "
@@ -252,9 +255,13 @@ class RunLock:
         except OSError as exc:
             os.close(fd)
             raise LiftDataError(f"cannot lock the run folder ({os_problem(exc)})", self.path.parent) from None
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         self.fd = fd
+        try:  # the holder's pid, for the message a second writer gets
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        except OSError as exc:
+            self.release()
+            raise LiftDataError(f"cannot write the run folder's lock file ({os_problem(exc)})", self.path) from None
         return self
 
     def release(self) -> None:

@@ -171,14 +171,19 @@ class LiftConfig(ConfigNode):
     coarse: CoarseConfig = field(default_factory=CoarseConfig)
     refine: RefineConfig = field(default_factory=_fast_refine)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    _resolved: bool = field(default=False, repr=False, compare=False)  # runtime state, not a setting
 
     def resolved(self) -> "LiftConfig":
         """A validated copy with every unset node seed replaced by the root seed and the dense prior
         "auto" replaced by the one used."""
+        if self._resolved:  # the stages call this on every use; a resolved tree is returned as it is
+            return self
         out = copy.deepcopy(self)
         resolve_seeds(out, self.seed)
         out.points.lightfield.prior = out.points.lightfield.concrete_prior()  # run.json states the prior used
-        return out.validate()
+        out.validate()
+        out._resolved = True
+        return out
 
     @staticmethod
     def from_overrides(overrides: dict | None = None, preset: str = "fast", ablation: str = "full") -> "LiftConfig":

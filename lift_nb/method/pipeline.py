@@ -123,7 +123,7 @@ def segment_frame(ctx: FrameContext, previous_masks: np.ndarray | None = None) -
             f = cfg.foundation
             models = _foundation_models(f.model_dir, f.detector, f.segmenter, f.device)
             backend_cfg, extra = f, {"models": models}
-            disparity = None if f.disparity_source == "match" else ctx.dense_disparity()
+            disparity = ctx.dense_disparity() if f.disparity_source in ("auto", "estimate") else None
         else:
             backend_cfg, extra = cfg.lf_grabcut, {}
             disparity = ctx.dense_disparity() if cfg.lf_grabcut.disparity_source in ("auto", "estimate") else None
@@ -215,9 +215,11 @@ def frame_gaussians(ctx: FrameContext, cloud: PointCloud) -> tuple[GaussianFit, 
                     visible_views_median=float(np.median(init.rays.n_visible)))
     if cfg.train.steps > 0:
         bar = ctx.step_bar("training", cfg.train.steps) if ctx.step_bar is not None else None
-        res = train_gaussians(lf, g, cfg.train, callback=None if bar is None else lambda *_: bar.update(1))
-        if bar is not None:
-            bar.close()
+        try:
+            res = train_gaussians(lf, g, cfg.train, callback=None if bar is None else lambda *_: bar.update(1))
+        finally:
+            if bar is not None:
+                bar.close()
         g = res.gaussians
         info["train"] = {"final_loss": float(res.history["loss"][-1]) if res.history.get("loss") else None}
         if len(held):
@@ -402,10 +404,12 @@ def refine_motion(prev: FrameModel, curr: FrameModel, rel_coarse: np.ndarray, co
     config = config.resolved()
     v_prev, v_curr = views if views is not None else motion_views(prev, curr, config)
     bar = step_bar("refinement", config.refine.steps + 1) if step_bar is not None else None
-    r = refine_relative_pose(prev.gaussians, curr.gaussians, v_prev, v_curr, rel_coarse, config.refine,
-                             callback=None if bar is None else lambda *_: bar.update(1))
-    if bar is not None:
-        bar.close()
+    try:
+        r = refine_relative_pose(prev.gaussians, curr.gaussians, v_prev, v_curr, rel_coarse, config.refine,
+                                 callback=None if bar is None else lambda *_: bar.update(1))
+    finally:
+        if bar is not None:
+            bar.close()
     return r.rel, {"initial_loss": r.initial_loss, "best_loss": r.best_loss, "best_step": r.best_step,
                    "steps": len(r.losses) - 1, "seconds": r.seconds}
 

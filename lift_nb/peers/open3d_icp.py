@@ -7,12 +7,12 @@ Tukey robust kernel of one voxel, and the constant-velocity prediction as the in
 
 from __future__ import annotations
 
-from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..harness.registry import register_method
+from ..register.coarse import open3d_threads
 from .common import Observation, PeerConfig, PeerTracker, scaled_voxels
 
 
@@ -50,19 +50,6 @@ def _cloud(obs: Observation, voxel: float):
         down.orient_normals_towards_camera_location(np.zeros(3))
         obs.cache[key] = down
     return obs.cache[key]
-
-
-@contextmanager
-def open3d_threads(n: int):
-    """Limit Open3D's TBB threads to n inside the block (process-wide; the previous limit is restored)."""
-    import open3d as o3d
-
-    prev = o3d.utility.get_max_threads()
-    o3d.utility.set_max_threads(int(n))
-    try:
-        yield
-    finally:
-        o3d.utility.set_max_threads(prev)
 
 
 class _Icp(PeerTracker):

@@ -80,7 +80,7 @@ class RefineConfig(ConfigNode):
             raise LiftDataError(f"refine.views_per_step must be >= 1 or None, got {self.views_per_step}")
         if self.max_side is not None and self.max_side < 8:
             raise LiftDataError(f"refine.max_side must be >= 8 or None, got {self.max_side}")
-        if self.lr <= 0 or self.decay_every < 1 or not 0 < self.decay_gamma <= 1:
+        if not self.lr > 0 or self.decay_every < 1 or not 0 < self.decay_gamma <= 1:
             raise LiftDataError("refine.lr must be > 0, decay_every >= 1 and decay_gamma in (0, 1]")
 
 
@@ -180,18 +180,32 @@ def refine_relative_pose(prev: Gaussians, curr: Gaussians, views_prev: ViewSet, 
         return _refine(prev, curr, views_prev, views_curr, rel_init, config or RefineConfig(), callback)
 
 
-def remaining_pose_update(step: int, cfg: RefineConfig) -> float:
-    """An upper bound on how far every later step can still move any pose coordinate (rad or m).
+ADAM_BETAS = (0.9, 0.99)
 
-    Adam moves a coordinate by at most its learning rate per step when (1 − β1) ≤ sqrt(1 − β2)
-    (Kingma & Ba 2015, §2.1; here 0.1 and 0.1), so the bound is the sum of the scheduled pose
-    learning rates from `step` to the last step.
+
+def adam_step_bound(betas: tuple[float, float] = ADAM_BETAS) -> float:
+    """The most one Adam step can move a coordinate, in units of its learning rate.
+
+    |m_t| ≤ (1 − β1) Σ β1^i |g_{t−i}| and, by Cauchy–Schwarz against v_t = (1 − β2) Σ β2^i g², the
+    ratio |m_t| / sqrt(v_t) is at most (1 − β1) / sqrt((1 − β2)(1 − β1²/β2)); the bias corrections
+    only shrink it after the first steps. About 2.35 for (0.9, 0.99).
+
+    >>> round(adam_step_bound(), 3)
+    2.345
+    """
+    b1, b2 = betas
+    return (1 - b1) / ((1 - b2) * (1 - b1 * b1 / b2)) ** 0.5
+
+
+def remaining_pose_update(step: int, cfg: RefineConfig) -> float:
+    """An upper bound on how far all later steps can still move any pose coordinate (rad or m):
+    the scheduled pose learning rates from `step` to the last step, times :func:`adam_step_bound`.
 
     >>> cfg = RefineConfig(steps=400, lr=1e-3, decay_every=20, decay_gamma=0.1, translation_lr_scale=0.1)
     >>> remaining_pose_update(80, cfg) > 1e-6 > remaining_pose_update(100, cfg)
     True
     """
-    scale = max(1.0, cfg.translation_lr_scale)
+    scale = max(1.0, cfg.translation_lr_scale) * adam_step_bound()
     return float(sum(cfg.lr * scale * cfg.decay_gamma ** (j // cfg.decay_every) for j in range(step, cfg.steps)))
 
 
@@ -235,7 +249,7 @@ def _refine(prev, curr, views_prev, views_curr, rel_init, cfg: RefineConfig, cal
         moving.opacity_logits.requires_grad_(True)
         groups += [{"params": [dc, moving.log_scales, moving.quats], "lr": cfg.lr * cfg.appearance_lr_scale},
                    {"params": [moving.opacity_logits], "lr": cfg.lr * cfg.opacity_lr_scale}]
-    opt = torch.optim.AdamW(groups, betas=(0.9, 0.99), weight_decay=0.0)
+    opt = torch.optim.AdamW(groups, betas=ADAM_BETAS, weight_decay=0.0)
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=cfg.decay_every, gamma=cfg.decay_gamma)
 
     def current_moving() -> Gaussians:

@@ -108,14 +108,13 @@ def _cloud(points, colors, what: str):
 
 
 @contextlib.contextmanager
-def _single_thread(enabled: bool):
+def open3d_threads(n: int):
+    """Limit Open3D's TBB threads to n inside the block (process-wide; the previous limit is restored).
+    One thread makes RANSAC and ICP bit-reproducible (TBB ignores OMP_NUM_THREADS)."""
     import open3d as o3d
 
-    if not enabled:
-        yield
-        return
     previous = o3d.utility.get_max_threads()
-    o3d.utility.set_max_threads(1)
+    o3d.utility.set_max_threads(int(n))
     try:
         yield
     finally:
@@ -146,7 +145,7 @@ def register_point_clouds(source_points: np.ndarray, target_points: np.ndarray,
     """
     cfg = (config or RegistrationConfig()).scaled(object_diagonal(source_points))
     # Open3D's parallel reductions (RANSAC, normals, ICP) vary in the last bits from run to run.
-    with _single_thread(cfg.deterministic):
+    with open3d_threads(1) if cfg.deterministic else contextlib.nullcontext():
         return _register(source_points, target_points, source_colors, target_colors, cfg, init, global_stage)
 
 

@@ -480,11 +480,13 @@ def test_untracked_frames_are_on_the_console_and_in_metrics(seq, tmp_path, capsy
 
 # --- depth only for methods that read it -------------------------------------------------------------------
 
-def test_a_broken_depth_png_does_not_stop_a_method_that_never_reads_depth(seq, tmp_path, capsys):
+def test_a_broken_depth_png_does_not_stop_a_method_that_never_reads_depth(seq, tmp_path, capsys, monkeypatch):
     from lift_nb.harness import Method
-    from lift_nb.harness.registry import register_method
+    from lift_nb.harness import registry
 
-    @register_method
+    monkeypatch.setattr(registry, "_METHODS", dict(registry._METHODS))  # the test method stays local
+
+    @registry.register_method
     class _StandStill(Method):
         """Keeps the first pose; reads views and masks only (like lift with its default settings)."""
 
