@@ -52,7 +52,7 @@ browser:
 
 test: $(STAMP) browser
 	$(PY) tools/build_notebooks.py --check
-	$(PY) -m pytest -q
+	LIFT_NO_BROWSER_INSTALL=1 $(PY) -m pytest -q
 
 # A free loopback port, --allow-root only as root, the URL printed; figures inline (no MPLBACKEND here:
 # lift_nb.notebook.setup picks inline under JupyterLab, Agg headless).

@@ -100,7 +100,7 @@ def lab_server(tmp_path_factory):
     base = f"http://127.0.0.1:{port}"
     t0 = time.time()
     while _get(f"{base}/api/status?token={token}") != 200:
-        if proc.poll() is not None or time.time() - t0 > 60:
+        if proc.poll() is not None or time.time() - t0 > 180:
             proc.kill()
             pytest.fail(f"JupyterLab did not start ({sys.executable}); its log:\n{log.read_text()[-3000:]}")
         time.sleep(0.3)

@@ -16,11 +16,13 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 
-pytestmark = [pytest.mark.slow, pytest.mark.browser]
-
 NOTEBOOK = "notebooks/00_lightfield_explorer.ipynb"
 SHOTS = REPO / "reports" / "00_lightfield_explorer"
 HCI = REPO.parent / "shared" / "data" / "real" / "hci_4d_lf_benchmark" / "cotton"
+
+# Skip before any fixture starts Chromium or JupyterLab when the scene is not there.
+pytestmark = [pytest.mark.slow, pytest.mark.browser,
+              pytest.mark.skipif(not HCI.is_dir(), reason=f"the HCI scene is not at {HCI}")]
 
 # Console lines that are not errors of the page (Chromium's own, headless-only noise).
 BENIGN = ("favicon.ico", "Failed to load resource: the server responded with a status of 404 (Not Found)")
@@ -93,8 +95,6 @@ def _record_captions() -> None:
 
 
 def test_explorer_in_jupyterlab(chromium, lab_server):
-    if not HCI.is_dir():
-        pytest.skip(f"the HCI scene is not at {HCI}")
     from playwright.sync_api import sync_playwright
 
     SHOTS.mkdir(parents=True, exist_ok=True)
