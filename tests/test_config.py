@@ -129,3 +129,28 @@ def test_departures_are_what_fast_sets_and_paper_undoes():
     assert build_config("paper").resolved().points.lightfield.prior == "plane-sweep"  # no local weights here
     with_weights = build_config("paper", overrides={"points.lightfield.depth_anything.model_path": "/w"})
     assert with_weights.resolved().points.lightfield.prior == "depth-anything"
+
+
+def test_departure_benchmark_rows_hold_what_they_are_named_for():
+    """Each row of the departures benchmark differs from its base in exactly its own settings; an
+    ablation keeps its settings against the reduced budget (no-online-training: no training steps)."""
+    from lift_nb.harness.departures import BUDGET, rows
+    from lift_nb.method.method import lift_config
+    from lift_nb.method.presets import DEPARTURES
+
+    table, same = rows()
+    flat = {name: lift_config(opts)[0].flat() for name, opts in table.items()}
+    paper = flat["paper"]
+    for path, value in BUDGET.items():
+        assert paper[path] == value
+    for name, (paper_values, fast_values) in DEPARTURES.items():
+        if name in same:
+            continue
+        changed = {p for p in paper if flat[f"paper + {name}"][p] != paper[p]}
+        assert changed == {p for p in fast_values if fast_values[p] != paper_values[p]}, name
+    for ablation, overrides in ABLATIONS.items():
+        for base in ("paper", "fast"):
+            if ablation != "full":
+                row = flat[f"{base}, {ablation}"]
+                assert all(row[p] == v for p, v in overrides.items()), (base, ablation)
+    assert flat["paper, no-online-training"]["gaussians.train.steps"] == 0

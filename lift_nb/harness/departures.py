@@ -53,7 +53,8 @@ def rows(budget: dict | None = None) -> tuple[dict[str, dict], list[str]]:
     out["fast"] = {"preset": "fast"}
     for ablation in ABLATIONS:
         if ablation != "full":
-            out[f"paper, {ablation}"] = {"preset": "paper", "ablation": ablation, **budget}
+            # the ablation's own settings after the budget (no-online-training sets the training steps)
+            out[f"paper, {ablation}"] = {"preset": "paper", **budget, **ABLATIONS[ablation], "ablation": ablation}
             out[f"fast, {ablation}"] = {"preset": "fast", "ablation": ablation}
     return out, same
 
