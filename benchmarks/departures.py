@@ -30,7 +30,7 @@ def main(argv=None) -> int:
     p.add_argument("--sequences", default=",".join(SEQUENCES))
     p.add_argument("--max-frames", type=int, default=8)
     p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--only-rows", default=None, help="comma-separated row names (default: all)")
+    p.add_argument("--only-rows", default=None, help="row names separated by ';' (default: all)")
     p.add_argument("--report-only", action="store_true",
                    help="write the report from the runs that exist (rows not run yet show n/a)")
     args = p.parse_args(argv)
@@ -42,7 +42,12 @@ def main(argv=None) -> int:
         return 2
     table, same = rows()
     if args.only_rows:
-        table = {k: v for k, v in table.items() if k in args.only_rows.split(",")}
+        wanted = {r.strip() for r in args.only_rows.split(";")}
+        unknown = sorted(wanted - set(table))
+        if unknown:
+            print(f"unknown rows {unknown}; the rows are: {'; '.join(table)}")
+            return 2
+        table = {k: v for k, v in table.items() if k in wanted}
     if args.report_only:
         results, failures, seconds = collect(seqs, out, table, args.max_frames), [], 0.0
     else:

@@ -110,7 +110,7 @@ def main(argv=None) -> int:
     for preset, r in rows.items():
         lines.append(f"| {preset} | {r['points']:.1f} | {r['init']:.1f} | {r['train_per_step']:.3f} × "
                      f"{r['train_steps']} | {r['coarse']:.1f} | {r['refine_per_step']:.3f} × {r['refine_steps_run']} "
-                     f"(of {r['refine_steps']}) | {r['frame']:.0f} s ({r['frame'] / 3600:.2f} h) |")
+                     f"(of {r['refine_steps']}) | {r['frame']:.0f} s ({r['frame'] / 60:.1f} min) |")
     ratio = rows["paper"]["frame"] / rows["fast"]["frame"]
     lines += ["", f"The paper preset costs {ratio:.0f}× the fast preset per frame on this CPU. Its refinement on "
               "fixed views stops once the decayed learning rates cannot move the pose by 1e-6 "
