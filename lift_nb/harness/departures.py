@@ -152,8 +152,10 @@ def write_report(results, row_names, seq_names, out: Path, max_frames: int, fail
     base = mean.get("paper", {}).get("ADD_AUC")
     lines = ["# Departures from the paper, measured one at a time", "",
              f"`python benchmarks/departures.py` ({len(seq_names)} sequences: {', '.join(seq_names)}; first "
-             f"{max_frames} frames each; light field only, ground-truth masks; {workers} single-threaded runs "
-             f"side by side, {seconds / 60:.0f} min). `paper` = the paper preset with every departure switched "
+             f"{max_frames} frames each; light field only, ground-truth masks; single-threaded runs, "
+             + (f"{workers} side by side, {seconds / 60:.0f} min)." if seconds else
+                "this table rebuilt from the finished run folders with --report-only).")
+             + f" `paper` = the paper preset with every departure switched "
              "back, at a reduced budget (the fast preset's training and view budget, 40 refinement steps: "
              "`lift_nb.harness.departures.BUDGET`); `paper + X` switches one departure to what `fast` does; "
              "`fast` has them all (its own budget, 20 refinement steps). The dense prior is the plane sweep "
