@@ -63,15 +63,16 @@ def _folder(row: str) -> str:
     return row.replace(" + ", "+").replace(", ", "_").replace(" ", "_")
 
 
-def _run(task) -> tuple[str, str, dict | None, str]:
+def _run(task) -> tuple[str, str, str]:
+    """(row, sequence name, error or "") of one resumable run."""
     row, options, seq, out, max_frames = task
     from .run import track_sequence
 
     try:
-        res = track_sequence(seq, out, "lift", options, depth_source="sensor", max_frames=max_frames)
+        track_sequence(seq, out, "lift", options, depth_source="sensor", max_frames=max_frames)
     except Exception as exc:  # one failed run is reported, the others go on
-        return row, Path(seq).name, None, f"{type(exc).__name__}: {exc}"
-    return row, Path(seq).name, res.metrics, ""
+        return row, Path(seq).name, f"{type(exc).__name__}: {exc}"
+    return row, Path(seq).name, ""
 
 
 def _metrics_of_prefix(run_dir: Path, seq: Path, n: int) -> dict | None:
@@ -101,15 +102,19 @@ def run_departures(seqs: list[Path], out: Path, table: dict[str, dict], max_fram
              for row, opts in table.items() for seq in seqs]
     t0 = time.perf_counter()
     failures = []
-    if workers > 1:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            done = [f.result() for f in as_completed([pool.submit(_run, t) for t in tasks])]
-    else:
-        done = [_run(t) for t in tasks]
-    for row, seq, _m, err in done:
-        log(f"[departures] {row} / {seq}: {'failed: ' + err if err else 'done'}")
+
+    def report(row: str, seq: str, err: str) -> None:
+        log(f"[departures] {row} / {seq}: {'failed: ' + err if err else 'done'} ({time.perf_counter() - t0:.0f} s)")
         if err:
             failures.append((row, seq, err))
+
+    if workers > 1:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for fut in as_completed([pool.submit(_run, t) for t in tasks]):
+                report(*fut.result())
+    else:
+        for t in tasks:
+            report(*_run(t))
     return collect(seqs, out, table, max_frames), failures, time.perf_counter() - t0
 
 
@@ -155,7 +160,7 @@ def write_report(results, row_names, seq_names, out: Path, max_frames: int, fail
              f"{max_frames} frames each; light field only, ground-truth masks; single-threaded runs, "
              + (f"{workers} side by side, {seconds / 60:.0f} min)." if seconds else
                 "this table rebuilt from the finished run folders with --report-only).")
-             + f" `paper` = the paper preset with every departure switched "
+             + " `paper` = the paper preset with every departure switched "
              "back, at a reduced budget (the fast preset's training and view budget, 40 refinement steps: "
              "`lift_nb.harness.departures.BUDGET`); `paper + X` switches one departure to what `fast` does; "
              "`fast` has them all (its own budget, 20 refinement steps). The dense prior is the plane sweep "

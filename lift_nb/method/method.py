@@ -55,6 +55,7 @@ class LiftMethod(Method):
         *(Option((flag,), {"dest": path, **kw}) for flag, (path, kw) in SHORTCUTS.items()),
     )
     needs = ()  # the light field itself; masks and depth only for the settings that use them
+    step_bar = None  # progress-bar factory for the training / refinement steps (lift track --verbose)
 
     def __init__(self, config: LiftConfig | None = None, labels: dict | None = None):
         super().__init__((config or LiftConfig()).resolved())
@@ -81,8 +82,6 @@ class LiftMethod(Method):
         return (self.config.points.source == "sensor"
                 or (seg.backend in ("auto", "lf-grabcut") and seg.lf_grabcut.disparity_source == "depth")
                 or (seg.backend == "foundation" and seg.foundation.disparity_source == "depth"))
-
-    step_bar = None  # progress-bar factory for the training / refinement steps (lift track --verbose)
 
     def init(self, frame: Frame, pose0: np.ndarray) -> dict:
         self.tracker = LiftTracker(self.config, step_bar=self.step_bar)

@@ -92,7 +92,7 @@ def _is_plain(v) -> bool:
 
 
 def segment_frame(ctx: FrameContext, previous_masks: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
-    """Masks in every subview (node ``segment``); sets ``ctx.lf`` to the light field with them.
+    """Masks in every subview (node ``segment``); ``ctx.lf`` then carries them.
 
     Backend "auto" takes the frame's own masks (the dataset's) when it has them, else "lf-grabcut".
 
@@ -132,7 +132,7 @@ def segment_frame(ctx: FrameContext, previous_masks: np.ndarray | None = None) -
         masks = res.masks
         info.update({k: v for k, v in res.info.items() if _is_plain(v)})
         info["foreground_share"] = float(masks.mean())
-    ctx.lf = LightField(lf.images, lf.K, lf.baseline, lf.poses, masks=masks, depth=lf.depth, meta=lf.meta)
+        ctx.lf = LightField(lf.images, lf.K, lf.baseline, lf.poses, masks=masks, depth=lf.depth, meta=lf.meta)
     info["seconds"] = time.perf_counter() - t0
     return masks, info
 
@@ -164,6 +164,8 @@ def frame_points(ctx: FrameContext) -> tuple[PointCloud, dict]:
 
         pc = cfg.lightfield
         dense = ctx.cache.get("dense_disparity") if pc.prior == "plane-sweep" else None
+        if "disparity_range" in ctx.cache and pc.sparse.disparity_range is None:  # estimated for segmentation
+            pc = replace(pc, sparse=replace(pc.sparse, disparity_range=ctx.cache["disparity_range"]))
         res = object_point_cloud(lf, mask, pc, dense=dense)
         cloud = res.cloud
         info = {"source": "lightfield", "alpha": res.alpha, "beta": res.beta, "fit_residual": res.residual,
