@@ -12,22 +12,25 @@ import numpy as np
 from .errors import LiftDataError
 
 
-def ideal_rig_poses(S: int, T: int, baseline: float) -> np.ndarray:
+def ideal_rig_poses(S: int, T: int, baseline: float, y_spacing: float | None = None) -> np.ndarray:
     """Camera-to-centre poses of an ideal planar S×T rig.
 
     Args:
-        S, T: number of view rows and columns.
-        baseline: spacing between neighbouring views, metres.
+        S, T: number of view rows and columns (any counts; with an even count the centre view is
+            the one at index S // 2, T // 2, just past the middle).
+        baseline: spacing between neighbouring columns (x), metres.
+        y_spacing: spacing between neighbouring rows (y), metres; the x spacing when None.
 
     Returns:
         (S, T, 4, 4) float64: identity rotation, centre of view (s, t) at
-        ((t − T//2)·b, (s − S//2)·b, 0) in the centre camera frame.
+        ((t − T//2)·b_x, (s − S//2)·b_y, 0) in the centre camera frame.
     """
+    by = baseline if y_spacing is None else y_spacing
     poses = np.tile(np.eye(4), (S, T, 1, 1))
     s = np.arange(S) - S // 2
     t = np.arange(T) - T // 2
     poses[..., 0, 3] = t[None, :] * baseline
-    poses[..., 1, 3] = s[:, None] * baseline
+    poses[..., 1, 3] = s[:, None] * by
     return poses
 
 
@@ -114,6 +117,36 @@ class LightField:
         sc, tc = self.centre_index
         ds, dt = np.meshgrid(np.arange(self.S) - sc, np.arange(self.T) - tc, indexing="ij")
         return np.stack([ds, dt], axis=-1)
+
+    @property
+    def spacing(self) -> tuple[float, float]:
+        """(y_spacing, x_spacing): metres between neighbouring view rows and columns, read from the
+        subview poses (median step); a grid with one row or column takes the other axis' spacing,
+        and `baseline` is used when the poses carry no offsets (e.g. unknown baseline)."""
+        bx = float(np.median(np.abs(np.diff(self.poses[..., 0, 3], axis=1)))) if self.T > 1 else np.nan
+        by = float(np.median(np.abs(np.diff(self.poses[..., 1, 3], axis=0)))) if self.S > 1 else np.nan
+        bx = bx if np.isfinite(bx) and bx > 0 else (by if np.isfinite(by) and by > 0 else self.baseline)
+        by = by if np.isfinite(by) and by > 0 else bx
+        return by, bx
+
+    @property
+    def vertical_step_ratio(self) -> float:
+        """Pixels a point moves per view row over pixels it moves per view column: (f_y·b_y)/(f_x·b_x).
+
+        1 for a square rig with square pixels. The disparity d of this package is always the
+        horizontal one (px per column step); a view row shifts the image by d·ratio.
+        """
+        by, bx = self.spacing
+        if not (np.isfinite(by) and np.isfinite(bx) and bx > 0 and by > 0):
+            return float(self.K[1, 1] / self.K[0, 0])
+        return float((self.K[1, 1] * by) / (self.K[0, 0] * bx))
+
+    def disparity_shifts(self) -> np.ndarray:
+        """(S, T, 2) float64 (dy, dx): the pixel displacement of a point of unit disparity in view
+        (s, t) relative to the centre view, i.e. (−(s − s_c)·ratio, −(t − t_c)) with ratio =
+        :attr:`vertical_step_ratio` (see epi_horizontal / epi_vertical for the sign)."""
+        off = self.view_offsets().astype(np.float64)
+        return np.stack([-off[..., 0] * self.vertical_step_ratio, -off[..., 1]], axis=-1)
 
     # --- access --------------------------------------------------------------------------------
     def subview(self, s: int, t: int) -> np.ndarray:
