@@ -7,7 +7,21 @@ from pathlib import Path
 from ..errors import LiftDataError
 
 
-def evaluate_sequence(seq_path, poses_path, mesh=None) -> dict:
+def align_first_frame(est, gt):
+    """Poses of a run whose object frame was defined by its first frame, expressed in the ground
+    truth's object frame: P_t · inv(P_0) · G_0.
+
+    The two object frames differ by one fixed transform A (X_defined = A · X_gt), so P_t · A is the
+    pose in the ground truth's frame, and frame 0 fixes A = inv(P_0) · G_0. Frame 0 then scores
+    zero error, as with a given first pose; later frames are scored on the motion tracked since.
+    """
+    import numpy as np
+
+    A = np.linalg.inv(est[0]) @ gt[0]
+    return np.stack([P @ A for P in est])
+
+
+def evaluate_sequence(seq_path, poses_path, mesh=None, align: str = "none") -> dict:
     from ..io import LiftSequence
     from ..io.mesh import check_model_points, read_mesh_vertices
     from ..io.results import read_poses
@@ -20,7 +34,11 @@ def evaluate_sequence(seq_path, poses_path, mesh=None) -> dict:
     if len(est) != len(seq):
         raise LiftDataError(f"{len(est)} poses for a sequence of {len(seq)} frames", poses_path)
     points = check_model_points(read_mesh_vertices(mesh), mesh) if mesh is not None else seq.mesh_points()
-    return evaluate(est, seq.obj_to_cam, points)
+    if align == "first-frame":
+        est = align_first_frame(est, seq.obj_to_cam)
+    elif align != "none":
+        raise LiftDataError(f"--align must be 'none' or 'first-frame', got {align!r}")
+    return {**evaluate(est, seq.obj_to_cam, points), "align": align}
 
 
 def format_metrics(m: dict) -> str:
@@ -40,7 +58,7 @@ def run(args) -> int:
     if args.out and Path(args.out).is_dir():
         raise LiftDataError("--out is a folder; give the metrics file to write, e.g. "
                             f"{Path(args.out) / 'metrics.json'}", args.out)
-    m = evaluate_sequence(args.seq, args.poses, args.mesh)
+    m = evaluate_sequence(args.seq, args.poses, args.mesh, args.align)
     print(format_metrics(m))
     if args.out:
         print(f"wrote {write_json(Path(args.out), m, 'metrics file')}")
@@ -53,4 +71,7 @@ def register(sub) -> None:
     p.add_argument("poses", help="poses.npy (N, 4, 4) obj_to_cam, or a 16-per-line .txt")
     p.add_argument("--mesh", default=None, help="model mesh (default SEQ/object.ply)")
     p.add_argument("--out", default=None, help="write metrics JSON here")
+    p.add_argument("--align", choices=("none", "first-frame"), default="none",
+                   help="first-frame: the poses' object frame was defined by their first frame (lift track "
+                        "without a first pose); express them in the ground truth's frame by matching frame 0")
     p.set_defaults(func=run)

@@ -149,6 +149,10 @@ class Method:
         """Track into the next frame: (obj_to_cam (4, 4), info)."""
         raise NotImplementedError
 
+    # Whether init(frame, None) works: the method then defines the object frame from frame 0 and
+    # returns that pose as info["init_pose"] (obj_to_cam, 16 numbers).
+    defines_object_frame = False
+
     def state_dict(self) -> dict:
         """Small JSON-able state a resumed run needs besides the pose (logged as info["state"])."""
         return {}

@@ -178,11 +178,13 @@ def _track_locked(seq, out: Path, m: Method, depth_source: str, init_pose, max_f
         for f in RESULT_FILES:
             (out / f).unlink(missing_ok=True)
         records, n_lines, clean_end, damage = [], 0, True, None
-    if init_pose is None:
-        if seq.obj_to_cam is None:
-            raise LiftDataError("the sequence has no object_poses/ to start from; give an initial pose", seq.root)
+    if init_pose is None and seq.obj_to_cam is not None:
         init_pose = seq.obj_to_cam[0]
-    init_pose = check_rigid(init_pose, "initial pose")
+    if init_pose is None and not m.defines_object_frame:
+        raise LiftDataError(f"the sequence has no object_poses/ to start from and method {m.name!r} cannot define "
+                            "the object frame itself; give an initial pose (--init-pose)", seq.root)
+    if init_pose is not None:
+        init_pose = check_rigid(init_pose, "initial pose")
     points = seq.mesh_points() if seq.obj_to_cam is not None else None  # a broken mesh fails now, not at the end
     missing = [w for w in m.needs if w in ("depth", "mask")]
     with_depth = m.reads_depth()
@@ -216,6 +218,10 @@ def _track_locked(seq, out: Path, m: Method, depth_source: str, init_pose, max_f
             t0, c0 = time.perf_counter(), time.process_time()
             info = m.init(fr, init_pose) or {}
             dt, dc = time.perf_counter() - t0, time.process_time() - c0
+            if init_pose is None:  # the method defined the object frame on frame 0 (Method.defines_object_frame)
+                init_pose = check_rigid(np.array(info["init_pose"]), "initial pose defined by the method")
+                say("frame 0 defines the object frame (no initial pose and no object_poses/): origin at the "
+                    "object's centroid, axes of the centre camera")
             rec = {"frame": 0, "pose": _pose16(init_pose), "rel": None, "step_s": dt, "step_cpu_s": dc,
                    "load_s": t_load, "time": time.time(), "settings_hash": digest, "info": info}
             flog.append(rec)

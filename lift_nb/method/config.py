@@ -5,7 +5,9 @@
     gaussians   → SH initialisation (eq. 2) and online training
     coarse      → FPFH + RANSAC + colored ICP, and the motion hypotheses ranked against each other
     refine      → photometric pose refinement in se(3)
-    tracking    → what carries over between frames (the motion prior)
+    objective   → the joint objective that chooses between motions (and gates the refinement)
+    tracking    → what carries over between frames: the motion prior, keyframes, the object model,
+                  the pose graph and the recovery from failures
 
 The defaults of this tree are the ``fast`` preset; ``paper`` and the ablations are rows of overrides
 in :mod:`lift_nb.method.presets`. Every setting has a dotted path (``refine.views_per_step``), shown
@@ -27,10 +29,12 @@ from ..errors import LiftDataError
 from ..fitting.config import GaussiansConfig, SHInitConfig, TrainConfig
 from ..refine import RefineConfig
 from ..register import RegistrationConfig
+from ..register.dense import DenseIcpConfig
 from ..segment.foundation import FoundationConfig
 from ..segment.lf_grabcut import LFGrabCutConfig
+from .objective import ObjectiveConfig
 
-HYPOTHESES = ("prediction", "centroid", "local", "global")  # coarse motion hypotheses (pipeline.coarse_motion)
+HYPOTHESES = ("prediction", "centroid", "local", "global", "dense")  # coarse motion hypotheses (pipeline.coarse_motion)
 SEGMENTATIONS = ("auto", "gt", "lf-grabcut", "foundation")
 POINT_SOURCES = ("lightfield", "sensor")
 
@@ -103,27 +107,32 @@ class CoarseConfig(ConfigNode):
         colour: colour features of colored ICP: "rgb" (ambient colour rendered from the DC
             coefficient; a departure) or "dc-minmax" (the DC coefficient min-max normalised per cloud,
             the authors' code).
-        selection: "photometric" (rank the hypotheses by the refinement objective on fixed views),
-            "fitness" (the registration with the higher point fitness) or "global" (the paper: FPFH
-            + RANSAC + colored ICP only).
+        selection: "objective" (rank the hypotheses by the joint objective: point-to-plane
+            residual on all points plus the refinement loss on the fixed selection views; see
+            lift_nb/method/objective.py), "photometric" (by the refinement loss alone on
+            ``selection_views`` fixed views), "fitness" (the registration with the higher point
+            fitness) or "global" (the paper: FPFH + RANSAC + colored ICP only).
         selection_views: subviews per frame used by the photometric ranking (evenly spread; None: all).
         photometric_max_deg: the photometric ranking is used only while the predicted rotation per
             frame is below this (degrees); above it, by fitness (design.md#large-motion-gate).
-        hypotheses: which hypotheses the photometric ranking compares (subset of HYPOTHESES).
+        hypotheses: which hypotheses are ranked (subset of HYPOTHESES; "dense" is point-to-plane ICP
+            on the full-density clouds, lift_nb.register.dense).
+        dense: the schedule of the "dense" hypothesis.
     """
 
     registration: RegistrationConfig = field(default_factory=lambda: RegistrationConfig(scale_to_object=True))
     register_on: str = "initial"
     colour: str = "rgb"
-    selection: str = "photometric"
+    selection: str = "objective"
     selection_views: int | None = 16
     photometric_max_deg: float = 5.0
     hypotheses: tuple[str, ...] = HYPOTHESES
+    dense: DenseIcpConfig = field(default_factory=DenseIcpConfig)
 
     def check(self) -> None:
         one_of("coarse.register_on", self.register_on, ("initial", "trained"))
         one_of("coarse.colour", self.colour, ("rgb", "dc-minmax"))
-        one_of("coarse.selection", self.selection, ("photometric", "fitness", "global"))
+        one_of("coarse.selection", self.selection, ("objective", "photometric", "fitness", "global"))
         bad = [h for h in self.hypotheses if h not in HYPOTHESES]
         if bad or not self.hypotheses:
             raise LiftDataError(f"coarse.hypotheses must be a non-empty subset of {HYPOTHESES}, got {self.hypotheses!r}")
@@ -139,14 +148,55 @@ def _fast_refine() -> RefineConfig:
 
 @dataclass
 class TrackingConfig(ConfigNode):
-    """What carries over from frame to frame.
+    """What carries over from frame to frame (lift_nb/method/tracker.py, keyframes.py).
 
     Attributes:
-        constant_velocity: predict each frame's motion from the previous one (the start of the
+        constant_velocity: predict each frame's motion from the previous ones (the start of the
             registrations and one of the hypotheses); False: predict no motion.
+        velocity_frames: the prediction is the mean motion (in se(3)) of this many last frames.
+        keyframes: keep keyframes and an object model, register each frame to the model too, and
+            optimise the keyframe poses in a pose graph; False: frame to frame only (the paper).
+        keyframe_deg: a frame whose view differs from every keyframe's by more than this (degrees)
+            becomes a keyframe ...
+        keyframe_coverage: ... or one with more than this share of its points on new surface.
+        max_keyframes: most keyframes kept (the first is always kept; then the oldest goes).
+        model_points: most points of the fused object model.
+        model_gaussians: most Gaussians of the fused object model.
+        pose_graph: optimise the keyframe poses when a keyframe closes a loop.
+        loop_min_overlap: a loop edge is added when the direct registration overlaps at least this.
+        recover: re-register suspect frames globally against the keyframes, and mark frames lost.
+        recovery_seeds: RANSAC seeds per keyframe in the re-registration.
+        suspect_deg: a motion differing from the prediction by more than this (degrees) ...
+        suspect_translation: ... or by more than this share of the object size is suspect.
+        suspect_fitness: a coarse registration with less fitness than this is suspect.
+        lost_overlap: a frame whose best pose overlaps the model less than this is lost.
+        silhouette_prompt: from frame 1 on, the segmentation's prior is the model's silhouette
+            rendered at the predicted pose (not the previous frame's masks).
     """
 
     constant_velocity: bool = True
+    velocity_frames: int = 1
+    keyframes: bool = True
+    keyframe_deg: float = 10.0
+    keyframe_coverage: float = 0.2
+    max_keyframes: int = 12
+    model_points: int = 20000
+    model_gaussians: int = 8192
+    pose_graph: bool = True
+    loop_min_overlap: float = 0.5
+    recover: bool = True
+    recovery_seeds: int = 3
+    suspect_deg: float = 30.0
+    suspect_translation: float = 0.5
+    suspect_fitness: float = 0.5
+    lost_overlap: float = 0.3
+    silhouette_prompt: bool = True
+
+    def check(self) -> None:
+        if self.velocity_frames < 1 or self.max_keyframes < 2 or self.recovery_seeds < 1:
+            raise LiftDataError("tracking.velocity_frames and recovery_seeds must be >= 1, max_keyframes >= 2")
+        if not 0 <= self.keyframe_coverage <= 1 or not 0 <= self.lost_overlap <= 1:
+            raise LiftDataError("tracking.keyframe_coverage and lost_overlap must be in [0, 1]")
 
 
 @dataclass
@@ -161,6 +211,7 @@ class LiftConfig(ConfigNode):
         gaussians: :class:`lift_nb.fitting.GaussiansConfig`.
         coarse: :class:`CoarseConfig`.
         refine: :class:`lift_nb.refine.RefineConfig`.
+        objective: :class:`lift_nb.method.objective.ObjectiveConfig`.
         tracking: :class:`TrackingConfig`.
     """
 
@@ -170,6 +221,7 @@ class LiftConfig(ConfigNode):
     gaussians: GaussiansConfig = field(default_factory=_fast_gaussians)
     coarse: CoarseConfig = field(default_factory=CoarseConfig)
     refine: RefineConfig = field(default_factory=_fast_refine)
+    objective: ObjectiveConfig = field(default_factory=ObjectiveConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     _resolved: bool = field(default=False, repr=False, compare=False)  # runtime state, not a setting
 

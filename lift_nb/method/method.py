@@ -55,6 +55,7 @@ class LiftMethod(Method):
         *(Option((flag,), {"dest": path, **kw}) for flag, (path, kw) in SHORTCUTS.items()),
     )
     needs = ()  # the light field itself; masks and depth only for the settings that use them
+    defines_object_frame = True  # without a first pose: origin at the object's centroid, camera axes
     step_bar = None  # progress-bar factory for the training / refinement steps (lift track --verbose)
 
     def __init__(self, config: LiftConfig | None = None, labels: dict | None = None):
@@ -97,5 +98,8 @@ class LiftMethod(Method):
 for _ablation in ABLATIONS:
     if _ablation != "full":
         register_variant(f"lift-{_ablation}", "lift", {"ablation": _ablation}, ABLATION_HELP[_ablation])
+register_variant("lift+depth", "lift", {"points.source": "sensor"},
+                 "LiFT on a depth sensor's points: the full method (Gaussians, refinement, keyframes) on the "
+                 "depth maps of --depth-source (the RGB-D setting of the peers)")
 
 __all__ = ["LiftMethod", "SHORTCUTS", "lift_config"]

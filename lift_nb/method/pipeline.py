@@ -249,10 +249,21 @@ class FrameModel:
     gaussians: Gaussians | None
     info: dict = field(default_factory=dict)
     initial: Gaussians | None = None
+    cache: dict = field(default_factory=dict, repr=False)  # downsampled clouds of the dense ICP
 
     @property
     def masks(self) -> np.ndarray:
         return self.lf.masks
+
+    @property
+    def size(self) -> float:
+        """The object's size: the diagonal of its cloud's 5–95 % percentile box, metres."""
+        if "size" not in self.cache:
+            from ..geometry import bounding_box_diagonal
+
+            pts = self.cloud.points
+            self.cache["size"] = bounding_box_diagonal(pts, trim_percent=5) if len(pts) >= 10 else 0.1
+        return self.cache["size"]
 
     def registration_points(self, which: str = "trained", colour: str = "rgb") -> tuple[np.ndarray, np.ndarray]:
         """(N, 3) float64 points and (N, 3) float64 colour features used for registration.
@@ -276,19 +287,30 @@ class FrameModel:
 
 
 def build_frame_model(lf: LightField, config: LiftConfig, previous_masks: np.ndarray | None = None,
-                      context: FrameContext | None = None, step_bar=None) -> FrameModel:
+                      context: FrameContext | None = None, step_bar=None,
+                      fallback_masks: np.ndarray | None = None) -> FrameModel:
     """segment → points → Gaussians for one frame.
 
     Args:
         lf: the frame's light field.
         config: the config tree (resolved here).
-        previous_masks: the previous frame's masks (seed the segmentation), or None.
+        previous_masks: the prior masks that seed the segmentation (the previous frame's, or the
+            tracker's predicted silhouette), or None.
         context: an existing FrameContext of this frame (its cached products are reused).
         step_bar: progress-bar factory for the training steps (see FrameContext), or None.
+        fallback_masks: (S, T, H, W) masks used instead when the segmentation fails (its error is
+            then in info["segment"]["error"] and info["segment"]["fallback"] is True), or None
+            (the error is raised).
     """
     ctx = context or FrameContext(lf, config.resolved(), step_bar=step_bar)
     info: dict = {"seconds": {}}
-    _masks, info["segment"] = segment_frame(ctx, previous_masks)
+    try:
+        _masks, info["segment"] = segment_frame(ctx, previous_masks)
+    except LiftDataError as exc:
+        if fallback_masks is None or not np.any(fallback_masks):
+            raise
+        ctx.lf = LightField(lf.images, lf.K, lf.baseline, lf.poses, masks=fallback_masks, depth=lf.depth, meta=lf.meta)
+        info["segment"] = {"backend": "fallback", "fallback": True, "error": str(exc), "seconds": 0.0}
     cloud, info["points"] = frame_points(ctx)
     info["seconds"].update(segment=info["segment"].pop("seconds"), points=info["points"].pop("seconds"))
     if not ctx.config.gaussians.enabled:
@@ -325,6 +347,10 @@ def motion_hypotheses(prev: FrameModel, curr: FrameModel, prediction: np.ndarray
                       config: LiftConfig) -> tuple[dict, RegistrationResult | None, RegistrationResult]:
     """The coarse hypotheses of :func:`coarse_motion` and the registrations behind them.
 
+    "dense" is multi-scale point-to-plane ICP from the prediction on the frames' full-density clouds
+    (lift_nb.register.dense), the same registration as the ``icp`` peer, so the tracker always has
+    what plain ICP on its own points gets.
+
     Returns:
         ({name: (4, 4) motion} for the names in ``coarse.hypotheses``, the local registration (None
         with ``coarse.selection == "global"``, which runs only the paper's global one), the global one).
@@ -342,15 +368,47 @@ def motion_hypotheses(prev: FrameModel, curr: FrameModel, prediction: np.ndarray
     centroid = pred.copy()
     centroid[:3, 3] = tgt.mean(0) - pred[:3, :3] @ src.mean(0)
     every = {"prediction": pred, "centroid": centroid, "local": local.transform, "global": glob.transform}
+    if "dense" in cfg.hypotheses:
+        every["dense"] = dense_motion(prev, curr, pred, config)
     return {name: every[name] for name in cfg.hypotheses}, local, glob
 
 
+def dense_motion(ref: FrameModel, curr: FrameModel, init: np.ndarray, config: LiftConfig) -> np.ndarray:
+    """Multi-scale point-to-plane ICP of ref's full cloud onto curr's, from `init` (4, 4)."""
+    from ..register.dense import multiscale_icp
+
+    T, _info = multiscale_icp(ref.cloud.points, curr.cloud.points, init, ref.size, config.coarse.dense,
+                              caches=(ref.cache.setdefault("icp", {}), curr.cache.setdefault("icp", {})))
+    return T
+
+
+def motion_objective(ref: FrameModel, curr: FrameModel, config: LiftConfig,
+                     views: tuple[ViewSet, ViewSet] | None = None):
+    """The joint objective (lift_nb.method.objective) of motions ref → curr, on the fixed selection
+    views of `views` (from :func:`motion_views`; built here when None and both frames have Gaussians)."""
+    from .objective import MotionObjective, split_selection
+
+    config = config.resolved()
+    with_g = ref.gaussians is not None and curr.gaussians is not None and config.objective.selection_views > 0
+    selection = None
+    if with_g:
+        v_ref, v_curr = views if views is not None else motion_views(ref, curr, config)
+        sel_ref, sel_curr = (split_selection(v, config.objective.selection_views)[1] for v in (v_ref, v_curr))
+        selection = None if sel_ref is None or sel_curr is None else (sel_ref, sel_curr)
+    return MotionObjective(ref.cloud.points, curr.cloud.points, config.objective,
+                           ref.gaussians if with_g else None, curr.gaussians if with_g else None,
+                           selection, config.refine)
+
+
 def coarse_motion(prev: FrameModel, curr: FrameModel, prediction: np.ndarray, config: LiftConfig,
-                  views: tuple[ViewSet, ViewSet] | None = None) -> tuple[np.ndarray, dict]:
+                  views: tuple[ViewSet, ViewSet] | None = None, objective=None) -> tuple[np.ndarray, dict]:
     """Frame-t → t+1 motion from registering the two frames' points, checked photometrically (node ``coarse``).
 
     ``coarse.selection == "global"`` is the paper: FPFH + RANSAC then colored ICP, nothing else.
-    Otherwise two registrations start from the prediction: colored ICP alone ("local"), and FPFH +
+    ``"objective"`` (the default) ranks every hypothesis of ``coarse.hypotheses`` by the joint
+    objective (lift_nb.method.objective: point-to-plane residual on all points plus, below
+    ``coarse.photometric_max_deg`` of predicted rotation, the refinement loss on fixed selection
+    views). Otherwise two registrations start from the prediction: colored ICP alone ("local"), and FPFH +
     RANSAC then colored ICP ("global"). With ``"photometric"``, when both frames have Gaussians and
     the predicted rotation is below ``coarse.photometric_max_deg``, the prediction itself and the
     prediction's rotation with a centroid shift join them, and the hypothesis with the lowest
@@ -363,10 +421,12 @@ def coarse_motion(prev: FrameModel, curr: FrameModel, prediction: np.ndarray, co
         prediction: (4, 4) predicted motion (centre camera frame).
         config: the config tree.
         views: (frame t, frame t+1) views from :func:`motion_views`; built here when needed and None.
+        objective: the MotionObjective of the two frames (:func:`motion_objective`), or None.
 
     Returns:
         ((4, 4) motion, info with "chosen", the chosen registration's fitness and inlier RMSE, each
-        registration's fitness, "candidate_losses" when ranked photometrically, and "seconds").
+        registration's fitness, "candidate_losses" when ranked photometrically, "candidates" (each
+        one's objective terms and J) when ranked by the objective, and "seconds").
     """
     t0 = time.perf_counter()
     config = config.resolved()
@@ -381,6 +441,10 @@ def coarse_motion(prev: FrameModel, curr: FrameModel, prediction: np.ndarray, co
             "ransac_fitness": glob.ransac_fitness}
     motion = best_reg.transform
     predicted_deg = rotation_angle_deg(np.asarray(prediction, dtype=np.float64)[:3, :3])
+    if cfg.selection == "objective":
+        obj = objective or motion_objective(prev, curr, config, views)
+        name, terms = obj.rank(candidates, photometric=predicted_deg < cfg.photometric_max_deg)
+        motion, info["chosen"], info["candidates"] = candidates[name], name, terms
     photometric = (cfg.selection == "photometric" and prev.gaussians is not None
                    and curr.gaussians is not None and predicted_deg < cfg.photometric_max_deg)
     if photometric:
@@ -395,26 +459,49 @@ def coarse_motion(prev: FrameModel, curr: FrameModel, prediction: np.ndarray, co
 
 
 def refine_motion(prev: FrameModel, curr: FrameModel, rel_coarse: np.ndarray, config: LiftConfig,
-                  views: tuple[ViewSet, ViewSet] | None = None, step_bar=None) -> tuple[np.ndarray, dict]:
+                  views: tuple[ViewSet, ViewSet] | None = None, step_bar=None,
+                  objective=None) -> tuple[np.ndarray, dict]:
     """Photometric refinement of the coarse motion on object crops of both frames' subviews (node
     ``refine``; `views` from :func:`motion_views`, built here when None; `step_bar` as in
     FrameContext).
 
+    With ``objective.selection_views > 0`` the refinement optimises on the other views only, keeps
+    the step scoring lowest on the fixed selection views and stops on convergence
+    (lift_nb.refine.refine_relative_pose). With ``objective.gate_refinement`` the refined motion
+    then replaces the coarse one only when it lowers the joint objective (geometry on all points and
+    photometry on the selection views); otherwise the coarse motion is returned.
+
     Returns:
-        ((4, 4) refined motion, info with "initial_loss", "best_loss", "best_step", "steps", "seconds").
+        ((4, 4) motion, info with "initial_loss", "best_loss", "best_step", "steps", "stopped",
+        "seconds" and, when gated, "gate": the two motions' objective terms and "accepted").
     """
+    from .objective import split_selection
+
     config = config.resolved()
     v_prev, v_curr = views if views is not None else motion_views(prev, curr, config)
+    n_sel = config.objective.selection_views
+    (pool_prev, sel_prev), (pool_curr, sel_curr) = split_selection(v_prev, n_sel), split_selection(v_curr, n_sel)
+    selection = None if sel_prev is None or sel_curr is None else (sel_prev, sel_curr)
     bar = step_bar("refinement", config.refine.steps + 1) if step_bar is not None else None
     try:
-        r = refine_relative_pose(prev.gaussians, curr.gaussians, v_prev, v_curr, rel_coarse, config.refine,
-                                 callback=None if bar is None else lambda *_: bar.update(1))
+        r = refine_relative_pose(prev.gaussians, curr.gaussians, pool_prev, pool_curr, rel_coarse, config.refine,
+                                 callback=None if bar is None else lambda *_: bar.update(1), selection=selection)
     finally:
         if bar is not None:
             bar.close()
-    return r.rel, {"initial_loss": r.initial_loss, "best_loss": r.best_loss, "best_step": r.best_step,
-                   "steps": len(r.losses) - 1, "seconds": r.seconds}
+    info = {"initial_loss": r.initial_loss, "best_loss": r.best_loss, "best_step": r.best_step,
+            "steps": len(r.losses) - 1, "stopped": r.stopped, "seconds": r.seconds}
+    motion = r.rel
+    if config.objective.gate_refinement:
+        t0 = time.perf_counter()
+        obj = objective or motion_objective(prev, curr, config, views)
+        best, terms = obj.rank({"coarse": np.asarray(rel_coarse, dtype=np.float64), "refined": r.rel})
+        info["gate"] = {**terms, "accepted": best == "refined"}
+        motion = r.rel if best == "refined" else np.asarray(rel_coarse, dtype=np.float64)
+        info["seconds"] += time.perf_counter() - t0
+    return motion, info
 
 
 __all__ = ["FrameContext", "FrameModel", "GaussianFit", "segment_frame", "frame_points", "frame_gaussians",
-           "build_frame_model", "motion_views", "motion_hypotheses", "coarse_motion", "refine_motion"]
+           "build_frame_model", "motion_views", "motion_hypotheses", "coarse_motion", "refine_motion", "dense_motion",
+           "motion_objective"]

@@ -203,7 +203,3 @@ def _library_errors() -> tuple:
 
     return (RuntimeError, cv2.error)
 
-
-def scaled_voxels(size: float, fractions=(1 / 12, 1 / 25, 1 / 50)) -> list[float]:
-    """Coarse-to-fine voxel sizes (metres) as fractions of the object's size."""
-    return [max(size * f, 5e-4) for f in fractions]

@@ -70,6 +70,10 @@ class RefineConfig(ConfigNode):
     torch_threads: int | None = 1  # torch intra-op threads while refining (None: leave alone); see design.md#threads
     max_side: int | None = None
     stop_below: float | None = 1e-6  # on fixed views: stop once the decayed rates bound all later pose updates below this
+    select_every: int = 5  # with selection views: the pose is scored on them every this many steps (and at the end)
+    converged_deg: float | None = 0.01  # with selection views: stop when a check moved the pose less than this ...
+    converged_mm: float = 0.02  # ... in rotation (degrees) and this in translation (mm), and did not lower the score
+    ray_translation_scale: float = 1.0  # translation along the viewing ray to the object × this (0: depth from the coarse pose)
     seed: int | None = None
 
     def check(self) -> None:
@@ -82,12 +86,22 @@ class RefineConfig(ConfigNode):
             raise LiftDataError(f"refine.max_side must be >= 8 or None, got {self.max_side}")
         if not self.lr > 0 or self.decay_every < 1 or not 0 < self.decay_gamma <= 1:
             raise LiftDataError("refine.lr must be > 0, decay_every >= 1 and decay_gamma in (0, 1]")
+        if not 0 <= self.ray_translation_scale <= 1:
+            raise LiftDataError(f"refine.ray_translation_scale must be in [0, 1], got {self.ray_translation_scale}")
+        if self.select_every < 1:
+            raise LiftDataError(f"refine.select_every must be >= 1, got {self.select_every}")
 
 
 @dataclass
 class RefineResult:
-    """rel: (4, 4) refined frame-t → frame-t+1 motion (centre-camera frame). losses: per step;
-    best_step: the step whose pose was kept (0 = the coarse pose itself)."""
+    """rel: (4, 4) refined frame-t → frame-t+1 motion (centre-camera frame). losses: per step (on
+    that step's views); best_step: the step whose pose was kept (0 = the coarse pose itself).
+
+    With selection views: selection_losses {step: loss of that step's pose on the fixed selection
+    views}; the kept step is the one with the lowest of those, and initial_loss / best_loss are
+    selection losses. stopped: "steps" (ran them all), "settled" (the decayed rates could no longer
+    move the pose) or "converged" (a check moved the pose less than converged_deg / converged_mm
+    without lowering the selection loss)."""
 
     rel: np.ndarray
     losses: list[float]
@@ -96,6 +110,8 @@ class RefineResult:
     best_loss: float
     seconds: float
     rel_history: list[np.ndarray] = field(default_factory=list, repr=False)
+    selection_losses: dict = field(default_factory=dict)
+    stopped: str = "steps"
 
 
 def _translation(c: torch.Tensor) -> torch.Tensor:
@@ -154,7 +170,7 @@ def joint_loss(prev: Gaussians, curr: Gaussians, views_prev: ViewSet | None, vie
 
 def refine_relative_pose(prev: Gaussians, curr: Gaussians, views_prev: ViewSet, views_curr: ViewSet | None,
                          rel_init: np.ndarray, config: RefineConfig | None = None,
-                         callback=None) -> RefineResult:
+                         callback=None, selection: tuple[ViewSet | None, ViewSet | None] | None = None) -> RefineResult:
     """Refine the relative motion rel (frame t → t+1) by joint rasterisation.
 
     Args:
@@ -165,9 +181,15 @@ def refine_relative_pose(prev: Gaussians, curr: Gaussians, views_prev: ViewSet, 
         rel_init: (4, 4) coarse motion, e.g. from registration.
         config: settings (default: the paper preset).
         callback: optional f(step, loss, rel (4, 4) numpy) called after every step.
+        selection: (frame-t views, frame-t+1 views) kept out of the optimisation (pass views that
+            `views_prev` / `views_curr` do not contain). When given, the pose is scored on them with
+            :func:`joint_loss` (the original appearance of `curr`, so scores compare poses only)
+            every ``select_every`` steps and at the last step; the lowest-scoring pose is kept and
+            the run stops on convergence (see RefineResult.stopped). When None, the kept pose is
+            the one of the lowest step loss (the paper).
 
     Returns:
-        RefineResult with the minimum-loss motion (centre-camera frame, frame t → t+1).
+        RefineResult with the kept motion (centre-camera frame, frame t → t+1).
 
     Raises:
         LiftDataError: an unknown supervision, missing views for it, or an empty Gaussian set.
@@ -177,7 +199,7 @@ def refine_relative_pose(prev: Gaussians, curr: Gaussians, views_prev: ViewSet, 
     from ..fitting.threads import torch_threads
 
     with torch_threads((config or RefineConfig()).torch_threads):
-        return _refine(prev, curr, views_prev, views_curr, rel_init, config or RefineConfig(), callback)
+        return _refine(prev, curr, views_prev, views_curr, rel_init, config or RefineConfig(), callback, selection)
 
 
 ADAM_BETAS = (0.9, 0.99)
@@ -222,7 +244,14 @@ def _settled(step: int, cfg: RefineConfig, n_views: int) -> bool:
     return cfg.stop_below is not None and same_views and remaining_pose_update(step, cfg) < cfg.stop_below
 
 
-def _refine(prev, curr, views_prev, views_curr, rel_init, cfg: RefineConfig, callback) -> RefineResult:
+def _pose_change(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """(degrees, mm) between two motions."""
+    d = np.linalg.inv(a) @ b
+    cos = np.clip((np.trace(d[:3, :3]) - 1) / 2, -1.0, 1.0)
+    return float(np.degrees(np.arccos(cos))), float(np.linalg.norm(d[:3, 3]) * 1000)
+
+
+def _refine(prev, curr, views_prev, views_curr, rel_init, cfg: RefineConfig, callback, selection=None) -> RefineResult:
     if cfg.supervision not in SUPERVISION:
         raise LiftDataError(f"supervision must be one of {SUPERVISION}, got {cfg.supervision!r}")
     if cfg.supervision in ("t+1", "both") and views_curr is None:
@@ -237,6 +266,8 @@ def _refine(prev, curr, views_prev, views_curr, rel_init, cfg: RefineConfig, cal
     A0 = torch.as_tensor(np.linalg.inv(np.asarray(rel_init, dtype=np.float64)), dtype=dtype)
     c = fixed.means.mean(0).detach()
     Cm, Ci = _translation(c), _translation(-c)
+    ray = c / c.norm().clamp_min(1e-9)  # the centre camera's viewing ray through the object's centre
+    keep_ray = float(cfg.ray_translation_scale)
 
     rho = torch.zeros(3, dtype=dtype, requires_grad=True)
     omega = torch.zeros(3, dtype=dtype, requires_grad=True)
@@ -263,9 +294,16 @@ def _refine(prev, curr, views_prev, views_curr, rel_init, cfg: RefineConfig, cal
             return vs
         return vs.subset(torch.randperm(len(vs), generator=gen)[: cfg.views_per_step])
 
+    def score(rel: np.ndarray) -> float:
+        return joint_loss(prev, curr, selection[0], selection[1], rel, cfg)
+
+    scores: dict = {}
+    stopped = "steps"
     losses, history = [], []
     for step in range(cfg.steps + 1):
-        A = Cm @ se3_exp(torch.cat([rho, omega])) @ Ci @ A0
+        # The rig resolves depth along the viewing ray far worse than across it (design.md#depth-along-the-ray)
+        rho_used = rho if keep_ray == 1.0 else rho - (1.0 - keep_ray) * (rho @ ray) * ray
+        A = Cm @ se3_exp(torch.cat([rho_used, omega])) @ Ci @ A0
         loss = torch.zeros((), dtype=dtype)
         g = current_moving()
         if cfg.supervision in ("t", "both"):
@@ -277,7 +315,22 @@ def _refine(prev, curr, views_prev, views_curr, rel_init, cfg: RefineConfig, cal
         history.append(torch.linalg.inv(A.detach()).double().numpy())
         if callback is not None:
             callback(step, losses[-1], history[-1])
-        if step == cfg.steps or _settled(step, cfg, len(views_prev)):
+        last = step == cfg.steps
+        if selection is not None and (step % cfg.select_every == 0 or last):
+            best_before = min(scores.values()) if scores else np.inf
+            previous = max(scores) if scores else None
+            scores[step] = score(history[-1])
+            if previous is not None and cfg.converged_deg is not None and scores[step] >= best_before:
+                deg, mm = _pose_change(history[previous], history[-1])
+                if deg < cfg.converged_deg and mm < cfg.converged_mm:
+                    stopped = "converged"
+                    break
+        if last:
+            break
+        if _settled(step, cfg, len(views_prev)):
+            if selection is not None and step not in scores:
+                scores[step] = score(history[-1])
+            stopped = "settled"
             break  # the last pose is evaluated, not stepped past
         opt.zero_grad(set_to_none=True)
         loss.backward()
@@ -286,6 +339,12 @@ def _refine(prev, curr, views_prev, views_curr, rel_init, cfg: RefineConfig, cal
         if cfg.optimise_appearance:
             with torch.no_grad():
                 moving.quats /= moving.quats.norm(dim=-1, keepdim=True).clamp_min(1e-12)
-    best = int(np.argmin(losses))
-    return RefineResult(rel=history[best], losses=losses, best_step=best, initial_loss=losses[0],
-                        best_loss=losses[best], seconds=time.perf_counter() - t_start, rel_history=history)
+    if selection is not None:
+        best = min(scores, key=scores.get)
+        initial, best_loss = scores[0], scores[best]
+    else:
+        best = int(np.argmin(losses))
+        initial, best_loss = losses[0], losses[best]
+    return RefineResult(rel=history[best], losses=losses, best_step=best, initial_loss=initial,
+                        best_loss=best_loss, seconds=time.perf_counter() - t_start, rel_history=history,
+                        selection_losses=scores, stopped=stopped)

@@ -110,12 +110,12 @@ def test_photometric_selection_prefers_the_hypothesis_the_joint_render_supports(
     from lift_nb.method import build_frame_model, coarse_motion
 
     _, poses, lfs = sequence
-    cfg = _tiny("full")
+    cfg = _tiny("full", **{"coarse.selection": "photometric"})
     a, b = build_frame_model(lfs[0], cfg), build_frame_model(lfs[1], cfg)
     exact = poses[1] @ invert_rigid(poses[0])
     rel, info = coarse_motion(a, b, exact, cfg)
     losses = info["candidate_losses"]
-    assert set(losses) == {"prediction", "centroid", "local", "global"}
+    assert set(losses) == {"prediction", "centroid", "local", "global", "dense"}
     assert info["chosen"] == min(losses, key=losses.get)
     if info["chosen"] == "prediction":
         np.testing.assert_allclose(rel, exact)

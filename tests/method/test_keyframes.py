@@ -1,0 +1,208 @@
+"""Keyframes, the object model, the pose graph, the refinement gate and the recovery from failures."""
+
+import numpy as np
+import pytest
+
+from lift_nb.geometry import invert_rigid, rotvec_to_matrix
+from lift_nb.method import LiftTracker, build_config
+from lift_nb.method.keyframes import Keyframe, ObjectModel, fuse, information_matrix, needs_keyframe, \
+    optimise_pose_graph, view_change_deg
+from lift_nb.method.pipeline import FrameModel
+from lift_nb.method.tracker import mean_motion
+from lift_nb.pointcloud import PointCloud
+from lift_nb.register.dense import point_to_plane_residual, surface_index
+from lift_nb.synthetic.procedural import ProceduralScene, procedural_trajectory
+
+
+def _motion(rotvec, t) -> np.ndarray:
+    M = np.eye(4)
+    M[:3, :3] = rotvec_to_matrix(np.asarray(rotvec, dtype=np.float64))
+    M[:3, 3] = t
+    return M
+
+
+def _box_points(n: int = 3000, seed: int = 0) -> np.ndarray:
+    """Points on a 10 × 7 × 5 cm box surface, object frame (centred)."""
+    rng = np.random.default_rng(seed)
+    half = np.array([0.05, 0.035, 0.025])
+    face = rng.integers(0, 6, n)
+    p = rng.uniform(-1, 1, (n, 3)) * half
+    axis = face % 3
+    p[np.arange(n), axis] = np.where(face < 3, -1, 1) * half[axis]
+    return p
+
+
+def _frame(points_obj: np.ndarray, pose: np.ndarray) -> FrameModel:
+    cam = points_obj @ pose[:3, :3].T + pose[:3, 3]
+    return FrameModel(lf=None, cloud=PointCloud(cam, colors=np.full_like(cam, 0.5)), gaussians=None)
+
+
+# --- the object model -----------------------------------------------------------------------------
+def test_the_fused_model_stays_in_place_under_a_known_motion():
+    """Keyframes seen at different (exact) poses fuse into a model lying on the object's own surface,
+    in the object frame, whatever the motion; the cap holds."""
+    obj = _box_points(4000)
+    poses = [_motion([0, 0, 0], [0, 0, 0.5]), _motion([0, 0.4, 0.1], [0.03, -0.01, 0.55]),
+             _motion([0.3, -0.5, 0], [-0.02, 0.02, 0.6])]
+    kfs = [Keyframe(i, P, _frame(_box_points(4000, seed=i + 1), P)) for i, P in enumerate(poses)]
+    model = ObjectModel.from_keyframes(kfs, size=0.13, max_points=2500, max_gaussians=100)
+    assert 0 < len(model.points) <= 2500
+    res = point_to_plane_residual(model.points, surface_index(obj), np.eye(4), 0.005)
+    assert res["overlap"] == 1.0 and res["rms"] < 1e-3  # sample spacing of the surface, not the motion
+    # a wrong keyframe pose puts the model off the surface: the test can fail
+    kfs[1].pose = _motion([0, 0.4, 0.1], [0.03, -0.01, 0.57])
+    bad = ObjectModel.from_keyframes(kfs, size=0.13, max_points=2500, max_gaussians=100)
+    assert point_to_plane_residual(bad.points, surface_index(obj), np.eye(4), 0.005)["rms"] > 2 * res["rms"]
+
+
+def test_fusion_keeps_the_most_frontal_sample_per_voxel_and_the_newer_on_ties():
+    a = (np.array([[0.001, 0.001, 0.001]]), np.array([0.9]), 0)
+    b = (np.array([[0.002, 0.002, 0.002]]), np.array([0.5]), 1)
+    c = (np.array([[0.0015, 0.0015, 0.0015]]), np.array([0.9]), 2)
+    assert list(fuse([a, b], 0.01, 10)) == [0]
+    assert list(fuse([a, c], 0.01, 10)) == [1]  # tie on confidence: the newer keyframe
+    far = (np.array([[0.5, 0.5, 0.5]]), np.array([0.1]), 1)
+    assert sorted(fuse([a, far], 0.01, 10)) == [0, 1]
+    assert len(fuse([a, far], 0.01, 1)) == 1  # the grid coarsens until the cap holds
+
+
+def test_keyframe_rule_and_view_change():
+    P = _motion([0, 0, 0], [0, 0, 0.5])
+    Q = _motion([0, np.radians(12), 0], [0, 0, 0.5])
+    assert view_change_deg(P, Q) == pytest.approx(12, abs=1e-6)
+    assert view_change_deg(P, P) == pytest.approx(0, abs=1e-6)
+    kfs = [Keyframe(0, P, _frame(_box_points(500), P))]
+    model = ObjectModel.from_keyframes(kfs, 0.13, 5000, 10)
+    near = _motion([0, np.radians(4), 0], [0, 0, 0.5])
+    cam = _box_points(500, 3) @ near[:3, :3].T + near[:3, 3]
+    assert not needs_keyframe(near, kfs, cam, model, 10.0, 0.5, 0.13)[0]
+    assert needs_keyframe(Q, kfs, cam, model, 10.0, 0.5, 0.13)[0]
+
+
+# --- the pose graph ------------------------------------------------------------------------------------
+def test_the_pose_graph_closes_a_planted_loop_error():
+    """Four keyframes: odometry with a 12 mm / 3° error planted on the last edge, and an exact loop
+    edge from the first keyframe. The optimised last pose sheds most of the error; the first stays."""
+    obj = _box_points(3000)
+    truth = [_motion([0, 0.15 * i, 0], [0.01 * i, 0, 0.5]) for i in range(4)]
+    clouds = [obj @ P[:3, :3].T + P[:3, 3] for P in truth]
+    bump = _motion([0, 0, np.radians(3)], [0.012, 0, 0])
+    odo = [truth[i + 1] @ invert_rigid(truth[i]) for i in range(3)]
+    odo[2] = bump @ odo[2]
+    start = [truth[0]]
+    for m in odo:
+        start.append(m @ start[-1])
+    dist = 0.13 / 25
+    edges = [(i, i + 1, odo[i], information_matrix(clouds[i], clouds[i + 1], odo[i], dist), False) for i in range(3)]
+    loop = truth[3] @ invert_rigid(truth[0])
+    edges.append((0, 3, loop, information_matrix(clouds[0], clouds[3], loop, dist), True))
+
+    def err(P, T):
+        d = invert_rigid(T) @ P
+        return np.linalg.norm(d[:3, 3]) * 1000, view_change_deg(P, T)
+
+    out = optimise_pose_graph(start, edges, 0.13 / 5, fixed=0)
+    np.testing.assert_array_equal(out[0], truth[0])
+    mm_before, deg_before = err(start[3], truth[3])
+    mm_after, deg_after = err(out[3], truth[3])
+    assert mm_after < mm_before / 3 and deg_after < deg_before / 3, (mm_before, mm_after, deg_before, deg_after)
+
+
+def test_mean_motion_of_equal_motions_is_that_motion():
+    M = _motion([0.01, 0.2, -0.05], [0.004, 0.001, -0.002])
+    np.testing.assert_allclose(mean_motion([M, M, M]), M, atol=1e-12)
+    np.testing.assert_allclose(mean_motion([]), np.eye(4))
+
+
+# --- the tracker: gate, recovery, lost frames -----------------------------------------------------------
+TINY = {"points.source": "sensor", "gaussians.train.steps": 12, "gaussians.train.views_per_step": 6,
+        "gaussians.train.max_side": 64, "refine.steps": 6, "refine.views_per_step": 4, "refine.max_side": 64}
+
+
+@pytest.fixture(scope="module")
+def sequence():
+    scene = ProceduralScene(size=(80, 60), views=(5, 5), fov_deg=26)
+    poses = procedural_trajectory(5, step_t=(0.004, 0.0, 0.001), step_rotvec=(0.0, 0.04, 0.01))
+    return scene, poses, [scene.render(P) for P in poses]
+
+
+def _err(P, T):
+    d = invert_rigid(T) @ P
+    return float(np.linalg.norm(d[:3, 3]) * 1000), view_change_deg(P, T)
+
+
+def test_the_refinement_gate_rejects_a_planted_worse_pose_and_takes_a_better_one(sequence, monkeypatch):
+    from lift_nb.method import build_frame_model, pipeline
+    from lift_nb.refine.pose import RefineResult
+
+    _, poses, lfs = sequence
+    cfg = build_config("fast", "full", TINY)
+    a, b = build_frame_model(lfs[0], cfg), build_frame_model(lfs[1], cfg)
+    exact = poses[1] @ invert_rigid(poses[0])
+    off = _motion([0, 0, 0], [0.008, 0, 0]) @ exact
+    planted = {}
+    monkeypatch.setattr(pipeline, "refine_relative_pose", lambda *args, **kw: RefineResult(
+        rel=planted["rel"], losses=[1.0], best_step=0, initial_loss=1.0, best_loss=1.0, seconds=0.0))
+    planted["rel"] = off
+    motion, info = pipeline.refine_motion(a, b, exact, cfg)
+    assert info["gate"]["accepted"] is False and np.array_equal(motion, exact)
+    assert info["gate"]["refined"]["J"] > info["gate"]["coarse"]["J"]
+    planted["rel"] = exact
+    motion, info = pipeline.refine_motion(a, b, off, cfg)
+    assert info["gate"]["accepted"] is True and np.array_equal(motion, exact)
+
+
+def test_a_forced_flip_is_recovered_by_reregistration(sequence, monkeypatch):
+    """Frame 2's frame-to-frame motion is replaced by the true one turned 180° about the box's
+    vertical axis (the box's geometry maps onto itself; only its texture tells). The frame is
+    suspect, is re-registered against the keyframes, and the joint objective picks a pose near the
+    truth instead of the flip."""
+    from lift_nb.method import tracker as tracker_module
+
+    _, poses, lfs = sequence
+    cfg = build_config("fast", "full", {**TINY, "refine.steps": 0})
+    real = tracker_module.coarse_motion
+    calls = {"n": 0}
+
+    def flipped(prev, curr, prediction, config, views=None, objective=None):
+        rel, info = real(prev, curr, prediction, config, views, objective)
+        calls["n"] += 1
+        if calls["n"] == 2:
+            centre = prev.cloud.points.astype(np.float64).mean(0)
+            C = _motion([0, 0, 0], centre)
+            rel = rel @ C @ _motion([0, np.pi, 0], [0, 0, 0]) @ invert_rigid(C)
+        return rel, info
+
+    monkeypatch.setattr(tracker_module, "coarse_motion", flipped)
+    tr = LiftTracker(cfg)
+    tr.init(lfs[0], poses[0])
+    tr.step(lfs[1])
+    pose, info = tr.step(lfs[2])
+    assert "motion_far_from_prior" in info["flags"]
+    assert info["model"]["chosen"] != "frame"
+    mm, deg = _err(pose, poses[2])
+    assert deg < 3 and mm < 5, (mm, deg, info["model"])
+
+
+def test_a_lost_frame_is_marked_and_the_track_picked_up_again(sequence):
+    """Frame 2's masks cover a patch of the background plane, larger than any face of the box: no
+    pose puts those points on the model, so the frame is lost (pose = prediction); frame 3 is
+    tracked again from the last good frame."""
+    from lift_nb.lightfield import LightField
+
+    _, poses, lfs = sequence
+    cfg = build_config("fast", "full", {**TINY, "refine.steps": 0})
+    bad = lfs[2]
+    masks = np.zeros_like(bad.masks)
+    masks[..., 0:50, 0:70] = True
+    masks &= ~bad.masks
+    bad = LightField(bad.images, bad.K, bad.baseline, bad.poses, masks=masks, depth=bad.depth, meta=bad.meta)
+    tr = LiftTracker(cfg)
+    tr.init(lfs[0], poses[0])
+    tr.step(lfs[1])
+    p2, info2 = tr.step(bad)
+    assert "lost" in info2["flags"]
+    p3, info3 = tr.step(lfs[3])
+    assert "lost" not in info3["flags"] and "recovered" in info3["flags"]
+    mm, deg = _err(p3, poses[3])
+    assert mm < 5 and deg < 3, (mm, deg)
