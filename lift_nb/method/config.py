@@ -141,9 +141,10 @@ class CoarseConfig(ConfigNode):
 
 
 def _fast_refine() -> RefineConfig:
-    # 20 steps of 6 views on 96-px object crops; translation at 0.3x the rotation rate (paper 0.1x).
-    # Why: lift_nb/method/design.md#fast-preset.
-    return RefineConfig(steps=20, views_per_step=6, translation_lr_scale=0.3, max_side=96)
+    # At most 40 steps of 6 views on 96-px object crops, stopped on convergence; translation at 0.3x the
+    # rotation rate (paper 0.1x), none along the viewing ray (the depth is the coarse pose's).
+    # Why: lift_nb/method/design.md#fast-preset and lift_nb/refine/design.md#depth-along-the-ray.
+    return RefineConfig(steps=40, views_per_step=6, translation_lr_scale=0.3, max_side=96, ray_translation_scale=0.0)
 
 
 @dataclass

@@ -2,22 +2,24 @@
 fixed evaluation views.
 
 Every choice the tracker makes between candidate motions (the coarse hypotheses, coarse against
-refined, frame-to-frame against keyframe, the re-registration seeds) is made with one objective:
+refined, frame against model, the re-registration seeds) is made by one rule with two terms:
 
-    J(rel) = w_g · g(rel) / min_c g(c)  +  w_p · p(rel) / min_c p(c)
-
-over the candidates c being compared, with
-
-* g: the truncated point-to-plane RMS of the reference frame's full-density cloud moved by rel onto
-  the other frame's surface (lift_nb.register.dense.point_to_plane_residual; τ a fraction of the
-  object size), and
+* g: the truncated point-to-plane RMS of the reference frame's full-density cloud moved by the
+  motion onto the other frame's surface (lift_nb.register.dense.point_to_plane_residual; τ a
+  fraction of the object size), and
 * p: the refinement's joint rasterisation loss (lift_nb.refine.joint_loss) on the *selection views*:
   a fixed, evenly spread set of subviews of both frames that the refinement never optimises on.
 
-Each term is divided by its best value among the candidates, so J is free of units and scales
-and a candidate that is best on both terms scores w_g + w_p. Without Gaussians (the ICP-only
-ablation) or for large predicted rotations (``coarse.photometric_max_deg``) p is left out.
-Why this form: lift_nb/method/design.md#joint-objective.
+Geometry guards, photometry decides: a candidate is *admissible* when its g is within
+``geometric_tolerance`` of the best g among the candidates (g ≤ (1 + tol) · min g), and the
+admissible candidate of lowest p wins. Without a photometric term (no Gaussians, the ICP-only
+ablation, or a predicted rotation above ``coarse.photometric_max_deg``) the lowest g wins.
+With exact depth a pose off by a millimetre has several times the best g and is never admissible,
+so the tracker cannot end below ICP on its own points; with light-field depth, whose errors are
+smooth and shared by neighbouring points, ICP fits those errors and the pose nearest the truth
+need not have the lowest g (measured: jug_glossy_tilt, ICP on the light-field points 1.23° off with
+g = 1.28 mm, the constant-velocity prediction 0.04° off with g = 1.52 mm), so within the tolerance
+the image decides. Why this form: lift_nb/method/design.md#joint-objective.
 """
 
 from __future__ import annotations
@@ -41,8 +43,8 @@ class ObjectiveConfig(ConfigNode):
     Attributes:
         selection_views: subviews per frame held out of the refinement and used to score motions
             (evenly spread over the grid; 0: no photometric term).
-        geometric_weight: w_g.
-        photometric_weight: w_p.
+        geometric_tolerance: a candidate is admissible when its geometric residual is at most
+            (1 + this) × the best one's.
         truncation: τ of the point-to-plane residual, as a fraction of the object size.
         max_points: reference points used for the geometric term (evenly strided; all when fewer).
         gate_refinement: the refined motion replaces the coarse one only when it lowers J.
@@ -50,16 +52,15 @@ class ObjectiveConfig(ConfigNode):
 
     selection_views: int = 8
     gate_refinement: bool = True
-    geometric_weight: float = 1.0
-    photometric_weight: float = 1.0
+    geometric_tolerance: float = 0.5
     truncation: float = 0.05
     max_points: int = 4000
 
     def check(self) -> None:
         if self.selection_views < 0 or self.max_points < 10:
             raise LiftDataError("objective.selection_views must be >= 0 and objective.max_points >= 10")
-        if self.geometric_weight < 0 or self.photometric_weight < 0 or not self.truncation > 0:
-            raise LiftDataError("objective weights must be >= 0 and objective.truncation > 0")
+        if self.geometric_tolerance < 0 or not self.truncation > 0:
+            raise LiftDataError("objective.geometric_tolerance must be >= 0 and objective.truncation > 0")
 
 
 def spread_rows(n_views: int, n: int) -> np.ndarray:
@@ -105,8 +106,7 @@ class MotionObjective:
         self.size = bounding_box_diagonal(ref, trim_percent=5)
         self.tau = config.truncation * self.size
         self.config = config
-        self.photometric = (ref_gaussians is not None and curr_gaussians is not None and selection is not None
-                            and config.photometric_weight > 0)
+        self.photometric = ref_gaussians is not None and curr_gaussians is not None and selection is not None
         self.gaussians = (ref_gaussians, curr_gaussians)
         self.selection = selection
         self.refine_config = refine_config
@@ -125,26 +125,25 @@ class MotionObjective:
         return self._cache[key]
 
     def rank(self, candidates: dict[str, np.ndarray], photometric: bool = True) -> tuple[str, dict]:
-        """The best candidate and every candidate's terms and J.
+        """The best candidate by the rule of the module docstring, and every candidate's terms.
 
         Args:
             candidates: {name: (4, 4) motion}.
-            photometric: include the photometric term (when this objective has one).
+            photometric: let the photometric term decide (when this objective has one).
 
         Returns:
-            (name of the lowest J, {name: {"geometric", "overlap", "photometric", "J"}}).
+            (name of the winner, {name: {"geometric", "overlap", "photometric", "admissible"}}).
         """
         if not candidates:
             raise LiftDataError("no candidate motions to rank")
         terms = {name: dict(self.terms(rel)) for name, rel in candidates.items()}
-        g_min = max(min(t["geometric"] for t in terms.values()), 1e-12)
-        use_p = photometric and self.photometric
-        p_min = max(min(t["photometric"] for t in terms.values()), 1e-12) if use_p else 1.0
+        g_min = min(t["geometric"] for t in terms.values())
         for t in terms.values():
-            t["J"] = self.config.geometric_weight * t["geometric"] / g_min
-            if use_p:
-                t["J"] += self.config.photometric_weight * t["photometric"] / p_min
-        best = min(terms, key=lambda n: terms[n]["J"])
+            t["admissible"] = bool(t["geometric"] <= (1 + self.config.geometric_tolerance) * g_min + 1e-12)
+        if photometric and self.photometric:
+            best = min((n for n in terms if terms[n]["admissible"]), key=lambda n: terms[n]["photometric"])
+        else:
+            best = min(terms, key=lambda n: terms[n]["geometric"])
         return best, terms
 
 

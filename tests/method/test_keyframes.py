@@ -146,7 +146,7 @@ def test_the_refinement_gate_rejects_a_planted_worse_pose_and_takes_a_better_one
     planted["rel"] = off
     motion, info = pipeline.refine_motion(a, b, exact, cfg)
     assert info["gate"]["accepted"] is False and np.array_equal(motion, exact)
-    assert info["gate"]["refined"]["J"] > info["gate"]["coarse"]["J"]
+    assert info["gate"]["coarse"]["admissible"] and not info["gate"]["refined"]["admissible"]
     planted["rel"] = exact
     motion, info = pipeline.refine_motion(a, b, off, cfg)
     assert info["gate"]["accepted"] is True and np.array_equal(motion, exact)
