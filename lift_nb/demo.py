@@ -3,7 +3,9 @@
 1. Generate a small shiny synthetic sequence with ground truth (`lift generate`, reduced size).
 2. Track it with the LiFT method (`fast` preset, light field only: no depth sensor) and with the
    peers on the simulated sensor depth (the paper's setting), all through `lift track`.
-3. Print the metrics side by side, best peer marked, and write everything under reports/demo/.
+3. Track a copy of the sequence without its masks, as a real capture comes: automatic weight-free
+   segmentation in the loop (`--segmentation auto`), next to the run with the ground-truth masks.
+4. Print the metrics side by side, best peer marked, and write everything under reports/demo/.
 
 A rerun reuses the sequence and every finished run (results persist per frame).
 """
@@ -52,6 +54,13 @@ def main(argv: list[str] | None = None) -> int:
     print("\n[demo] lift (fast preset, light field only) ...")
     results["lift (light field)"] = track_sequence(seq_dir, out / "runs" / "lift", "lift", {"preset": "fast"},
                                                    restart_on_change=True, log=lambda s: print("[demo]  ", s)).metrics
+    from .io.copies import strip_ground_truth
+
+    bare = strip_ground_truth(seq_dir, Path(args.data) / f"{DEMO_SCENE}_no_masks")
+    print(f"\n[demo] lift on a copy without masks ({bare}): automatic segmentation in the loop ...")
+    results["lift, no masks (auto seg.)"] = track_sequence(bare, out / "runs" / "lift_no_masks", "lift",
+                                                          {"preset": "fast"}, restart_on_change=True,
+                                                          log=lambda s: print("[demo]  ", s)).metrics
     for peer in PEERS:
         print(f"[demo] {peer} (sensor depth) ...")
         results[f"{peer} (sensor)"] = track_sequence(seq_dir, out / "runs" / peer, peer, {},
@@ -64,6 +73,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'method':<30} {'ADD AUC':>7} {'ADD-S AUC':>8} {'R_abs°':>8} {'t_abs mm':>8} {'R_rel°':>8} "
           f"{'t_rel mm':>8} {'s/frame':>7}")
     print(_row("lift (light field)", results["lift (light field)"]))
+    print(_row("lift, no masks (auto seg.)", results["lift, no masks (auto seg.)"]))
     print(_row(best_peer + " (best peer)", peers[best_peer]))
     for k in peers:
         if k != best_peer:
