@@ -42,8 +42,10 @@ class LightField:
         images: (S, T, H, W, 3) float32 RGB in [0, 1]; s = view row (vertical offset),
             t = view column (horizontal offset).
         K: (3, 3) float64 pinhole intrinsics in pixels, shared by all subviews (OpenCV pixel centres).
-        baseline: distance between neighbouring views, metres (nan when unknown).
-        poses: (S, T, 4, 4) float64 camera-to-centre-camera transforms (identity at the centre).
+        baseline: distance between neighbouring view columns (the x spacing), metres (nan when
+            unknown); the row spacing may differ and is read from the poses (:attr:`spacing`).
+        poses: (S, T, 4, 4) float64 camera-to-centre-camera transforms (identity at the centre view
+            (S // 2, T // 2), also for even counts); default: an ideal rig with equal spacings.
         masks: optional (S, T, H, W) bool object masks.
         depth: optional (H, W) float32 centre-view depth in metres (0 = missing).
         meta: free-form provenance (format, path, frame index, ...).
@@ -105,7 +107,8 @@ class LightField:
 
     @property
     def centre_index(self) -> tuple[int, int]:
-        """(s_c, t_c) = (S // 2, T // 2)."""
+        """(s_c, t_c) = (S // 2, T // 2): the middle view for odd counts; for an even count the view
+        just past the middle (index 2 of 4), as in docs/conventions.md."""
         return self.S // 2, self.T // 2
 
     def flat_index(self, s: int, t: int) -> int:
@@ -137,9 +140,11 @@ class LightField:
         horizontal one (px per column step); a view row shifts the image by d·ratio.
         """
         by, bx = self.spacing
+        fx, fy = float(self.K[0, 0]), float(self.K[1, 1])
+        pixels = fy / fx if np.isfinite(fx) and np.isfinite(fy) and fx > 0 and fy > 0 else 1.0
         if not (np.isfinite(by) and np.isfinite(bx) and bx > 0 and by > 0):
-            return float(self.K[1, 1] / self.K[0, 0])
-        return float((self.K[1, 1] * by) / (self.K[0, 0] * bx))
+            return pixels  # uncalibrated grid: square rig assumed (and square pixels when K is unknown)
+        return pixels * by / bx
 
     def disparity_shifts(self) -> np.ndarray:
         """(S, T, 2) float64 (dy, dx): the pixel displacement of a point of unit disparity in view
@@ -179,7 +184,8 @@ class LightField:
         """Vertical EPI: image column x seen across the views of camera column t (default centre).
 
         Returns:
-            (S, H, 3). A point of disparity d traces y(s) = y_c − (s − s_c)·d.
+            (S, H, 3). A point of disparity d traces y(s) = y_c − (s − s_c)·d·r, r =
+            :attr:`vertical_step_ratio` (1 for a square rig).
         """
         t = self.centre_index[1] if t is None else t
         return self.images[:, t, :, x, :]
@@ -190,14 +196,14 @@ class LightField:
         return float(self.K[0, 0])
 
     def depth_to_disparity(self, Z: np.ndarray) -> np.ndarray:
-        """d = f·b / Z in pixels per view step (0 where Z <= 0)."""
+        """d = f_x·b_x / Z in pixels per column step (0 where Z <= 0); a row step is d·ratio."""
         Z = np.asarray(Z, dtype=np.float64)
         with np.errstate(divide="ignore", invalid="ignore"):
             d = np.where(Z > 0, self.focal * self.baseline / Z, 0.0)
         return d
 
     def disparity_to_depth(self, d: np.ndarray) -> np.ndarray:
-        """Z = f·b / d in metres (0 where d <= 0)."""
+        """Z = f_x·b_x / d in metres (0 where d <= 0), d the horizontal disparity."""
         d = np.asarray(d, dtype=np.float64)
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.where(d > 0, self.focal * self.baseline / d, 0.0)

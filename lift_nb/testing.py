@@ -17,18 +17,21 @@ from .geometry import make_pose, rotvec_to_matrix
 from .lightfield import LightField
 
 
-def rig_poses(rows: int = 9, cols: int = 9, baseline: float = 0.005, dtype=torch.float32) -> torch.Tensor:
+def rig_poses(rows: int = 9, cols: int = 9, baseline: float = 0.005, dtype=torch.float32,
+              y_spacing: float | None = None) -> torch.Tensor:
     """Camera-to-centre poses of an ideal light-field rig (docs/conventions.md, "Light fields").
 
-    Subview (s, t) sits at ((t − t_c)·b, (s − s_c)·b, 0) with the centre camera's orientation.
+    Subview (s, t) sits at ((t − t_c)·b_x, (s − s_c)·b_y, 0) with the centre camera's orientation,
+    (s_c, t_c) = (rows // 2, cols // 2), b_x = baseline, b_y = y_spacing (default: the baseline).
 
     Returns:
         (rows·cols, 4, 4) poses in flat row-major order k = s·cols + t.
     """
+    by = baseline if y_spacing is None else y_spacing
     s, t = torch.meshgrid(torch.arange(rows), torch.arange(cols), indexing="ij")
     poses = torch.eye(4, dtype=dtype).repeat(rows * cols, 1, 1)
     poses[:, 0, 3] = ((t - cols // 2) * baseline).reshape(-1).to(dtype)
-    poses[:, 1, 3] = ((s - rows // 2) * baseline).reshape(-1).to(dtype)
+    poses[:, 1, 3] = ((s - rows // 2) * by).reshape(-1).to(dtype)
     return poses
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 def _list() -> str:
     from ..synthetic import PRESETS, SUITE
+    from ..synthetic.generate import MOTION_PRESETS
     from ..synthetic.materials import OBJECT_MATERIALS
     from ..synthetic.motion import MOTION_HELP
     from ..synthetic.objects import OBJECTS
@@ -16,6 +17,10 @@ def _list() -> str:
     lines += [f"    {k:8s} {v}" for k, v in sorted(MOTION_HELP.items())]
     lines.append("presets: " + "; ".join(f"{k}: {v['size'][0]}x{v['size'][1]}, {v['views'][0]}x{v['views'][1]} views, "
                                          f"{v['frames']} frames" for k, v in PRESETS.items()))
+    lines.append("  the default preset's exceptions: " + "; ".join(
+        f"{m}: {v['size'][0]}x{v['size'][1]}, {v['frames']} frames" for m, v in MOTION_PRESETS.items()))
+    lines.append("  any view grid (--views S T; the centre view is S // 2, T // 2) and spacing (--baseline for "
+                 "the columns, --y-spacing for the rows, metres)")
     lines.append("the named suite (lift generate-suite):")
     lines += [f"  {n}" for n in SUITE]
     return "\n".join(lines)
@@ -33,7 +38,7 @@ def run_generate(args) -> int:
     if not args.scene or not args.out:
         raise LiftDataError("give a SCENE and --out DIR (or --list)")
     spec = SequenceSpec.preset(args.scene, args.preset, size=args.size, frames=args.frames, views=args.views,
-                               seed=args.seed)
+                               seed=args.seed, baseline=args.baseline, y_spacing=args.y_spacing)
     from .progress import bar, say
 
     t0 = time.perf_counter()
@@ -56,7 +61,9 @@ def run_generate(args) -> int:
             frames.close()
     sm = st["summary"]
     what = "wrote" if made else "already complete (reused; --overwrite regenerates):"
-    say(f"{what} {args.out}: {spec.frames} frames of {spec.views[0]}x{spec.views[1]} views at "
+    by, bx = spec.spacing
+    rig = f"{1000 * bx:g} mm" + ("" if by == bx else f" x {1000 * by:g} mm (columns x rows)")
+    say(f"{what} {args.out}: {spec.frames} frames of {spec.views[0]}x{spec.views[1]} views ({rig} apart) at "
         f"{spec.size[0]}x{spec.size[1]} in {time.perf_counter() - t0:.1f} s; object {sm['width_px_median']:.0f} px "
         f"wide (median); sensor depth valid on {100 * (sm['sensor_valid_on_object_mean'] or 0):.0f} % of the object")
     return 0
@@ -72,7 +79,12 @@ def register(sub) -> None:
     p.add_argument("--preset", default="default", choices=["default", "tiny"])
     p.add_argument("--size", type=int, nargs=2, metavar=("W", "H"), default=None, help="pixels per view")
     p.add_argument("--frames", type=int, default=None)
-    p.add_argument("--views", type=int, nargs=2, metavar=("S", "T"), default=None, help="view grid")
+    p.add_argument("--views", type=int, nargs=2, metavar=("S", "T"), default=None,
+                   help="view grid: S rows, T columns, any counts (default 9 9; the centre view is S//2, T//2)")
+    p.add_argument("--baseline", type=float, default=None, metavar="METRES",
+                   help="spacing of neighbouring view columns, metres (default 0.005)")
+    p.add_argument("--y-spacing", type=float, default=None, metavar="METRES",
+                   help="spacing of neighbouring view rows, metres (default: the --baseline)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--overwrite", action="store_true",
                    help="replace what OUT holds completely (without it, a folder with other settings is refused; "

@@ -1,7 +1,10 @@
 """HCI 4D light-field benchmark scenes (Honauer et al., ACCV 2016).
 
-A scene folder holds `input_Cam000.png … input_Cam080.png` (view i at row i // 9, column i % 9),
-`parameters.cfg`, and centre-view ground truth `gt_disp_lowres.pfm` / `gt_depth_lowres.pfm`.
+A scene folder holds `input_Cam000.png … input_Cam080.png` (view i at row i // T, column i % T;
+the benchmark's grids are 9×9), `parameters.cfg`, and centre-view ground truth `gt_disp_lowres.pfm`
+/ `gt_depth_lowres.pfm`. Other grids are read from `num_cams_y` (S) × `num_cams_x` (T) in
+parameters.cfg (without it the view count must be a square); the format has one `baseline_mm` for
+both directions, and the ground truth belongs to the centre view (S // 2, T // 2).
 
 Disparity mapping. HCI renders a *sheared* rig: every camera looks parallel, but the sensors are
 shifted so that the focus plane Z0 has zero disparity. The image-space shift per view step (which

@@ -4,7 +4,8 @@ Layout (see ../shared/reference/lift6dof-paper-and-code.md §1 and docs/conventi
 
     SEQ/
       camera_matrix.txt      3x3 K (whitespace text), one K for all subviews
-      metadata.json          {"n_views": [S, T], "x_spacing": b_metres, "y_spacing": optional, ...}
+      metadata.json          {"n_views": [S, T], "x_spacing": b_metres, "y_spacing": optional (default
+                             x_spacing), "centre_view": optional, must be [S // 2, T // 2], ...}
       camera_poses/VVVV.txt  S*T camera-to-base 4x4, VVVV = k = s*T + t (row-major)
       object_poses/NNNN.txt  object-to-base 4x4 per frame (NNNN = the frame's number)
       depth/NNNN.png         uint16 mm, centre view, sensor depth
@@ -23,7 +24,9 @@ naming the file and what is wrong):
   row-major order);
 * the rig of `camera_poses/` matches `n_views`, `x_spacing` (and `y_spacing` when given): its extent
   is (T-1)·x_spacing by (S-1)·y_spacing, and every view sits at its row-major grid position (a
-  baseline in millimetres, a swapped n_views or shuffled files are refused);
+  baseline in millimetres, a swapped n_views or shuffled files are refused); any S×T works, the
+  centre view (the reference camera, identity in `rig_poses`) is (S // 2, T // 2), for even counts
+  the view just past the middle;
 * every view and mask has the size of the first view (PNG headers only, nothing is decoded);
 * object poses are rigid; object.ply has a valid header.
 
@@ -209,7 +212,14 @@ class LiftSequence:
 
         bx = spacing("x_spacing")
         by = spacing("y_spacing") if "y_spacing" in meta else bx
-        return nv[0], nv[1], bx, by, meta
+        S, T = nv
+        cv = meta.get("centre_view")
+        if cv is not None and (not isinstance(cv, list) or list(cv) != [S // 2, T // 2]):
+            raise LiftDataError(
+                f"metadata.json 'centre_view' is {cv!r}, but lift_nb's centre view of a {S}x{T} grid is "
+                f"[{S // 2}, {T // 2}] (S // 2, T // 2; docs/conventions.md): re-index the views so that the "
+                "reference camera sits there", path)
+        return S, T, bx, by, meta
 
     def _read_camera_poses(self, folder: Path) -> np.ndarray:
         if not folder.is_dir():
@@ -231,10 +241,12 @@ class LiftSequence:
             span = float(off[..., axis].max() - off[..., axis].min())
             want = (n - 1) * b
             if not want / RIG_SCALE_TOL <= span <= want * RIG_SCALE_TOL:
+                hint = (" (or give y_spacing for a rig whose rows are spaced differently)"
+                        if axis == 1 and "y_spacing" not in self.metadata else "")
                 raise LiftDataError(
                     f"the rig of camera_poses/ spans {_mm(span)} mm {'horizontally' if axis == 0 else 'vertically'}"
                     f", but metadata.json ({meta}) says {n - 1} steps of {_mm(b)} mm = {_mm(want)} mm: "
-                    f"check n_views and {key} (metres) in metadata.json", folder)
+                    f"check n_views and {key} (metres) in metadata.json{hint}", folder)
         s = np.arange(S)[:, None] - S // 2
         t = np.arange(T)[None, :] - T // 2
         want = np.stack(np.broadcast_arrays(t * bx, s * by, np.zeros((S, T))), -1)
@@ -243,10 +255,12 @@ class LiftSequence:
             si, ti = np.unravel_index(int(np.argmax(err)), err.shape)
             k = si * T + ti
             x, y, z = off[si, ti] * 1000
+            hint = "" if "y_spacing" in self.metadata or S < 2 else ", or is y_spacing missing"
             raise LiftDataError(
                 f"view {k} (s={si}, t={ti}) sits at ({x:.1f}, {y:.1f}, {z:.1f}) mm from the centre view, but a "
                 f"row-major {S}x{T} grid ({meta}) puts it at ({want[si, ti, 0] * 1000:.1f}, "
-                f"{want[si, ti, 1] * 1000:.1f}, 0) mm: are the files shuffled, or n_views wrong?", folder / f"{k:04d}.txt")
+                f"{want[si, ti, 1] * 1000:.1f}, 0) mm: are the files shuffled, or n_views wrong{hint}?",
+                folder / f"{k:04d}.txt")
 
     def _list_frames(self) -> list[FrameFiles]:
         entries = [p for p in list_dir(self.root, "sequence folder") if "LF_" in p.name]
@@ -316,8 +330,13 @@ class LiftSequence:
 
     @property
     def centre_index(self) -> int:
-        """Flat index k = s*T + t of the centre view."""
+        """Flat index k = s*T + t of the centre view (s, t) = (S // 2, T // 2)."""
         return (self.S // 2) * self.T + self.T // 2
+
+    @property
+    def spacing(self) -> tuple[float, float]:
+        """(y_spacing, x_spacing) in metres, as metadata.json states them (checked against the poses)."""
+        return self.y_spacing, self.baseline
 
     def depth_path(self, i: int, source: str | None = None) -> Path:
         sub = {"sensor": "depth", "gt": "depth_gt"}[source or self.depth_source]
@@ -440,25 +459,44 @@ class LiftSequence:
         return {"problems": problems, "decoded": counts}
 
 
+def rig_row_spacing(camera_poses: np.ndarray) -> float | None:
+    """Metres between neighbouring view rows of (S, T, 4, 4) camera poses (median step of the view
+    centres along the centre camera's y axis), or None for a single row."""
+    S, T = camera_poses.shape[:2]
+    if S < 2:
+        return None
+    off = (invert_rigid(camera_poses[S // 2, T // 2])[None, None] @ camera_poses)[..., 1, 3]
+    return float(np.median(np.abs(np.diff(off, axis=0))))
+
+
 class LiftSequenceWriter:
     """Writes a LiFT sequence folder frame by frame (so a generator never holds all frames).
 
     Args:
         root: output folder (created).
-        K: (3, 3) intrinsics; baseline: metres; camera_poses: (S, T, 4, 4) camera-to-base.
+        K: (3, 3) intrinsics; baseline: metres between view columns (x_spacing);
+        camera_poses: (S, T, 4, 4) camera-to-base.
         prompt: written to gdino_prompt.txt; extra_metadata: merged into metadata.json.
+        y_spacing: metres between view rows. None: measured from camera_poses, and written only when
+            it differs from the baseline (so a square rig's metadata.json stays as the dataset's).
     """
 
     def __init__(self, root: str | Path, K: np.ndarray, baseline: float, camera_poses: np.ndarray,
-                 prompt: str | None = None, extra_metadata: dict | None = None):
+                 prompt: str | None = None, extra_metadata: dict | None = None, y_spacing: float | None = None):
         self.root = Path(root)
         camera_poses = check_rigid(camera_poses, "camera poses")
         if camera_poses.ndim != 4:
             raise LiftDataError(f"camera_poses must be (S, T, 4, 4), got {camera_poses.shape}")
         self.S, self.T = camera_poses.shape[:2]
+        meta = {"n_views": [self.S, self.T], "x_spacing": float(baseline), **(extra_metadata or {})}
+        if y_spacing is None and "y_spacing" not in meta:
+            by = rig_row_spacing(camera_poses)
+            if by is not None and np.isfinite(baseline) and abs(by - baseline) > 1e-6 * max(baseline, 1e-9):
+                y_spacing = by
+        if y_spacing is not None:
+            meta["y_spacing"] = float(y_spacing)
         self.root.mkdir(parents=True, exist_ok=True)
         np.savetxt(self.root / "camera_matrix.txt", np.asarray(K, dtype=np.float64), fmt="%.10g")
-        meta = {"n_views": [self.S, self.T], "x_spacing": float(baseline), **(extra_metadata or {})}
         (self.root / "metadata.json").write_text(json.dumps(meta, indent=2) + "\n")
         (self.root / "camera_poses").mkdir(exist_ok=True)
         for k, P in enumerate(camera_poses.reshape(-1, 4, 4)):
@@ -507,7 +545,8 @@ def write_lift_sequence(root: str | Path, frames: list[LightField], obj_to_cam: 
     """Write whole light fields as a LiFT sequence (convenience over LiftSequenceWriter).
 
     Args:
-        frames: LightFields sharing K, baseline and rig poses.
+        frames: LightFields sharing K, baseline and rig poses (a row spacing other than the baseline
+            is measured from the poses and written as y_spacing).
         obj_to_cam: (N, 4, 4) object poses in the centre camera frame.
         camera_to_base: (4, 4) pose of the centre camera in the base frame (default identity);
             subview poses are written as camera_to_base @ rig_pose.
@@ -516,7 +555,7 @@ def write_lift_sequence(root: str | Path, frames: list[LightField], obj_to_cam: 
         raise LiftDataError("no frames to write")
     lf0 = frames[0]
     base = np.eye(4) if camera_to_base is None else check_rigid(camera_to_base, "camera_to_base")
-    w = LiftSequenceWriter(root, lf0.K, lf0.baseline, base[None, None] @ lf0.poses, prompt=prompt)
+    w = LiftSequenceWriter(root, lf0.K, lf0.baseline, base[None, None] @ lf0.poses, prompt=prompt)  # y: from poses
     for i, lf in enumerate(frames):
         pose = None if obj_to_cam is None else base @ obj_to_cam[i]
         w.write_frame(i, lf.images, pose, lf.masks, lf.depth, None if depth_gt is None else depth_gt[i])

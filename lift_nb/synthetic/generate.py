@@ -23,7 +23,7 @@ import numpy as np
 from ..errors import LiftDataError
 from ..lightfield import ideal_rig_poses
 from .materials import OBJECT_MATERIALS
-from .motion import MOTION_HELP, MOTIONS
+from .motion import MOTION_HELP, MOTIONS, motion_metadata
 from .objects import OBJECTS
 from .render import RenderConfig
 from .sensor import SensorConfig
@@ -32,13 +32,22 @@ CAMERA_POSITION = (0.0, -0.44, 0.20)
 CAMERA_TARGET = (0.0, 0.03, 0.058)
 # The throw happens in the air: the rig is aimed a little higher for it (the camera is static within
 # a sequence, as in the real dataset, where each sequence has its own camera_poses/).
-CAMERA_TARGETS = {"throw": (0.0, 0.03, 0.085)}
+# The long sequence's tall tea box tips and turns its corners up: aimed 4 mm higher to keep it framed.
+CAMERA_TARGETS = {"throw": (0.0, 0.03, 0.085), "long": (0.0, 0.03, 0.062)}
 FOCAL_AT_320 = 600.0  # pixels at 320 px width: a 30° horizontal field of view
 
 PRESETS = {
     "default": {"size": (320, 240), "frames": 15, "views": (9, 9)},
     "tiny": {"size": (64, 48), "frames": 4, "views": (5, 5)},
 }
+# Motions whose sequences need more frames than the default preset's 15 get their own frame count,
+# and a smaller view size to keep the cost of a 9x9 sequence down (a 320x240 frame takes ~35 s).
+# Used by the default preset only; an explicit --size / --frames still wins.
+MOTION_PRESETS = {
+    "revisit": {"size": (200, 150), "frames": 41},
+    "long": {"size": (200, 150), "frames": 100},
+}
+MAX_SPACING = 0.2  # metres: a larger view spacing was given in millimetres
 
 _OBJECT_SEEDS = {name: 100 + k for k, name in enumerate(sorted(OBJECTS))}
 # Bumped whenever the rendered output changes, so that folders made by older code are regenerated.
@@ -87,10 +96,12 @@ class SequenceSpec:
 
     Attributes:
         scene: OBJECT_MATERIAL_MOTION.
-        size: (W, H) pixels per view; frames: number of frames; views: (S, T) grid.
+        size: (W, H) pixels per view; frames: number of frames; views: (S, T) grid, any counts (the
+            centre camera is view (S // 2, T // 2), for an even count the one just past the middle).
         seed: fixes textures, the set's layout, shadow sampling and noise (the same seed gives the same
             files; material pairs with one seed differ only in the object's material).
-        baseline: metres between neighbouring views.
+        baseline: metres between neighbouring view columns (x_spacing).
+        y_spacing: metres between neighbouring view rows; None: the baseline.
         render, sensor: renderer and depth-sensor settings.
     """
 
@@ -100,6 +111,7 @@ class SequenceSpec:
     views: tuple = (9, 9)
     seed: int = 0
     baseline: float = 0.005
+    y_spacing: float | None = None
     render: RenderConfig = field(default_factory=RenderConfig)
     sensor: SensorConfig = field(default_factory=SensorConfig)
 
@@ -113,18 +125,33 @@ class SequenceSpec:
             raise LiftDataError(f"--views must be two positive integers (S T), got {self.views}")
         if self.frames < 1:
             raise LiftDataError(f"--frames must be >= 1, got {self.frames}")
+        for opt, b in (("--baseline", self.baseline), ("--y-spacing", self.y_spacing)):
+            if b is not None and not (np.isfinite(b) and 0 < b <= MAX_SPACING):
+                raise LiftDataError(f"{opt} is the spacing between neighbouring views in metres (0 < b <= "
+                                    f"{MAX_SPACING}), got {b}" + (": millimetres?" if b > MAX_SPACING else ""))
+        if self.y_spacing is not None:
+            self.y_spacing = float(self.y_spacing)
+
+    @property
+    def spacing(self) -> tuple[float, float]:
+        """(y_spacing, x_spacing) in metres."""
+        return (self.baseline if self.y_spacing is None else self.y_spacing), self.baseline
 
     @classmethod
     def preset(cls, scene: str, preset: str = "default", **overrides) -> "SequenceSpec":
         if preset not in PRESETS:
             raise LiftDataError(f"unknown preset {preset!r}; choose from {sorted(PRESETS)}")
         kw = dict(PRESETS[preset])
+        if preset == "default":
+            kw.update(MOTION_PRESETS.get(parse_scene(scene)[2], {}))
         kw.update({k: v for k, v in overrides.items() if v is not None})
         return cls(scene, **kw)
 
     def key(self) -> dict:
         """Everything that determines the output (compared to decide whether a folder is up to date)."""
         d = asdict(self)
+        if d["y_spacing"] is None:  # the key of a square rig is the one of the code before y_spacing
+            del d["y_spacing"]
         d["render"]["lights"] = [asdict(light) for light in self.render.lights]
         d["generator_version"] = GENERATOR_VERSION
         return json.loads(json.dumps(d))
@@ -143,13 +170,13 @@ class _SetCache:
         from .render import LightFieldRenderer
         from .sensor import StereoSensor
 
-        key = json.dumps([spec.size, spec.views, spec.seed, spec.baseline, asdict(spec.render), asdict(spec.sensor),
-                          list(target)], default=str)
+        key = json.dumps([spec.size, spec.views, spec.seed, spec.baseline, spec.y_spacing, asdict(spec.render),
+                          asdict(spec.sensor), list(target)], default=str)
         if key not in self._store:
             set_surfaces = make_set(np.random.default_rng([spec.seed, 1]))
             room = Room(seed=spec.seed)
             K = intrinsics(spec.size)
-            rig = ideal_rig_poses(*spec.views, spec.baseline)
+            rig = ideal_rig_poses(*spec.views, spec.baseline, spec.y_spacing)
             cam_to_base = look_at(CAMERA_POSITION, target)
             renderer = LightFieldRenderer(set_surfaces, room, cam_to_base, K, spec.size, rig, spec.render, spec.seed)
             sensor = StereoSensor(K, spec.size, spec.sensor, spec.seed)
@@ -166,7 +193,7 @@ def trajectory(spec: SequenceSpec, lo: np.ndarray, hi: np.ndarray, vertices: np.
     """(N, 4, 4) object-to-base poses of the spec's motion (vertices: the mesh, for the tilt's pivot)."""
     _, _, motion = parse_scene(spec.scene)
     fn = MOTIONS[motion]
-    if motion == "tilt" and vertices is not None:
+    if motion in ("tilt", "long") and vertices is not None:
         return fn(spec.frames, lo, hi, pivot_x=_bottom_pivot_x(vertices, lo))
     if motion == "zmotion":
         cam = np.asarray(CAMERA_POSITION)[:2] - np.asarray(CAMERA_TARGETS.get(motion, CAMERA_TARGET))[:2]
@@ -292,9 +319,10 @@ def generate_sequence(spec: SequenceSpec, out: str | Path, overwrite: bool = Fal
     meta = {"generator": "lift_nb.synthetic", "scene": spec.scene, "object": obj_name, "material": material,
             "motion": motion, "motion_help": MOTION_HELP[motion], "seed": spec.seed,
             "image_size": list(spec.size), "depth": "simulated active-stereo sensor (lift_nb.synthetic.sensor)",
-            "depth_gt": "exact ray-cast z of the centre view", "y_spacing": spec.baseline}
+            "depth_gt": "exact ray-cast z of the centre view", "centre_view": [spec.views[0] // 2, spec.views[1] // 2],
+            **motion_metadata(motion, spec.frames)}
     writer = LiftSequenceWriter(out, renderer.K, spec.baseline, cam_to_base[None, None] @ renderer.rig_poses,
-                                prompt=obj.prompt, extra_metadata=meta)
+                                prompt=obj.prompt, extra_metadata=meta, y_spacing=spec.spacing[0])
     V, F, first = _dedupe_vertices(obj.mesh.vertices, obj.mesh.triangles)
     writer.write_mesh(V, F, obj.vertex_colours()[first])
     base_to_cam = np.linalg.inv(cam_to_base)

@@ -78,11 +78,76 @@ def throw(n: int, lo: np.ndarray, hi: np.ndarray, yaw0: float = np.radians(20)) 
     return np.stack(out)
 
 
-MOTIONS = {"slide": slide, "tilt": tilt, "rotate": rotate, "zmotion": zmotion, "throw": throw}
+REVISIT_ANGLE = np.radians(50.0)  # how far the revisit turns away (reached with 41 frames or more)
+REVISIT_RATE = np.radians(2.5)  # mean turn per frame while turning away (the peak is π/2 times this)
+REVISIT_SHIFT = 0.02  # metres moved sideways (base x) at the far end of a 50° revisit
+
+
+def _revisit_profile(n: int) -> tuple[np.ndarray, float]:
+    """(u (n,), amplitude rad): u goes 0 → 1 → 0 as (1 − cos(2π i/(n − 1)))/2, so frame i and frame
+    n − 1 − i are at the same place of the path and the last frame is back at the first's pose."""
+    if n < 3:
+        return np.zeros(n), 0.0
+    i = np.arange(n)
+    u = 0.5 * (1.0 - np.cos(2.0 * np.pi * i / (n - 1)))
+    return u, float(min(REVISIT_ANGLE, REVISIT_RATE * (n - 1) / 2))
+
+
+def revisit(n: int, lo: np.ndarray, hi: np.ndarray, yaw0: float = np.radians(20)) -> np.ndarray:
+    """Turning away and coming back along the same path: a turn about the vertical by up to 50°
+    (2.5° per frame on average while turning, at most 50°; 41 frames reach it) with a 2 cm sideways
+    shift, back at the start pose in the last frame (frame i and frame n − 1 − i share a pose)."""
+    u, amp = _revisit_profile(n)
+    shift = REVISIT_SHIFT * amp / REVISIT_ANGLE
+    return np.stack([_upright(lo, STAGE + [shift * ui, 0.0], yaw0 + amp * ui) for ui in u])
+
+
+# The long sequence: slow mixed motion, every component a sinusoid with its own period (frames), so the
+# pose never repeats within 100 frames and every per-frame step is small and changes smoothly.
+# (Sized so that the tall tea box stays ~6 px inside the top and bottom of a 200x150 centre view.)
+LONG_X = (0.03, 100.0)  # metres, period: sideways (base x)
+LONG_Y = (0.01, 70.0)  # towards / away from the camera (base y), about a point 5 mm nearer than STAGE
+LONG_Y_OFFSET = -0.005
+LONG_YAW = (np.radians(55.0), 120.0)  # about the vertical
+LONG_TILT = (np.radians(4.0), 50.0)  # tipping onto the +x edge of the footprint and back (0 .. 4°)
+
+
+def long(n: int, lo: np.ndarray, hi: np.ndarray, yaw0: float = np.radians(15), pivot_x: float | None = None) -> np.ndarray:
+    """Slow mixed motion for long sequences (about 100 frames): ±3 cm sideways, ±1 cm in depth,
+    ±55° of yaw and a 0-4° tip onto an edge, each a sinusoid of its own period (at most ~3° and
+    ~2.5 mm per frame, changing smoothly)."""
+    out = []
+    for i in range(n):
+        x = LONG_X[0] * np.sin(2 * np.pi * i / LONG_X[1])
+        y = LONG_Y_OFFSET + LONG_Y[0] * np.sin(2 * np.pi * i / LONG_Y[1])
+        yaw = yaw0 + LONG_YAW[0] * np.sin(2 * np.pi * i / LONG_YAW[1])
+        theta = LONG_TILT[0] * 0.5 * (1 - np.cos(2 * np.pi * i / LONG_TILT[1]))
+        base = _upright(lo, STAGE + [x, y], yaw)
+        # About the object's y axis through the bottom edge at x = pivot_x: +theta lifts the -x side
+        # (every bottom point has x <= pivot_x), so the object never goes into the table.
+        pivot = make_pose(None, [hi[0] if pivot_x is None else pivot_x, 0.0, lo[2]])
+        out.append(base @ pivot @ make_pose(rotvec_to_matrix([0.0, theta, 0.0])) @ np.linalg.inv(pivot))
+    return np.stack(out)
+
+
+def motion_metadata(motion: str, n: int) -> dict:
+    """What a sequence's metadata.json records about its motion beyond the poses (revisit: the frame
+    back at the start pose, and how far it turned)."""
+    if motion == "revisit":
+        _, amp = _revisit_profile(n)
+        return {"return_frame": n - 1 if n >= 3 else None, "revisit_angle_deg": float(np.degrees(amp)),
+                "revisit_pairs": "frame i and frame return_frame - i share the pose"}
+    return {}
+
+
+MOTIONS = {"slide": slide, "tilt": tilt, "rotate": rotate, "zmotion": zmotion, "throw": throw, "revisit": revisit,
+           "long": long}
 MOTION_HELP = {
     "slide": "horizontal motion across the table (7 mm, 1.5° per frame)",
     "tilt": "tipping onto an edge and back (3° per frame)",
     "rotate": "spinning about the vertical (8° per frame)",
     "zmotion": "motion in depth, away from the camera (9 mm per frame)",
     "throw": "fast projectile: arc through the air, tumbling 20° per frame",
+    "revisit": "turning away by up to 50° and back along the same path (last frame = first pose)",
+    "long": "slow mixed motion (yaw, tip, sideways and depth), at most ~3° and ~2.5 mm per frame",
 }

@@ -22,8 +22,8 @@ class ProceduralScene:
 
     Attributes:
         size: (W, H) pixels per subview.
-        views: (S, T) grid.
-        baseline: metres between neighbouring views.
+        views: (S, T) grid (any counts; the centre view is (S // 2, T // 2)).
+        baseline: metres between neighbouring view columns; y_spacing: between rows (None: baseline).
         fov_deg: horizontal field of view of every subview.
         box_size: (3,) box edge lengths, metres, object frame.
         background_z: depth of the background plane, metres.
@@ -33,6 +33,7 @@ class ProceduralScene:
     size: tuple[int, int] = (96, 72)
     views: tuple[int, int] = (9, 9)
     baseline: float = 0.005
+    y_spacing: float | None = None
     fov_deg: float = 30.0
     box_size: tuple[float, float, float] = (0.10, 0.07, 0.05)
     background_z: float = 0.9
@@ -108,7 +109,7 @@ class ProceduralScene:
         S, T = self.views
         W, H = self.size
         K = self.K
-        poses = ideal_rig_poses(S, T, self.baseline)
+        poses = ideal_rig_poses(S, T, self.baseline, self.y_spacing)
         ss = self.supersample
         offs = (np.arange(ss) + 0.5) / ss - 0.5
         ys, xs = np.mgrid[0:H, 0:W].astype(np.float64)

@@ -265,9 +265,10 @@ class LightFieldRenderer:
         S, T = self.rig_poses.shape[:2]
         self.cams = [[Camera(self.K, self.size, self.rig_poses[s, t]) for t in range(T)] for s in range(S)]
         sc, tc = S // 2, T // 2
-        # The widest shift of a near point (0.25 m) between the centre and an outer view.
-        reach = np.abs(self.rig_poses[..., :2, 3] - self.rig_poses[sc, tc, :2, 3]).max()
-        self.margin = int(np.ceil(self.K[0, 0] * reach / 0.25)) + 2
+        # The widest shift of a near point (0.25 m) between the centre and an outer view (in x and
+        # in y: the rig's column and row spacings may differ, and so may f_x and f_y).
+        reach = np.abs(self.rig_poses[..., :2, 3] - self.rig_poses[sc, tc, :2, 3]).reshape(-1, 2).max(axis=0)
+        self.margin = int(np.ceil(max(self.K[0, 0] * reach[0], self.K[1, 1] * reach[1]) / 0.25)) + 2
         W, H = self.size
         Kc = self.K.copy()
         Kc[0, 2] += self.margin

@@ -1,6 +1,7 @@
 """The named synthetic suite: `python -m lift_nb.synthetic.suite --out data/synthetic` (or `lift generate-suite`).
 
-Eight sequences of the kinds the paper evaluates, in material pairs where the paper has them:
+Eight sequences of the kinds the paper evaluates, in material pairs where the paper has them, and
+three that test drift (a revisit of the start pose, and a long sequence):
 
 ==========================  =========================================================
 box_diffuse_slide           textured box, matte, horizontal motion
@@ -11,10 +12,15 @@ teabox_diffuse_tilt         printed tea box, tipping
 teabox_diffuse_rotate       the same tea box spinning about the vertical
 car_diffuse_throw           toy car thrown: arc through the air, tumbling 20° per frame
 car_shiny_throw             the same throw with metallic paint
+box_diffuse_revisit         the box turning away by 50° and back along the same path, 41 frames
+                            (frame 40 = frame 0's pose: metadata.json "return_frame")
+box_shiny_revisit           the same revisit, metallic foil
+teabox_diffuse_long         the tea box in slow mixed motion (yaw, tip, sideways, depth), 100 frames
 ==========================  =========================================================
 
-Default preset: 320x240 per view, 9x9 views, 15 frames; `--preset tiny` (64x48, 5x5, 4 frames) is
-for tests and quick demos. A sequence folder that already holds its exact settings is skipped, so
+Default preset: 320x240 per view, 9x9 views, 15 frames, except the revisit and long sequences:
+200x150 per view and 41 / 100 frames (generate.MOTION_PRESETS; a 9x9 frame at 320x240 takes ~35 s
+here). `--preset tiny` (64x48, 5x5, 4 frames) is for tests and quick demos. A sequence folder that already holds its exact settings is skipped, so
 an interrupted run resumes.
 """
 
@@ -28,7 +34,8 @@ import time
 from pathlib import Path
 
 SUITE = ("box_diffuse_slide", "box_shiny_slide", "jug_glossy_tilt", "jug_glossy_zmotion", "teabox_diffuse_tilt",
-         "teabox_diffuse_rotate", "car_diffuse_throw", "car_shiny_throw")
+         "teabox_diffuse_rotate", "car_diffuse_throw", "car_shiny_throw", "box_diffuse_revisit", "box_shiny_revisit",
+         "teabox_diffuse_long")
 
 
 def _one(job) -> tuple[str, dict, bool]:
@@ -98,10 +105,13 @@ def generate_suite(out: str | Path, preset: str = "default", names=None, seed: i
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, help="folder for the sequences (e.g. data/synthetic; never commit it)")
     p.add_argument("--preset", default="default", choices=["default", "tiny"],
-                   help="default: 320x240, 9x9 views, 15 frames; tiny: 64x48, 5x5, 4 frames")
+                   help="default: 320x240, 9x9 views, 15 frames (revisit: 200x150, 41 frames; long: 200x150, "
+                        "100 frames); tiny: 64x48, 5x5, 4 frames")
     p.add_argument("--only", default=None, help="comma-separated subset of the suite's names")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--frames", type=int, default=None, help="override the preset's frame count")
+    p.add_argument("--views", type=int, nargs=2, metavar=("S", "T"), default=None,
+                   help="override the preset's view grid (e.g. 5 5; the centre view is S//2, T//2)")
     p.add_argument("--overwrite", action="store_true", help="regenerate sequences that are already complete")
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
                    help="sequences generated side by side (default: 2, or 1 on a one-core machine)")
@@ -116,7 +126,8 @@ def run(args) -> int:
         unknown = [n for n in names if n not in SUITE]
         if unknown:
             raise LiftDataError(f"--only: {unknown} not in the suite {list(SUITE)}")
-    generate_suite(args.out, args.preset, names, args.seed, args.overwrite, args.frames, workers=args.workers)
+    generate_suite(args.out, args.preset, names, args.seed, args.overwrite, args.frames, views=args.views,
+                   workers=args.workers)
     return 0
 
 

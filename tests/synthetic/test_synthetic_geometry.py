@@ -215,7 +215,7 @@ def test_generation_is_deterministic_for_a_seed(tmp_path):
 
 def test_scene_names_and_errors():
     names = scene_names()
-    assert "car_shiny_throw" in names and "box_diffuse_slide" in names and len(names) == 4 * 3 * 5
+    assert "car_shiny_throw" in names and "box_diffuse_slide" in names and len(names) == 4 * 3 * 7  # objects × materials × motions
     assert parse_scene("jug_glossy_zmotion") == ("jug", "glossy", "zmotion")
     with pytest.raises(LiftDataError, match="OBJECT_MATERIAL_MOTION"):
         parse_scene("jug_wooden_tilt")
