@@ -236,3 +236,35 @@ def tracking_viewer(view: RunView, width: str = "900px"):
     frame.observe(draw, "value")
     draw()
     return widgets.VBox([widgets.HBox([play, frame]), image])
+
+
+def drift_figure(runs: dict[str, tuple[dict, list[int]]], title: str = ""):
+    """Absolute translation (mm) and rotation (deg) error against frame for several runs of one
+    sequence, each run's keyframes marked.
+
+    Args:
+        runs: {label: (metrics.json dict with "per_frame", keyframe frame indices)}.
+        title: figure title (e.g. the sequence).
+    """
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.2))
+    for label, (m, keyframes) in runs.items():
+        pf = m.get("per_frame", {})
+        t = np.array(pf.get("t_abs_m", [])) * 1000
+        r = np.array(pf.get("R_abs_deg", []))
+        line = axes[0].plot(t, "-", label=label)[0]
+        axes[1].plot(r, "-", color=line.get_color(), label=label)
+        kf = [k for k in keyframes if k < len(t)]
+        if kf:
+            axes[0].plot(kf, t[kf], "v", color=line.get_color(), ms=5)
+            axes[1].plot(kf, r[kf], "v", color=line.get_color(), ms=5)
+    axes[0].set_ylabel("Δt_abs (mm)")
+    axes[1].set_ylabel("ΔR_abs (deg)")
+    for ax in axes:
+        ax.set_xlabel("frame (▼ keyframe)")
+    axes[0].legend(fontsize=7)
+    if title:
+        fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    return fig
