@@ -1,21 +1,25 @@
-"""Check the LiFT targets of the tracking issue against the bench tables and write a report.
+"""Check the tracking targets (keyframes, never worse than its inputs, recovery) against the bench
+tables and the drift runs, and write a report.
 
-    python benchmarks/lift_targets.py [--bench reports/bench] [--out reports/bench/lift_targets.md]
+    python benchmarks/lift_targets.py [--bench reports/bench] [--drift reports/09_keyframes_and_drift/runs]
+                                      [--out reports/bench/lift_targets.md]
 
-Reads `bench_sensor.csv` (lift on the light field only, peers on the simulated sensor) and, when
-present, `bench_gt.csv` (lift and peers on exact depth), both written by `lift bench`; nothing is
-recomputed. Every target is listed with the measured numbers and met / missed.
+Reads `bench_sensor.csv` (lift on the light field only, lift+depth and the peers on the simulated
+sensor) and, when present, `bench_gt.csv` (exact depth), both written by `lift bench`, and the
+drift runs of notebook 09 (`DRIFT/keyframes/SEQ` and `DRIFT/f2f/SEQ` run folders); nothing is
+recomputed. Every target is listed with the measured numbers and met / missed; a target whose data
+is missing says so.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import json
 from pathlib import Path
 
 PEERS = ("icp", "colored-icp", "rgbd-odometry", "cv-odometry")
 ABLATIONS = ("lift-no-online-training", "lift-no-sh-init", "lift-icp-only")
-TWINS = (("box_shiny_slide", "box_diffuse_slide"), ("car_shiny_throw", "car_diffuse_throw"))
 
 
 def read_table(path: Path) -> dict:
@@ -33,98 +37,135 @@ def _mark(ok: bool) -> str:
     return "met" if ok else "**missed**"
 
 
-def check(bench: Path) -> str:
+def _mean(t: dict, method: str, key: str, seqs: list[str]) -> float | None:
+    vals = [t[(s, method)][key] for s in seqs if (s, method) in t]
+    return sum(vals) / len(vals) if vals and len(vals) == len(seqs) else None
+
+
+def _drift_rows(drift: Path) -> list[tuple[str, dict, dict, dict]]:
+    """[(sequence, metadata, keyframes metrics, frame-to-frame metrics)] of the finished drift runs."""
+    out = []
+    for kf in sorted((drift / "keyframes").glob("*/metrics.json")):
+        f2f = drift / "f2f" / kf.parent.name / "metrics.json"
+        if not f2f.is_file():
+            continue
+        a, b = json.loads(kf.read_text()), json.loads(f2f.read_text())
+        run = json.loads((kf.parent / "run.json").read_text())
+        meta_path = Path(run["sequence"]) / "metadata.json"
+        meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+        out.append((kf.parent.name, meta, a, b))
+    return out
+
+
+def check(bench: Path, drift: Path | None = None) -> str:
     t = read_table(bench / "bench_sensor.csv")
     seqs = [s for s, m in t if m == "lift" and s != "mean"]
     throws = [s for s in seqs if s.endswith("_throw")]
     slow = [s for s in seqs if s not in throws]
-    lines = ["# LiFT against the targets", "",
+    tilts = [s for s in seqs if s.endswith("_tilt")]
+    lines = ["# LiFT against the tracking targets", "",
              f"From `{bench}/bench_sensor.csv`" + (" and `bench_gt.csv`" if (bench / "bench_gt.csv").is_file() else "")
-             + " (written by `lift bench`; AUC `fp101`). `lift` = the fast preset, weight-free defaults, light "
-             "field only (no depth sensor), ground-truth masks; the peers get the simulated sensor depth.", ""]
+             + (f" and the drift runs in `{drift}`" if drift else "")
+             + " (written by `lift bench` and notebook 09; AUC `fp101`). `lift` = the fast preset, light field "
+             f"only (no depth sensor), ground-truth masks; the peers get the simulated sensor depth. Sequences: "
+             f"{', '.join(seqs)} ({len(seqs)}).", ""]
 
-    lines += ["## ADD-S ≥ 0.95 and ADD ≥ 0.90 on every non-throw sequence", "",
-              "| sequence | ADD AUC | ADD-S AUC | target |", "|---|---|---|---|"]
+    # 1. light field only
+    lines += ["## Light field only", "", "| target | measured | |", "|---|---|---|"]
+    m_lift, m_icp = _mean(t, "lift", "add_auc", seqs), _mean(t, "icp", "add_auc", seqs)
+    if m_lift is not None:
+        ok = m_lift >= 0.93 and (m_icp is None or m_lift > m_icp)
+        lines.append(f"| mean ADD AUC ≥ 0.93 and above point-to-plane ICP on sensor depth | lift {m_lift:.3f}, icp "
+                     f"{'n/a' if m_icp is None else f'{m_icp:.3f}'} | {_mark(ok)} |")
     for s in slow:
         r = t[(s, "lift")]
-        lines.append(f"| {s} | {r['add_auc']:.3f} | {r['adds_auc']:.3f} | "
-                     f"{_mark(r['add_auc'] >= 0.90 and r['adds_auc'] >= 0.95)} |")
-    lines.append("")
-
-    lines += ["## Shiny within 0.03 of its diffuse twin", "", "| pair | ΔADD | ΔADD-S | target |", "|---|---|---|---|"]
-    for shiny, diffuse in TWINS:
-        if (shiny, "lift") in t and (diffuse, "lift") in t:
-            a, b = t[(shiny, "lift")], t[(diffuse, "lift")]
-            da, ds = a["add_auc"] - b["add_auc"], a["adds_auc"] - b["adds_auc"]
-            lines.append(f"| {shiny} − {diffuse} | {da:+.3f} | {ds:+.3f} | {_mark(da >= -0.03 and ds >= -0.03)} |")
-    lines.append("")
-
-    lines += ["## Fast throws: ADD ≥ 0.5", "", "| sequence | ADD AUC | ADD-S AUC | ΔR_rel (°) | target |",
-              "|---|---|---|---|---|"]
+        lines.append(f"| ADD-S ≥ 0.95 on {s} | {r['adds_auc']:.3f} | {_mark(r['adds_auc'] >= 0.95)} |")
+    for s in tilts:
+        r = t[(s, "lift")]
+        lines.append(f"| Δt_abs ≤ 2 mm on {s} | {10 * r['t_abs_cm']:.2f} mm | {_mark(10 * r['t_abs_cm'] <= 2)} |")
     for s in throws:
         r = t[(s, "lift")]
-        lines.append(f"| {s} | {r['add_auc']:.3f} | {r['adds_auc']:.3f} | {r['r_rel_deg']:.2f} | "
-                     f"{_mark(r['add_auc'] >= 0.5)} |")
+        lines.append(f"| ADD ≥ 0.80 on {s} | {r['add_auc']:.3f} | {_mark(r['add_auc'] >= 0.80)} |")
     lines.append("")
 
-    lines += ["## Shiny sequences: higher ADD-S and lower mean ΔR_rel than every peer (sensor depth)", "",
-              "| sequence | lift ADD-S | best peer ADD-S | lift ΔR_rel | best peer ΔR_rel | target |", "|---|---|---|---|---|---|"]
-    for s in (x for x in seqs if "shiny" in x or "glossy" in x):
-        peers = [t[(s, p)] for p in PEERS if (s, p) in t]
-        if not peers:
-            continue
-        r = t[(s, "lift")]
-        best_s = max(peers, key=lambda p: p["adds_auc"])
-        best_r = min(peers, key=lambda p: p["r_rel_deg"])
-        ok = r["adds_auc"] > best_s["adds_auc"] and r["r_rel_deg"] < best_r["r_rel_deg"]
-        lines.append(f"| {s} | {r['adds_auc']:.3f} | {best_s['adds_auc']:.3f} ({best_s['method']}) | "
-                     f"{r['r_rel_deg']:.2f} | {best_r['r_rel_deg']:.2f} ({best_r['method']}) | {_mark(ok)} |")
-    lines += ["", "(`glossy` sequences are listed too; the issue names the shiny ones.)", ""]
-
-    present = [m for m in ABLATIONS if ("mean", m) in t]
-    if present:
-        lines += ["## Ablations (Table 3 style): full better than no-online-training and no-SH-init", "",
-                  "| variant | mean ADD AUC | mean ADD-S AUC | mean ΔR_rel (°) | sequences where full has the higher ADD |",
-                  "|---|---|---|---|---|"]
-        full = t[("mean", "lift")]
-        lines.append(f"| lift (full) | {full['add_auc']:.3f} | {full['adds_auc']:.3f} | {full['r_rel_deg']:.2f} | |")
-        for m in present:
-            r = t[("mean", m)]
-            wins = sum(t[(s, "lift")]["add_auc"] > t[(s, m)]["add_auc"] for s in seqs if (s, m) in t)
-            n = sum((s, m) in t for s in seqs)
-            lines.append(f"| {m} | {r['add_auc']:.3f} | {r['adds_auc']:.3f} | {r['r_rel_deg']:.2f} | {wins} of {n} |")
-        order = all(full["add_auc"] > t[("mean", m)]["add_auc"] for m in ("lift-no-online-training", "lift-no-sh-init")
-                    if ("mean", m) in t)
-        lines += ["", f"Ordering full > no-online-training, no-SH-init on the mean ADD AUC: {_mark(order)}.", ""]
-
-    lines += ["## Under 20 s per frame on 2 cores (fast)", "", "| sequence | s/frame (wall) | CPU s/frame | target |",
-              "|---|---|---|---|"]
-    for s in seqs + ["mean"]:
-        r = t[(s, "lift")]
-        lines.append(f"| {s} | {r['s_per_frame']:.1f} | {r['cpu_s_per_frame']:.1f} | {_mark(r['s_per_frame'] < 20)} |")
-    lines += ["", "Wall time of one single-threaded process while a second bench process shared the two cores.", ""]
-
+    # 2. depth
+    lines += ["## With depth", "", "| target | measured | |", "|---|---|---|"]
     if (bench / "bench_gt.csv").is_file():
         g = read_table(bench / "bench_gt.csv")
-        if ("mean", "lift") in g:
-            lines += ["## Exact depth (`lift --depth sensor --depth-source gt`, peers on `depth_gt/`)", "",
-                      "| method | mean ADD AUC | mean ADD-S AUC | mean ΔR_rel (°) | mean Δt_rel (mm) |", "|---|---|---|---|---|"]
-            for m in ("lift",) + PEERS:
-                if ("mean", m) in g:
-                    r = g[("mean", m)]
-                    lines.append(f"| {m} | {r['add_auc']:.3f} | {r['adds_auc']:.3f} | {r['r_rel_deg']:.2f} | "
-                                 f"{r['t_rel_mm']:.2f} |")
-            lines.append("")
+        gseqs = [s for s, m in g if m == "lift+depth" and s != "mean"]
+        a, b = _mean(g, "lift+depth", "add_auc", gseqs), _mean(g, "icp", "add_auc", gseqs)
+        if a is not None:
+            lines.append(f"| exact depth: mean ADD AUC ≥ 0.985 (ICP on the same depth: "
+                         f"{'n/a' if b is None else f'{b:.3f}'}) | lift+depth {a:.3f} over {len(gseqs)} | {_mark(a >= 0.985)} |")
+    else:
+        lines.append("| exact depth: mean ADD AUC ≥ 0.985 | no bench_gt.csv | **missed** (not run) |")
+    for s in [x for x, m in t if m == "lift+depth" and x != "mean"]:
+        peers = [(p, t[(s, p)]["add_auc"]) for p in PEERS if (s, p) in t]
+        if peers:
+            best = max(peers, key=lambda x: x[1])
+            v = t[(s, "lift+depth")]["add_auc"]
+            lines.append(f"| lift+depth ≥ best peer on {s} (sensor depth) | {v:.3f} vs {best[1]:.3f} ({best[0]}) | "
+                         f"{_mark(v >= best[1])} |")
+    lines.append("")
+
+    # 3. ablations
+    present = [m for m in ABLATIONS if any((s, m) in t for s in seqs)]
+    if present:
+        lines += ["## Ablations (Table 3): full above every ablation on the mean and on ≥ 7 of 8 sequences", "",
+                  "| variant | mean ADD AUC | sequences where full has the higher ADD | |", "|---|---|---|---|"]
+        lines.append(f"| lift (full) | {m_lift:.3f} | | |")
+        for m in present:
+            common = [s for s in seqs if (s, m) in t]
+            mean_m = sum(t[(s, m)]["add_auc"] for s in common) / len(common)
+            mean_full = sum(t[(s, "lift")]["add_auc"] for s in common) / len(common)
+            wins = sum(t[(s, "lift")]["add_auc"] > t[(s, m)]["add_auc"] for s in common)
+            need = len(common) - max(1, len(common) // 8)
+            lines.append(f"| {m} | {mean_m:.3f} (full on the same: {mean_full:.3f}) | {wins} of {len(common)} | "
+                         f"{_mark(mean_full > mean_m and wins >= need)} |")
+        lines.append("")
+
+    # 4. drift
+    lines += ["## Revisit and long sequences", ""]
+    rows = _drift_rows(drift) if drift and drift.is_dir() else []
+    if not rows:
+        lines += ["No drift runs found (run notebook 09 with its full parameters): **missed** (not run).", ""]
+    else:
+        lines += ["| sequence | target | keyframes | frame to frame | |", "|---|---|---|---|---|"]
+        for name, meta, a, b in rows:
+            pa, pb = a["per_frame"], b["per_frame"]
+            if "return_frame" in meta:
+                k = int(meta["return_frame"])
+                ta, tb = 1000 * pa["t_abs_m"][k], 1000 * pb["t_abs_m"][k]
+                ra, rb = pa["R_abs_deg"][k], pb["R_abs_deg"][k]
+                lines.append(f"| {name} | Δt_abs at the return (frame {k}) ≤ ⅓ of frame to frame | {ta:.2f} mm | "
+                             f"{tb:.2f} mm | {_mark(ta <= tb / 3)} |")
+                lines.append(f"| {name} | ΔR_abs at the return ≤ ⅓ of frame to frame | {ra:.2f}° | {rb:.2f}° | "
+                             f"{_mark(ra <= rb / 3)} |")
+            n = len(pa["t_abs_m"])
+            if n > 100:
+                e20, e100 = 1000 * pa["t_abs_m"][20], 1000 * pa["t_abs_m"][100]
+                lines.append(f"| {name} | Δt_abs at frame 100 ≤ 2 × at frame 20 | {e20:.2f} → {e100:.2f} mm | "
+                             f"{1000 * pb['t_abs_m'][20]:.2f} → {1000 * pb['t_abs_m'][100]:.2f} mm | "
+                             f"{_mark(e100 <= 2 * max(e20, 1e-9))} |")
+        lines.append("")
+
+    # 5. cost
+    cpu = _mean(t, "lift", "cpu_s_per_frame", seqs)
+    lines += ["## Cost", "", "| target | measured | |", "|---|---|---|"]
+    if cpu is not None:
+        lines.append(f"| ≤ 15 CPU-s per frame on average (fast, light field) | {cpu:.1f} | {_mark(cpu <= 15)} |")
+    lines.append("")
     return "\n".join(lines)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--bench", default="reports/bench")
+    ap.add_argument("--drift", default="reports/09_keyframes_and_drift/runs")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     bench = Path(args.bench)
-    text = check(bench)
+    text = check(bench, Path(args.drift))
     out = Path(args.out) if args.out else bench / "lift_targets.md"
     out.write_text(text)
     print(text)

@@ -124,6 +124,38 @@ class MotionObjective:
             self._cache[key] = {"geometric": geo["rms"], "overlap": geo["overlap"], "photometric": photo}
         return self._cache[key]
 
+    def along_ray(self, rel: np.ndarray, iterations: int = 3) -> tuple[np.ndarray, float]:
+        """`rel` moved along the viewing ray to the object so that the reference points lie on the
+        other frame's surface: the depth from geometry, the rest of the motion kept.
+
+        The shift s along the unit ray u (centre camera → the moved points' centroid) minimises the
+        point-to-plane residuals r_i + s · (n_i · u) of the pairs within τ (least squares, a few
+        re-paired iterations): s = −Σ r_i a_i / Σ a_i², a_i = n_i · u.
+
+        Returns:
+            ((4, 4) the moved motion, the total shift in metres).
+        """
+        M = np.asarray(rel, dtype=np.float64).copy()
+        total = 0.0
+        for _ in range(iterations):
+            P = self.source @ M[:3, :3].T + M[:3, 3]
+            u = P.mean(0) / max(np.linalg.norm(P.mean(0)), 1e-12)
+            dist, idx = self.surface.tree.query(P, k=1, distance_upper_bound=self.tau)
+            near = np.isfinite(dist)
+            if near.sum() < 10:
+                break
+            n = self.surface.normals[idx[near]]
+            r = np.einsum("ij,ij->i", P[near] - self.surface.points[idx[near]], n)
+            a = n @ u
+            if not np.sum(a * a) > 1e-9:
+                break
+            step = float(-np.sum(r * a) / np.sum(a * a))
+            M[:3, 3] += step * u
+            total += step
+            if abs(step) < 1e-6:
+                break
+        return M, total
+
     def rank(self, candidates: dict[str, np.ndarray], photometric: bool = True) -> tuple[str, dict]:
         """The best candidate by the rule of the module docstring, and every candidate's terms.
 

@@ -151,6 +151,10 @@ class LiftTracker:
             if self.last_loss is not None and info["refine"]["best_loss"] > LOSS_JUMP * self.last_loss:
                 suspect.append("refinement_loss_jump")
             self.last_loss = info["refine"]["best_loss"]
+        if cfg.refine.ray_translation_scale < 1 and objective is not None:
+            # the depth the refinement left alone comes from the geometry (refine/design.md#depth-along-the-ray)
+            rel, shift = objective.along_ray(rel)
+            info["depth_from_geometry_mm"] = 1000 * shift
         if self._far_from(rel, prediction, curr):
             suspect.append("motion_far_from_prior")
         pose = rel @ self.pose
