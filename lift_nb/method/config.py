@@ -163,7 +163,8 @@ class TrackingConfig(ConfigNode):
         max_keyframes: most keyframes kept (the first is always kept; then the oldest goes).
         model_points: most points of the fused object model.
         model_gaussians: most Gaussians of the fused object model.
-        pose_graph: optimise the keyframe poses when a keyframe closes a loop.
+        pose_graph: loop edges between keyframes (full-density ICP) and the pose-graph optimisation
+            of the keyframe poses: "auto" (on a depth sensor's points only), "always" or "never".
         loop_min_overlap: a loop edge is added when the direct registration overlaps at least this.
         recover: re-register suspect frames globally against the keyframes, and mark frames lost.
         recovery_seeds: RANSAC seeds per keyframe in the re-registration.
@@ -183,7 +184,7 @@ class TrackingConfig(ConfigNode):
     max_keyframes: int = 12
     model_points: int = 20000
     model_gaussians: int = 8192
-    pose_graph: bool = True
+    pose_graph: str = "auto"
     loop_min_overlap: float = 0.5
     recover: bool = True
     recovery_seeds: int = 3
@@ -194,6 +195,7 @@ class TrackingConfig(ConfigNode):
     silhouette_prompt: bool = True
 
     def check(self) -> None:
+        one_of("tracking.pose_graph", self.pose_graph, ("auto", "always", "never"))
         if self.velocity_frames < 1 or self.max_keyframes < 2 or self.recovery_seeds < 1:
             raise LiftDataError("tracking.velocity_frames and recovery_seeds must be >= 1, max_keyframes >= 2")
         if not 0 <= self.keyframe_coverage <= 1 or not 0 <= self.lost_overlap <= 1:

@@ -124,13 +124,19 @@ class MotionObjective:
             self._cache[key] = {"geometric": geo["rms"], "overlap": geo["overlap"], "photometric": photo}
         return self._cache[key]
 
-    def along_ray(self, rel: np.ndarray, iterations: int = 3) -> tuple[np.ndarray, float]:
+    def along_ray(self, rel: np.ndarray, iterations: int = 3, ray: np.ndarray | None = None) -> tuple[np.ndarray, float]:
         """`rel` moved along the viewing ray to the object so that the reference points lie on the
         other frame's surface: the depth from geometry, the rest of the motion kept.
 
-        The shift s along the unit ray u (centre camera → the moved points' centroid) minimises the
-        point-to-plane residuals r_i + s · (n_i · u) of the pairs within τ (least squares, a few
-        re-paired iterations): s = −Σ r_i a_i / Σ a_i², a_i = n_i · u.
+        The shift s along the unit ray u minimises the point-to-plane residuals r_i + s · (n_i · u)
+        of the pairs within τ (least squares, a few re-paired iterations): s = −Σ r_i a_i / Σ a_i²,
+        a_i = n_i · u.
+
+        Args:
+            rel: (4, 4) motion of the reference points into the other frame.
+            iterations: re-pairings.
+            ray: (3,) unit direction in the other frame's coordinates; None: from its origin (the
+                centre camera) to the moved points' centroid, for an other frame that is a camera frame.
 
         Returns:
             ((4, 4) the moved motion, the total shift in metres).
@@ -139,7 +145,7 @@ class MotionObjective:
         total = 0.0
         for _ in range(iterations):
             P = self.source @ M[:3, :3].T + M[:3, 3]
-            u = P.mean(0) / max(np.linalg.norm(P.mean(0)), 1e-12)
+            u = P.mean(0) / max(np.linalg.norm(P.mean(0)), 1e-12) if ray is None else np.asarray(ray, dtype=np.float64)
             dist, idx = self.surface.tree.query(P, k=1, distance_upper_bound=self.tau)
             near = np.isfinite(dist)
             if near.sum() < 10:

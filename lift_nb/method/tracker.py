@@ -171,6 +171,13 @@ class LiftTracker:
             chosen, terms = model_obj.rank(inv, photometric=self._photometric_ok(prediction))
             pose = candidates[chosen]
             info["model"] = {"chosen": chosen, "candidates": terms}
+            if cfg.refine.ray_translation_scale < 1:
+                # depth against the model, not the previous frame: no frame-to-frame accumulation along z
+                centre = pose[:3, :3] @ self.model.points.mean(0) + pose[:3, 3]
+                ray_obj = pose[:3, :3].T @ (centre / np.linalg.norm(centre))
+                moved, shift = model_obj.along_ray(np.linalg.inv(pose), ray=ray_obj)
+                pose = np.linalg.inv(moved)
+                info["model"]["depth_from_model_mm"] = -1000 * shift
             overlap = terms[chosen]["overlap"]
             info["seconds"]["model"] = time.perf_counter() - t1
             if tr.recover and overlap < tr.lost_overlap:
@@ -290,17 +297,24 @@ class LiftTracker:
             return False
         kf = Keyframe(self.frame, self.pose.copy(), self._slim(curr))
         older = nearest_keyframe(kf.pose, self.keyframes, exclude=(len(self.keyframes) - 1,))
-        if tr.pose_graph and older is not None and view_change_deg(kf.pose, self.keyframes[older].pose) < 3 * tr.keyframe_deg:
+        if self._loops and older is not None and view_change_deg(kf.pose, self.keyframes[older].pose) < 3 * tr.keyframe_deg:
             loop = self._loop_edge(self.keyframes[older], kf)
             if loop is not None:
                 kf.loops.append((self.keyframes[older].frame, loop))
         self.keyframes.append(kf)
         if len(self.keyframes) > tr.max_keyframes:
             del self.keyframes[1]  # the first keyframe holds the given pose; the oldest other one goes
-        if tr.pose_graph and any(k.loops for k in self.keyframes):
+        if self._loops and any(k.loops for k in self.keyframes):
             info["pose_graph"] = self._optimise()
         self._rebuild_model()
         return True
+
+    @property
+    def _loops(self) -> bool:
+        """Loop edges and the pose graph: "auto" only on a depth sensor's points, whose full-density
+        ICP between keyframes is trustworthy; on light-field points it is not (design.md#keyframes)."""
+        mode = self.config.tracking.pose_graph
+        return mode == "always" or (mode == "auto" and self.config.points.source == "sensor")
 
     def _slim(self, model: FrameModel) -> FrameModel:
         """A keyframe keeps its cloud and Gaussians, not its light field's images."""

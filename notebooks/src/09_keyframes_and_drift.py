@@ -109,5 +109,6 @@ nb.save_table(rows, "drift", caption="Errors at the return frame (and at frames 
 # %% [markdown]
 # ## What to try
 # * `tracking.keyframe_deg` smaller: more keyframes, a denser model, more loop edges (and more time).
-# * `tracking.pose_graph = False`: the model alone, without optimising the keyframe poses.
+# * `tracking.pose_graph = "always"`: loop edges and the pose graph on light-field points too (by default
+#   only on a depth sensor's points, where the keyframe-to-keyframe ICP is trustworthy).
 # * `depth = "sensor"`: the same comparison on depth maps (the lift+depth row of the bench).
