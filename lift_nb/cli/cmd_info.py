@@ -27,7 +27,7 @@ def describe(path) -> dict:
             gt.append("mesh")
         return {"format": "lift", "path": str(obj.root), "views": [obj.S, obj.T], "size": [W, H],
                 "frames": len(obj), "K": obj.K.tolist(), "baseline_m": obj.baseline, "prompt": obj.prompt,
-                "ground_truth": gt}
+                "y_spacing_m": obj.spacing[0], "centre_view": [obj.S // 2, obj.T // 2], "ground_truth": gt}
     lf = obj
     gt = []
     if "gt_disparity" in lf.meta:
@@ -45,12 +45,15 @@ def format_info(info: dict) -> str:
     lines = [
         f"format      {info['format']}",
         f"path        {info['path']}",
-        f"views       {info['views'][0]} x {info['views'][1]}",
+        f"views       {info['views'][0]} x {info['views'][1]}"
+        + (f" (centre view {tuple(info['centre_view'])})" if info.get("centre_view") else ""),
         f"size        {info['size'][0]} x {info['size'][1]} px",
         f"frames      {info['frames']}",
         "K           unknown (uncalibrated)" if K is None else
         f"K           fx {K[0][0]:.2f}  fy {K[1][1]:.2f}  cx {K[0][2]:.2f}  cy {K[1][2]:.2f}",
-        "baseline    unknown" if info["baseline_m"] is None else f"baseline    {info['baseline_m'] * 1000:.3f} mm",
+        "baseline    unknown" if info["baseline_m"] is None else f"baseline    {info['baseline_m'] * 1000:.3f} mm"
+        + (f" (columns), {info['y_spacing_m'] * 1000:.3f} mm (rows)"
+           if info.get("y_spacing_m") and abs(info["y_spacing_m"] - info["baseline_m"]) > 1e-9 else ""),
         f"ground truth {', '.join(info['ground_truth']) or 'none'}",
     ]
     if info.get("prompt"):

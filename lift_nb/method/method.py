@@ -30,7 +30,8 @@ SHORTCUTS: dict[str, tuple[str, dict]] = {
     "--train-steps": ("gaussians.train.steps", {"type": int, "help": "training steps (gaussians.train.steps)"}),
     "--refine-steps": ("refine.steps", {"type": int, "help": "refinement steps (refine.steps)"}),
     "--max-gaussians": ("gaussians.init.max_gaussians", {"type": int, "help": "gaussians.init.max_gaussians"}),
-    "--coarse-selection": ("coarse.selection", {"choices": ("photometric", "fitness"), "help": "coarse.selection"}),
+    "--coarse-selection": ("coarse.selection", {"choices": ("objective", "photometric", "fitness", "global"),
+                                                   "help": "coarse.selection"}),
     "--seed": ("seed", {"type": int, "help": "the root seed (seed)"}),
 }
 
