@@ -2,8 +2,8 @@
 
 * ``_ProjectCPU``: EWA projection + SH colour of every (camera, Gaussian); backward per Gaussian
   (means, covariance factor, SH) and, only when the poses need gradients, per camera.
-* ``_CompositeCPU``: binning into tiles, front-to-back compositing per (camera, tile), and its
-  back-to-front backward.
+* ``_CompositeCPU``: binning into bands of full image rows (with a row table of the footprints),
+  front-to-back compositing per (camera, band), and its back-to-front backward.
 
 Only the N-sized steps stay in torch autograd (quaternion and log-scale to the covariance factor
 M, sigmoid, the pose inverse). The model is exactly :mod:`lift_nb.render.projection` +
@@ -24,7 +24,7 @@ import torch
 from ..gaussians.container import Gaussians
 from ..gaussians.covariance import quat_scale_to_matrix
 from ..gaussians.sh import num_sh_bases
-from .projection import ProjectedGaussians, RasterSettings, num_tiles, rigid_inverse
+from .projection import ProjectedGaussians, RasterSettings, rigid_inverse
 
 _KERNELS = None
 _DEPTH_EPS = 1e-10  # depth = D / max(alpha, _DEPTH_EPS), like gsplat's "ED" mode
@@ -70,22 +70,35 @@ def _parallel(kernel, n_items: int, *args) -> None:
     """Run ``kernel(start, stop, *args)`` over [0, n_items) in chunks on the worker threads.
 
     The kernels are compiled with ``nogil=True``, so the threads run in parallel. About eight
-    chunks per thread keep the load balanced when work items differ in cost (e.g. empty tiles).
+    chunks per thread, handed out in order to the first free thread, keep the load balanced when
+    work items differ in cost. The split depends on the thread count, the results do not: every
+    work item writes only its own outputs.
     """
-    global _POOL
     threads = num_threads()
     if threads == 1 or n_items < 2:
         kernel(0, n_items, *args)
         return
-    with _POOL_LOCK:
-        if _POOL is None:
-            _POOL = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="lift_render")
-        pool = _POOL
     chunks = min(n_items, 8 * threads)
     bounds = np.linspace(0, n_items, chunks + 1).astype(np.int64)
-    futures = [pool.submit(kernel, int(bounds[i]), int(bounds[i + 1]), *args) for i in range(chunks)]
+    _run_on_pool(lambda i: kernel(int(bounds[i]), int(bounds[i + 1]), *args), range(chunks))
+
+
+def _run_on_pool(fn, items) -> None:
+    """fn(i) for every i on the worker threads, in submission order; returns when all are done."""
+    global _POOL
+    with _POOL_LOCK:
+        if _POOL is None:
+            _POOL = ThreadPoolExecutor(max_workers=num_threads(), thread_name_prefix="lift_render")
+        pool = _POOL
+    futures = [pool.submit(fn, i) for i in items]
     for f in futures:
         f.result()
+
+
+def exp_range(start: int, stop: int, flat: np.ndarray) -> None:
+    """flat[start:stop] = exp(flat[start:stop]): numpy's vectorised exp (the ufunc releases the GIL)."""
+    part = flat[start:stop]
+    np.exp(part, out=part)
 
 
 def _np(t: torch.Tensor) -> np.ndarray:
@@ -97,8 +110,9 @@ def _np_dtype(dtype: torch.dtype):
 
 
 class _ProjectCPU(torch.autograd.Function):
-    # The projection kernels always run in float64 (one compiled specialisation; they are cheap,
-    # per (camera, Gaussian)); outputs are returned in the input dtype.
+    # The projection kernels compute in float64 (they are cheap, per (camera, Gaussian)); the
+    # N-sized inputs are converted to float64, the (C, N)-sized outputs and incoming gradients stay
+    # in the input dtype (the kernels convert on load and store, no extra pass over them).
     @staticmethod
     def forward(ctx, means, M, sh, opacities, Rv, tv, campos, intr, limits, width, height, settings):
         k = kernels()
@@ -108,13 +122,13 @@ class _ProjectCPU(torch.autograd.Function):
         a_limits = np.asarray(limits, np.float64)
         C, N = Rv.shape[0], means.shape[0]
         s = settings
-        outs = tuple(np.empty(shape, np.float64) for shape in ((C, N, 2), (C, N, 3), (C, N), (C, N, 3), (C, N, 2)))
+        outs = tuple(np.empty(shape, npdt) for shape in ((C, N, 2), (C, N, 3), (C, N), (C, N, 3), (C, N, 2)))
         visible = np.empty((C, N), np.bool_)
         _parallel(k.project_forward, C, *arrays, a_intr, a_limits, width, height,
                   s.near_plane, s.far_plane, s.eps2d, s.alpha_min, *outs, visible)  # fmt: skip
         ctx.state = (arrays, a_intr, a_limits, settings, means.dtype)
         ctx.device = means.device
-        tensors = tuple(torch.from_numpy(a.astype(npdt, copy=False)).to(means.device) for a in (*outs, visible))
+        tensors = tuple(torch.from_numpy(a).to(means.device) for a in (*outs, visible))
         ctx.mark_non_differentiable(tensors[4], tensors[5])
         return tensors
 
@@ -122,7 +136,8 @@ class _ProjectCPU(torch.autograd.Function):
     def backward(ctx, g_means2d, g_conics, g_depths, g_colors, _g_extents, _g_visible):
         k = kernels()
         (means, M, sh, _opacities, Rv, tv, campos), a_intr, a_limits, s, dtype = ctx.state
-        incoming = tuple(_np(g).astype(np.float64, copy=False) for g in (g_means2d, g_conics, g_depths, g_colors))
+        npdt = _np_dtype(dtype)
+        incoming = tuple(_np(g).astype(npdt, copy=False) for g in (g_means2d, g_conics, g_depths, g_colors))
         common = (means, M, sh, Rv, tv, campos, a_intr, a_limits, s.near_plane, s.far_plane, s.eps2d, *incoming)
         need = ctx.needs_input_grad
 
@@ -178,55 +193,85 @@ def project_cpu(
     return ProjectedGaussians(means2d, conics, depths, colors, opacities, extents, visible)
 
 
+MIN_WORK_ITEMS = 64  # (camera, band) work items per compositing pass; see band_height()
+
+
+def band_height(num_cameras: int, height: int) -> int:
+    """Rows per compositing work item (a band of full image rows) for C cameras of `height` rows.
+
+    Whole images when there are at least MIN_WORK_ITEMS cameras, else bands cut so that there are
+    about MIN_WORK_ITEMS items: enough for dynamic load balancing on a few threads. It depends on
+    the image shape only, never on the thread count, so results are bit-identical for any number of
+    threads.
+    """
+    bands = max(1, min(height, -(-MIN_WORK_ITEMS // max(1, num_cameras))))
+    return -(-height // bands)
+
+
 class _CompositeCPU(torch.autograd.Function):
     @staticmethod
     def forward(ctx, means2d, conics, colors, depths, opacities, background, extents, visible, width, height,
                 settings):  # fmt: skip
         k = kernels()
         npdt = _np_dtype(means2d.dtype)
-        ts = settings.tile_size
-        ntx, nty = num_tiles(width, height, ts)
-        C = means2d.shape[0]
-        data = tuple(_np(t) for t in (means2d, conics, colors, depths, opacities, extents))
-        a_visible, a_bg = _np(visible), _np(background)
-        # Binning: per (camera, tile) a front-to-back list of Gaussian ids, as ranges of one array.
-        box = (data[0], data[5], a_visible, width, height, ts, ntx)
-        counts = np.zeros((C, ntx * nty), np.int64)
-        k.count_tiles(*box, counts)
-        offsets = np.zeros(C * ntx * nty + 1, np.int64)
-        np.cumsum(counts.reshape(-1), out=offsets[1:])
+        C, N = depths.shape
+        band_h = band_height(C, height)
+        nb = -(-height // band_h)
+        data = tuple(_np(t) for t in (means2d, conics, colors, depths, opacities))
+        a_extents, a_visible, a_bg = _np(extents), _np(visible), _np(background)
+        # Binning: per camera the stable depth order, per (camera, band) a front-to-back list of
+        # Gaussian ids (ranges of one array), and per visible (camera, Gaussian) its rows.
+        order = np.empty((C, N), np.int32)
+        row_range = np.empty((C, N, 2), np.int32)
+        band_counts = np.zeros((C, nb), np.int64)
+        row_counts = np.zeros(C, np.int64)
+        _parallel(k.bin_bands, C, data[3], data[0], a_extents, a_visible, height, band_h,
+                  order, row_range, band_counts, row_counts)  # fmt: skip
+        offsets = np.zeros(C * nb + 1, np.int64)
+        np.cumsum(band_counts.reshape(-1), out=offsets[1:])
+        row_offsets = np.zeros(C + 1, np.int64)
+        np.cumsum(row_counts, out=row_offsets[1:])
         ids = np.empty(int(offsets[-1]), np.int32)
-        k.fill_tiles(*box, np.argsort(data[3], axis=1, kind="stable"), offsets, ids)
-        pixels = (np.arange(width, dtype=npdt), np.arange(height, dtype=npdt), ts, ntx)
-        scalars = (npdt(0.5), npdt(1.0), npdt(settings.alpha_min), npdt(settings.alpha_max))
+        row_start = np.empty((C, N), np.int64)
+        row_cols = np.empty((int(row_offsets[-1]), 2), np.int16 if width < 2**15 else np.int32)
+        row_exp = np.empty((int(row_offsets[-1]), 2), npdt)
+        consts = np.empty((C, N, 2), npdt)
+        xs, ys = np.arange(width, dtype=npdt), np.arange(height, dtype=npdt)
+        half, one = npdt(0.5), npdt(1.0)
+        _parallel(k.fill_bands, C, order, a_visible, data[0], data[1], data[4], row_range, band_h, offsets,
+                  row_offsets, xs, ys, half, one, npdt(settings.alpha_min),
+                  ids, row_start, row_cols, row_exp, consts)  # fmt: skip
+        _parallel(exp_range, row_exp.size, row_exp.reshape(-1))
+        table = (band_h, offsets, ids, *data, row_range, row_start, row_cols, row_exp, consts, xs, ys, half, one,
+                 npdt(settings.alpha_min), npdt(settings.alpha_max))  # fmt: skip
         depth_eps = npdt(_DEPTH_EPS)
         out_rgb = np.empty((C, height, width, 3), npdt)
         out_alpha, out_depth, out_D, out_T = (np.empty((C, height, width), npdt) for _ in range(4))
         out_last = np.empty((C, height, width), np.int32)
-        _parallel(k.composite_forward, C * ntx * nty, offsets, ids, *data, *pixels, *scalars,
-                  npdt(settings.transmittance_min), depth_eps, a_bg,
+        _parallel(k.composite_forward, C * nb, *table, npdt(settings.transmittance_min), depth_eps, a_bg,
                   out_rgb, out_alpha, out_depth, out_D, out_T, out_last)  # fmt: skip
-        ctx.state = (offsets, ids, data, pixels, scalars, depth_eps, a_bg, out_D, out_T, out_last)
+        ctx.state = (table, depth_eps, a_bg, out_D, out_T, out_last)
         ctx.device = means2d.device
         return tuple(torch.from_numpy(a).to(means2d.device) for a in (out_rgb, out_alpha, out_depth))
 
     @staticmethod
     def backward(ctx, g_rgb, g_alpha, g_depth):
         k = kernels()
-        offsets, ids, data, pixels, scalars, depth_eps, a_bg, out_D, out_T, out_last = ctx.state
-        npdt = data[0].dtype
-        C, N = data[3].shape
+        table, depth_eps, a_bg, out_D, out_T, out_last = ctx.state
+        offsets, ids, depths = table[1], table[2], table[6]
+        npdt = depths.dtype
+        C, N = depths.shape
         incoming = tuple(_np(g).astype(npdt, copy=False) for g in (g_rgb, g_alpha, g_depth))
-        grad_isect = np.zeros((len(ids), 10), npdt)
+        grad_isect = np.empty((len(ids), 10), npdt)  # the kernels write every entry
         grad_bg = np.zeros((len(offsets) - 1, 3), npdt)
-        _parallel(k.composite_backward, len(offsets) - 1, offsets, ids, *data, *pixels, *scalars, depth_eps, a_bg,
-                  out_D, out_T, out_last, *incoming, grad_isect, grad_bg)  # fmt: skip
-        g_means2d = np.zeros((C, N, 2), npdt)
-        g_conics = np.zeros((C, N, 3), npdt)
-        g_opac = np.zeros((C, N), npdt)
-        g_colors = np.zeros((C, N, 3), npdt)
-        g_depths = np.zeros((C, N), npdt)
-        k.reduce_gradients(offsets, ids, grad_isect, g_means2d, g_conics, g_opac, g_colors, g_depths)
+        _parallel(k.composite_backward, len(offsets) - 1, *table, depth_eps, a_bg, out_D, out_T, out_last,
+                  *incoming, grad_isect, grad_bg)  # fmt: skip
+        g_means2d = np.empty((C, N, 2), npdt)  # reduce_gradients zeroes and fills every camera
+        g_conics = np.empty((C, N, 3), npdt)
+        g_opac = np.empty((C, N), npdt)
+        g_colors = np.empty((C, N, 3), npdt)
+        g_depths = np.empty((C, N), npdt)
+        _parallel(k.reduce_gradients, C, offsets, ids, grad_isect, g_means2d, g_conics, g_opac, g_colors, g_depths)
         to = ctx.device
         return (
             torch.from_numpy(g_means2d).to(to),
@@ -247,7 +292,7 @@ def rasterize_cpu(proj: ProjectedGaussians, width: int, height: int, background:
         proj: projected Gaussians (C cameras).
         width, height: image size, pixels.
         background: (C, 3) colours.
-        settings: thresholds and tile size.
+        settings: thresholds (tile_size is not used: the cpu backend cuts bands of rows, see band_height).
 
     Returns:
         rgb (C, H, W, 3) with the background composited, alpha (C, H, W) = 1 − final transmittance,

@@ -144,18 +144,54 @@ def test_auto_backend_on_cpu_is_cpu(dtype):
     assert out.backend == "cpu"
 
 
-def test_cpu_backend_is_deterministic_across_thread_counts(dtype):
+def _all_results(out, g, cams):
+    """Every output and every gradient of a `_run`, by name."""
+    res = {"rgb": out.rgb, "alpha": out.alpha, "depth": out.depth, "visible": out.visible,
+           "means2d.grad": out.means2d.grad, "cam_to_world.grad": cams.grad}  # fmt: skip
+    res.update({f"{name}.grad": t.grad for name, t in g.parameters().items()})
+    return res
+
+
+def test_cpu_backend_is_bitwise_identical_for_1_2_and_3_threads(dtype):
+    """The work split (camera × band of rows) depends on the image shape only, and every work item
+    writes only its own outputs, so any thread count gives the same bits, gradients included."""
+    from lift_nb.render import raster_cpu
+
+    gs = random_gaussians(120, seed=8, dtype=dtype)
+    c2w, K = rig_poses(3, 3, baseline=0.02, dtype=dtype), _K(dtype)
+    assert raster_cpu.band_height(len(c2w), 24) < 24  # several bands per view: Gaussians cross band edges
+    results = []
+    try:
+        for threads in (1, 2, 3):
+            raster_cpu.set_num_threads(threads)
+            assert raster_cpu.num_threads() == threads
+            results.append(_all_results(*_run("cpu", gs, c2w, K, 32, 24)))
+    finally:
+        raster_cpu.set_num_threads(None)
+    assert results[0]["alpha"].max() > 0.5
+    for other in results[1:]:
+        for name, t in results[0].items():
+            assert torch.equal(t, other[name]), name
+
+
+def test_cpu_band_height_changes_only_the_gradient_summation_order(dtype, monkeypatch):
+    """Whole views (1 band), the default and 1-row bands: identical images (each pixel sees the same
+    entries with the same row-table values); gradients differ only by the order in which per-band
+    partial sums are added. Measured spread: ≤ 3e-7 (float32) and ≤ 7e-16 (float64) of each
+    gradient's largest entry; the tolerances leave ~7× margin."""
     from lift_nb.render import raster_cpu
 
     gs = random_gaussians(120, seed=8, dtype=dtype)
     c2w, K = rig_poses(3, 3, baseline=0.02, dtype=dtype), _K(dtype)
     results = []
-    try:
-        for threads in (1, 3):
-            raster_cpu.set_num_threads(threads)
-            out, g, _ = _run("cpu", gs, c2w, K, 32, 24)
-            results.append((out.rgb, g.means.grad, g.sh.grad))
-    finally:
-        raster_cpu.set_num_threads(None)
-    for a, b in zip(*results):
-        assert torch.equal(a, b)
+    for items in (1, raster_cpu.MIN_WORK_ITEMS, 10**6):
+        monkeypatch.setattr(raster_cpu, "MIN_WORK_ITEMS", items)
+        results.append(_all_results(*_run("cpu", gs, c2w, K, 32, 24)))
+    assert raster_cpu.band_height(9, 24) == 1  # the last split: 1-row bands
+    tol = 2e-6 if dtype == torch.float32 else 5e-15
+    for other in (results[0], results[2]):
+        for name, t in results[1].items():
+            if name.endswith(".grad"):
+                torch.testing.assert_close(other[name], t, atol=tol * float(t.abs().max()), rtol=0, msg=name)
+            else:
+                assert torch.equal(other[name], t), name
