@@ -26,7 +26,8 @@ class RasterSettings:
         far_plane: Gaussians with z ≥ far_plane are culled.
         eps2d: low-pass filter, px²: added to the diagonal of every 2D covariance (3DGS's 0.3),
             so a Gaussian covers at least about one pixel and thin ones do not alias.
-        tile_size: tile edge in pixels for binning (cpu and torch backends; gsplat uses its own).
+        tile_size: tile edge in pixels for binning (torch backend; the cpu backend works on whole views or row
+            bands, see lift_nb/render/design.md, and gsplat uses its own).
         alpha_min: contributions with alpha below this are skipped (3DGS: 1/255).
         alpha_max: alpha is clamped to this (3DGS: 0.99; gsplat's CUDA kernel uses 0.999).
         transmittance_min: a pixel stops at the first Gaussian that would bring its transmittance
