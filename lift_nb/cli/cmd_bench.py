@@ -1,21 +1,54 @@
-"""`lift bench SUITE_DIR --methods a,b --out reports/bench/ [--depth-source sensor|gt]`."""
+"""`lift bench SUITE_DIR --methods a,b --out reports/bench/ [--depth-source sensor|gt] [--engine dask ...]`.
+
+Every (sequence, method) run is a task: in this process by default, or on Dask (`--engine dask`: a
+LocalCluster of one single-threaded worker per core; `--workers N`; `--scheduler ADDRESS` joins a
+running cluster; `--slurm-jobs N` starts Slurm jobs through dask-jobqueue). Same run folders and
+results either way; finished runs are reused; a failed run is listed and the others go on (exit 1).
+"""
 
 from __future__ import annotations
+
+import sys
+
+
+def add_engine_arguments(p) -> None:
+    """--engine, --workers, --scheduler, --slurm-jobs, --threads-per-task (lift bench, lift sweep)."""
+    g = p.add_argument_group("engine", "where the tasks run (lift_nb.harness.engine; why Dask: environment.md)")
+    g.add_argument("--engine", choices=["serial", "dask"], default=None,
+                   help="serial: one task after the other in this process (default); dask: on a Dask cluster "
+                        "(implied by --workers, --scheduler, --slurm-jobs)")
+    g.add_argument("--workers", type=int, default=None,
+                   help="worker processes of the LocalCluster (default: the usable cores)")
+    g.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="join a running Dask cluster: tcp://HOST:8786 or a scheduler JSON file "
+                        "(its workers need lift_nb and the data paths; start them with --nthreads 1)")
+    g.add_argument("--slurm-jobs", type=int, default=None, metavar="N",
+                   help="start N Slurm jobs of one worker each (dask-jobqueue; queue, account, walltime, memory "
+                        "from dask's jobqueue.slurm configuration)")
+    g.add_argument("--threads-per-task", type=int, default=None, metavar="N",
+                   help="torch/numba/Open3D/OMP threads of each task (default: 1 on dask, all in serial)")
+
+
+def engine_from_args(args):
+    from ..harness.engine import Engine
+
+    kind = args.engine or ("dask" if (args.workers or args.scheduler or args.slurm_jobs) else "serial")
+    return Engine(kind, workers=args.workers, scheduler=args.scheduler, slurm_jobs=args.slurm_jobs,
+                  threads=args.threads_per_task)
 
 
 def run(args) -> int:
     from ..errors import LiftDataError
     from ..harness import default_method
-    from ..harness.bench import run_bench
+    from ..harness.bench import BenchFailed, find_sequences, run_bench
     from .cmd_track import bench_options
+    from .progress import FrameLog, bar, say
 
     methods = [m.strip() for m in (args.methods or default_method()).split(",") if m.strip()]
     if not methods:
         raise LiftDataError("--methods is empty")
     seqs = [s.strip() for s in args.only.split(",")] if args.only else None
-    from ..harness.bench import find_sequences
-    from .progress import FrameLog, bar, say
-
+    engine = engine_from_args(args)
     n_seq = len(seqs) if seqs else len(find_sequences(args.suite))
     runs = bar(n_seq * len(methods), "bench", unit="run", quiet=args.quiet)
 
@@ -24,15 +57,26 @@ def run(args) -> int:
         if runs is not None and s.startswith("[bench]"):
             runs.update(1)
 
+    track_log = None
+    if engine.kind == "serial":
+        def track_log(seq, method):
+            return FrameLog(f"  {method} {seq}", quiet=args.quiet, leave=False)
+
+    failed = None
     try:
         res = run_bench(args.suite, methods, args.out, depth_source=args.depth_source, sequences=seqs,
                         options=bench_options(methods, args), max_frames=args.max_frames, log=line,
-                        track_log=lambda seq, method: FrameLog(f"  {method} {seq}", quiet=args.quiet, leave=False))
+                        track_log=track_log, engine=engine)
+    except BenchFailed as exc:
+        res, failed = exc.result, exc
     finally:
         if runs is not None:
             runs.close()
     print(res.markdown)
     print(f"wrote {res.md_path} and {res.csv_path}")
+    if failed is not None:
+        print(f"lift bench: {failed}", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -50,4 +94,5 @@ def register(sub) -> None:
     add_set_argument(p)
     add_quiet_argument(p)
     add_method_arguments(p)
+    add_engine_arguments(p)
     p.set_defaults(func=run)

@@ -6,19 +6,30 @@ and writes ``out/bench_<depth_source>.md`` and ``.csv``: ADD and ADD-S AUC (Foun
 101-threshold trapezoid, ``fp101``, over 0–0.1 m; lift_nb.metrics), mean absolute and relative
 rotation / translation errors, and the method's wall and CPU seconds per frame, per sequence and
 averaged over the sequences (each sequence weighs the same).
+
+Each (sequence, method) run is one task of lift_nb.harness.engine: in this process one after the
+other (the default), or on a Dask cluster (`engine=Engine("dask", ...)`, `lift bench --engine dask`:
+a LocalCluster, `--scheduler ADDRESS` or `--slurm-jobs N`). The runs are the same either way (same
+run folders, same poses and metrics, bit for bit); on the engine, runs already finished with the
+same settings are read here without starting a cluster. A run that fails (a broken sequence folder,
+another run's settings in its folder, a worker that died) does not stop the others: the tables are
+written from the runs that finished, the failures are listed under them and in
+``bench_<depth_source>.failed.txt`` (with tracebacks), and run_bench raises BenchFailed after.
 """
 
 from __future__ import annotations
 
 import csv
-import time
-from dataclasses import dataclass
+import os
+import socket
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import LiftDataError
 from ..metrics import AUC_MAX, HEADLINE_VARIANT
+from .engine import Engine, Outcome, Task, call, run_tasks
 
 COLUMNS = [  # (csv key, markdown header, metrics.json key, scale, format)
     ("add_auc", "ADD AUC", "ADD_AUC", 1.0, "{:.3f}"),
@@ -48,12 +59,25 @@ def find_sequences(suite_dir: str | Path) -> list[Path]:
 
 @dataclass
 class BenchResult:
-    """rows: one dict per (sequence, method) plus the per-method means; the written files."""
+    """rows: one dict per (sequence, method) plus the per-method means; the written files; failed:
+    one dict per run that failed (sequence, method, run_dir, error, traceback)."""
 
     rows: list
     markdown: str
     md_path: Path
     csv_path: Path
+    failed: list = field(default_factory=list)
+
+
+class BenchFailed(LiftDataError):
+    """Some runs of a bench failed; the others finished and the tables were written (`result`)."""
+
+    def __init__(self, result: BenchResult):
+        self.result = result
+        first = result.failed[0]
+        super().__init__(f"{len(result.failed)} run(s) failed, first {first['sequence']} / {first['method']}: "
+                         f"{first['error']} (all in {result.md_path.with_suffix('.failed.txt')}; the other runs "
+                         "finished)", result.md_path.parent)
 
 
 def _row(seq: str, method: str, m: dict) -> dict:
@@ -78,15 +102,15 @@ def _mean_rows(rows: list, methods: list) -> list:
     return out
 
 
-def format_table(rows: list, depth_source: str, note: str = "") -> str:
+def format_table(rows: list, depth_source: str, note: str = "", failed: list | None = None) -> str:
     """Markdown table of bench rows (per-sequence rows, then the means)."""
     head = ["Sequence", "Method"] + [c[1] for c in COLUMNS]
     lines = [f"# Trackers on the synthetic suite — depth: `{depth_source}`", "",
-             f"AUC variant: `{HEADLINE_VARIANT}` (FoundationPose: accuracy at 101 thresholds 0…{AUC_MAX} m, "
+             (f"AUC variant: `{HEADLINE_VARIANT}` (FoundationPose: accuracy at 101 thresholds 0…{AUC_MAX} m, "
              "trapezoid, ÷0.1; mesh vertices of `object.ply` as model points). ΔR/Δt: means over frames "
              "(absolute) and over consecutive pairs (relative, object frame), as in the paper's Table 1. "
              "s/frame: the method's wall time per tracked frame (frame 0 is the ground-truth start); CPU "
-             "s/frame: its process time (all threads). The machine may be shared: compare CPU times.", ""]
+             "s/frame: its process time (all threads). The machine may be shared: compare CPU times."), ""]
     if note:
         lines += [note, ""]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -96,20 +120,69 @@ def format_table(rows: list, depth_source: str, note: str = "") -> str:
             v = r[key]
             cells.append("n/a" if v is None else fmt.format(v))
         lines.append("| " + " | ".join(cells) + " |")
+    if failed:
+        head_line = (f"**{len(failed)} run(s) failed** (not in the table; tracebacks in "
+                     f"`bench_{depth_source}.failed.txt`):")
+        lines += ["", head_line, ""]
+        lines += [f"* {f['sequence']} / {f['method']}: {_one_line(f['error'])}" for f in failed]
     return "\n".join(lines) + "\n"
+
+
+def _one_line(text: str, limit: int = 300) -> str:
+    text = " ".join(str(text).split())
+    return text if len(text) <= limit else text[:limit - 1] + "…"
+
+
+def bench_run(seq: str, run_dir: str, method: str, options: dict | None, depth_source: str,
+              max_frames: int | None, log=None) -> dict:
+    """One bench task: track_sequence of one method on one sequence into its run folder (resumes an
+    interrupted run, reuses a finished one). What it returns is small, so a worker sends it back cheaply."""
+    from .run import track_sequence
+
+    res = track_sequence(seq, run_dir, method, options, depth_source=depth_source, max_frames=max_frames, log=log)
+    return {"metrics": res.metrics, "computed": res.computed, "untracked": list(res.untracked),
+            "complete": res.complete}
+
+
+def run_is_finished(seq, run_dir, method: str, options: dict | None, depth_source: str) -> bool:
+    """Whether run_dir holds a complete run of exactly these settings (run.json "complete", the same
+    settings hash, poses and metrics written): track_sequence would compute nothing there."""
+    import json
+
+    from ..io import LiftSequence
+    from ..io.results import settings_hash
+    from .registry import make_method
+    from .run import _settings
+
+    run_dir = Path(run_dir)
+    try:
+        info = json.loads((run_dir / "run.json").read_text())
+        if not isinstance(info, dict) or info.get("state") != "complete":
+            return False
+        if not all((run_dir / f).is_file() for f in ("poses.npy", "metrics.json", "frames.jsonl")):
+            return False
+        digest = settings_hash(_settings(make_method(method, options), LiftSequence(seq, depth_source=depth_source),
+                                         depth_source))
+    except (OSError, ValueError):  # unreadable, or a broken sequence (LiftDataError): the task will say why
+        return False
+    return info.get("settings_hash") == digest
 
 
 def run_bench(suite_dir, methods: list[str], out, depth_source: str = "sensor", sequences: list[str] | None = None,
               options: dict | None = None, max_frames: int | None = None, note: str = "", log=None,
-              track_log=None) -> BenchResult:
+              track_log=None, engine: Engine | None = None, raise_on_failure: bool = True) -> BenchResult:
     """Run (or resume) every method on every sequence and write the tables (see the module docstring).
 
-    log: optional callable(str) for one line per run; track_log: optional callable(sequence name,
-    method) giving the `log` of that run's track_sequence (e.g. a progress bar), which is closed
-    afterwards when it has a close()."""
-    from . import get_method, track_sequence
+    log: optional callable(str) for one line per run (and one about the engine); track_log: optional
+    callable(sequence name, method) giving the `log` of that run's track_sequence (e.g. a progress
+    bar), which is closed afterwards when it has a close() (serial runs only: a worker has no console).
+    engine: where the runs go (default: serial, in this process). raise_on_failure: raise BenchFailed
+    after writing the tables when a run failed (else the failures are in the result's `failed`).
+    The suite, the sequence names and the method names are checked first (LiftDataError)."""
+    from . import get_method
 
     say = log or (lambda s: None)
+    engine = engine or Engine()
     for m in methods:
         get_method(m)  # fail early on a typo
     seqs = find_sequences(suite_dir)
@@ -120,35 +193,92 @@ def run_bench(suite_dir, methods: list[str], out, depth_source: str = "sensor", 
             raise LiftDataError(f"sequences {bad} not in the suite ({sorted(names)})", suite_dir)
         seqs = [p for p in seqs if p.name in sequences]
     out = Path(out)
-    rows = []
-    for seq in seqs:
-        for method in methods:
-            run_dir = out / "runs" / depth_source / method / seq.name
-            t0 = time.perf_counter()
-            tlog = track_log(seq.name, method) if track_log is not None else None
+    plan = [(seq, method, out / "runs" / depth_source / method / seq.name) for seq in seqs for method in methods]
+    tasks = [Task(f"{depth_source}/{method}/{seq.name}", bench_run,
+                  (str(seq.absolute()), str(run_dir.absolute()), method, (options or {}).get(method), depth_source,
+                   max_frames))  # absolute: a remote worker's working folder is not ours
+             for seq, method, run_dir in plan]
+    where = {t.key: (seq.name, method) for t, (seq, method, _) in zip(tasks, plan)}
+
+    here = f"{socket.gethostname()}:{os.getpid()}"
+
+    def report(o: Outcome) -> None:
+        seq, method = where[o.key]
+        on = f" on {o.where}" if o.where and o.where != here else ""  # a worker's host:pid
+        if not o.ok:
+            say(f"[bench] {seq} / {method}: FAILED after {o.seconds:.1f} s{on}: {_one_line(o.error)}")
+            return
+        res = o.value
+        if res["metrics"] is None:
+            say(f"[bench] {seq} / {method}: no metrics (incomplete run or no ground truth)")
+            return
+        lost = f"; {len(res['untracked'])} frames NOT TRACKED: {res['untracked']}" if res["untracked"] else ""
+        say(f"[bench] {seq} / {method}: ADD AUC {res['metrics']['ADD_AUC']:.3f} "
+            f"({res['computed']} frames computed, {o.seconds:.1f} s{on}{lost})")
+
+    outcomes: dict[str, Outcome] = {}
+    if engine.kind == "serial":
+        for t in tasks:
+            seq, method = where[t.key]
+            tlog = track_log(seq, method) if track_log is not None else None
             try:
-                res = track_sequence(seq, run_dir, method, (options or {}).get(method), depth_source=depth_source,
-                                     max_frames=max_frames, log=tlog)
+                o = call(t.fn, t.args, {"log": tlog}, engine.task_threads, t.key)
             finally:
                 if hasattr(tlog, "close"):
                     tlog.close()
-            if res.metrics is None:
-                say(f"[bench] {seq.name} / {method}: no metrics (incomplete run or no ground truth)")
-                continue
-            rows.append(_row(seq.name, method, res.metrics))
-            lost = f"; {len(res.untracked)} frames NOT TRACKED: {res.untracked}" if res.untracked else ""
-            say(f"[bench] {seq.name} / {method}: ADD AUC {res.metrics['ADD_AUC']:.3f} "
-                f"({res.computed} frames computed, {time.perf_counter() - t0:.1f} s{lost})")
+            outcomes[t.key] = o
+            report(o)
+    else:
+        todo = []
+        for t in tasks:  # finished runs: read here (nothing to compute), no cluster for them
+            if run_is_finished(t.args[0], t.args[1], t.args[2], t.args[3], depth_source):
+                outcomes[t.key] = call(t.fn, t.args, t.kwargs, None, t.key)
+                report(outcomes[t.key])
+            else:
+                todo.append(t)
+        for o in run_tasks(todo, engine, on_done=report, log=say):
+            outcomes[o.key] = o
+    rows, failed = [], []
+    for t, (seq, method, run_dir) in zip(tasks, plan):
+        o = outcomes[t.key]
+        if not o.ok:
+            failed.append({"sequence": seq.name, "method": method, "run_dir": str(run_dir), "error": o.error,
+                           "traceback": o.traceback, "where": o.where})
+        elif o.value["metrics"] is not None:
+            rows.append(_row(seq.name, method, o.value["metrics"]))
     rows += _mean_rows(rows, methods)
-    md = format_table(rows, depth_source, note)
-    out.mkdir(parents=True, exist_ok=True)
+    result = write_tables(rows, out, depth_source, note, failed)
+    if failed and raise_on_failure:
+        raise BenchFailed(result)
+    return result
+
+
+def write_tables(rows: list, out, depth_source: str, note: str = "", failed: list | None = None) -> BenchResult:
+    """Write bench_<depth_source>.md and .csv (atomically) and, when runs failed, .failed.txt."""
+    import io
+
+    from ..io.files import atomic_path
+
+    out = Path(out)
+    md = format_table(rows, depth_source, note, failed)
     md_path = out / f"bench_{depth_source}.md"
     csv_path = out / f"bench_{depth_source}.csv"
-    md_path.write_text(md)
-    with open(csv_path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["sequence", "method", "frames", "depth_source", "auc_variant"] + [c[0] for c in COLUMNS])
-        for r in rows:
-            w.writerow([r["sequence"], r["method"], r["frames"], depth_source, HEADLINE_VARIANT]
-                       + ["" if r[c[0]] is None else f"{r[c[0]]:.6g}" for c in COLUMNS])
-    return BenchResult(rows, md, md_path, csv_path)
+    fail_path = out / f"bench_{depth_source}.failed.txt"
+    buf = io.StringIO(newline="")
+    w = csv.writer(buf)
+    w.writerow(["sequence", "method", "frames", "depth_source", "auc_variant"] + [c[0] for c in COLUMNS])
+    for r in rows:
+        w.writerow([r["sequence"], r["method"], r["frames"], depth_source, HEADLINE_VARIANT]
+                   + ["" if r[c[0]] is None else f"{r[c[0]]:.6g}" for c in COLUMNS])
+    with atomic_path(md_path, "bench table") as tmp:
+        tmp.write_text(md)
+    with atomic_path(csv_path, "bench table") as tmp:
+        tmp.write_text(buf.getvalue(), newline="")
+    if failed:
+        text = "\n".join(f"== {f['sequence']} / {f['method']} ({f['run_dir']}; ran on {f.get('where') or '?'})\n"
+                         f"{f['error']}\n{f.get('traceback') or ''}" for f in failed)
+        with atomic_path(fail_path, "list of failed runs") as tmp:
+            tmp.write_text(text)
+    else:
+        fail_path.unlink(missing_ok=True)
+    return BenchResult(rows, md, md_path, csv_path, list(failed or []))
