@@ -1,8 +1,9 @@
 """Dense, weight-free disparity D_d: a plane sweep over all subviews.
 
-For each candidate disparity d_k every view (s, t) is resampled at (x − (t − t_c)·d_k, y − (s − s_c)·d_k)
-(where a centre point of disparity d_k appears, docs/conventions.md) and compared with the centre
-view by a truncated colour + gradient difference
+For each candidate disparity d_k every view (s, t) is resampled at (x, y) + d_k·(dy, dx)[s, t], where
+(dy, dx) = (−(s − s_c)·r, −(t − t_c)) is the displacement of a unit-disparity point
+(`LightField.disparity_shifts`, r = `vertical_step_ratio`, 1 for a square rig; docs/conventions.md),
+and compared with the centre view by a truncated colour + gradient difference
 
     c(x, y, view, k) = (1 − λ)·min(|ΔI|, τ_c) + λ·min(|Δ∂I|, τ_g).
 
@@ -14,8 +15,10 @@ Winner-take-all picks the disparity, an equiangular (V-shaped) fit through the t
 the minimum refines it below the sampling step, and the confidence is 1 − c_min / c_second (c_second:
 the best cost outside ±2 samples of the winner), the peak-ratio measure.
 
-Cost: one warp per view and candidate (cv2), so about S·T·K image warps. Why the defaults (view
-stride, sub-pixel fit, truncation), with the measured numbers: lift_nb/disparity/design.md#plane-sweep.
+Cost: S·T·K bilinear samples per pixel (views × candidates), done by one compiled kernel that keeps
+the rows one view needs for all candidates in cache (lift_nb/disparity/_kernels.py); the guided
+filter and the winner-take-all are compiled too. Why the defaults (view stride, sub-pixel fit,
+truncation) and the times: lift_nb/disparity/design.md#plane-sweep and #speed.
 """
 
 from __future__ import annotations
@@ -73,7 +76,7 @@ class PlaneSweepConfig(ConfigNode):
     eps: float = 1e-4
     subpixel: str = "equiangular"
 
-    def check(self) -> "PlaneSweepConfig":
+    def check(self) -> PlaneSweepConfig:
         if self.views not in ("all", "cross"):
             raise LiftDataError(f"PlaneSweepConfig.views must be 'all' or 'cross', got {self.views!r}")
         if self.occlusion not in ("halves", "none"):
@@ -96,24 +99,35 @@ class PlaneSweepConfig(ConfigNode):
 
 
 # --- pure helpers -----------------------------------------------------------------------------------
-def box_mean(x: np.ndarray, radius: int) -> np.ndarray:
-    """Mean over a (2r + 1)² window (mirror borders) of (H, W) or (H, W, C) float32."""
-    import cv2
-
+def box_mean(x: np.ndarray, radius: int, out: np.ndarray | None = None) -> np.ndarray:
+    """Mean over a (2r + 1)² window (mirror borders, OpenCV's BORDER_REFLECT) of (H, W) or (H, W, C)
+    float32: compiled running sums in float64 (equal to cv2.boxFilter), so many channels (cost-volume
+    slices) cost no more per value than one. `out`: optional contiguous result buffer."""
     if radius == 0:
-        return x
-    k = 2 * radius + 1
-    out = np.empty_like(x)
-    if x.ndim == 2 or x.shape[-1] <= 64:
-        return cv2.boxFilter(x, -1, (k, k), normalize=True, borderType=cv2.BORDER_REFLECT).reshape(x.shape)
-    for c0 in range(0, x.shape[-1], 64):
-        out[..., c0:c0 + 64] = cv2.boxFilter(np.ascontiguousarray(x[..., c0:c0 + 64]), -1, (k, k), normalize=True,
-                                             borderType=cv2.BORDER_REFLECT).reshape(x.shape[:-1] + (-1,))
-    return out
+        if out is None:
+            return x
+        out.reshape(np.shape(x))[...] = x
+        return out
+    x = np.ascontiguousarray(x, dtype=np.float32)
+    x3 = x[..., None] if x.ndim == 2 else x
+    out = np.empty_like(x3) if out is None else out.reshape(x3.shape)
+    k = _kernels()
+    k.parallel(k.box_mean_rows, x3.shape[0], x3, int(radius), out)
+    return out.reshape(x.shape)
+
+
+def _kernels():
+    from . import _kernels
+
+    return _kernels
 
 
 class GuidedFilter:
     """Colour guided filter (He, Sun & Tang 2013) with the guide's statistics computed once.
+
+    The box means (:func:`box_mean`) and the per-pixel 3×3 algebra (the inverse covariance, the
+    linear coefficients a, b and the output I·mean(a) + mean(b)) run in compiled kernels, in the
+    float32 arithmetic of the plain numpy formulation (tests/disparity: against a brute-force filter).
 
     Args:
         guide: (H, W, 3) float32 guide image in [0, 1].
@@ -122,33 +136,45 @@ class GuidedFilter:
     """
 
     def __init__(self, guide: np.ndarray, radius: int, eps: float):
-        I = np.asarray(guide, dtype=np.float32)
+        I = np.ascontiguousarray(guide, dtype=np.float32)
         if I.ndim != 3 or I.shape[-1] != 3:
             raise LiftDataError(f"guide must be (H, W, 3), got {I.shape}")
         self.I, self.r = I, radius
-        self.mean_I = box_mean(I, radius)
+        self._work = None  # (X, box) work arrays of the last K
+        self.mean_I = np.ascontiguousarray(box_mean(I, radius))
         cov = np.empty(I.shape[:2] + (3, 3), np.float32)
         for i in range(3):
             for j in range(i, 3):
                 cov_ij = box_mean(I[..., i] * I[..., j], radius) - self.mean_I[..., i] * self.mean_I[..., j]
                 cov[..., i, j] = cov[..., j, i] = cov_ij
         cov += eps * np.eye(3, dtype=np.float32)
-        self.inv = np.linalg.inv(cov.astype(np.float64)).astype(np.float32)  # (H, W, 3, 3)
+        self.inv = np.empty_like(cov)  # (H, W, 3, 3)
+        k = _kernels()
+        k.parallel(k.inverse_3x3, I.shape[0], cov.astype(np.float64), self.inv)
 
-    def __call__(self, p: np.ndarray) -> np.ndarray:
-        """Filter (H, W) or (H, W, K) float32 inputs (each slice independently)."""
+    def __call__(self, p: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Filter (H, W) or (H, W, K) float32 inputs (each slice independently).
+
+        `out` (same shape as p; may be p itself, e.g. slices of a cost volume filtered in place)
+        receives the result. Two (H, W, 4, K) work arrays are kept for the next call of the same K.
+        """
         squeeze = p.ndim == 2
-        p = np.asarray(p, dtype=np.float32)[..., None] if squeeze else np.asarray(p, dtype=np.float32)
-        r, I = self.r, self.I
-        mean_p = box_mean(p, r)
-        cov_Ip = np.stack([box_mean(I[..., c:c + 1] * p, r) - self.mean_I[..., c:c + 1] * mean_p for c in range(3)],
-                          axis=2)                                     # (H, W, 3, K)
-        a = np.einsum("hwij,hwjk->hwik", self.inv, cov_Ip)           # (H, W, 3, K)
-        b = mean_p - np.einsum("hwi,hwik->hwk", self.mean_I, a)
-        H, W, _, K = a.shape
-        mean_a = box_mean(np.ascontiguousarray(a.reshape(H, W, 3 * K)), r).reshape(H, W, 3, K)
-        q = np.einsum("hwi,hwik->hwk", I, mean_a) + box_mean(b, r)
-        return q[..., 0] if squeeze else q
+        p = np.asarray(p, dtype=np.float32)
+        p3 = p[..., None] if squeeze else p
+        H, W, K = p3.shape
+        if out is None:
+            out = np.empty(p.shape, np.float32)
+        q = out[..., None] if squeeze else out
+        k = _kernels()
+        if self._work is None or self._work[0].shape != (H, W, 4, K):
+            self._work = (np.empty((H, W, 4, K), np.float32), np.empty((H, W, 4, K), np.float32))
+        X, box = self._work
+        k.parallel(k.guided_products, H, p3, self.I, X)               # p, I_0·p, I_1·p, I_2·p
+        box_mean(X.reshape(H, W, 4 * K), self.r, box)
+        k.parallel(k.guided_coefficients, H, box, self.inv, self.mean_I, X)   # a_0, a_1, a_2, b (into X)
+        box_mean(X.reshape(H, W, 4 * K), self.r, box)
+        k.parallel(k.guided_output, H, box, self.I, q)
+        return out
 
 
 def estimate_noise_sigma(image: np.ndarray) -> float:
@@ -177,19 +203,23 @@ def candidate_disparities(disparity_range: tuple[float, float], step: float, max
     return np.linspace(lo, hi, n) if hi > lo else lo + step * (np.arange(3) - 1.0)
 
 
-def _features(view: np.ndarray) -> np.ndarray:
+def _features(view: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """(5, H, W) planar features: R, G, B and the x/y central-difference gradients of the grey image.
 
-    Planar layout, because single-channel cv2 warps and arithmetic are several times faster than
-    five-channel interleaved ones.
+    Planar layout: the sweep kernel reads one feature row at a time with stride-1 loops. `out`: an
+    optional (5, ≥ H, ≥ W) array whose top-left (5, H, W) block receives the features.
     """
     import cv2
 
     v = np.ascontiguousarray(view, dtype=np.float32)
+    H, W = v.shape[:2]
+    out = np.empty((5, H, W), np.float32) if out is None else out
     g = v.mean(axis=-1)
-    gx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=1, borderType=cv2.BORDER_REFLECT) * 0.5
-    gy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=1, borderType=cv2.BORDER_REFLECT) * 0.5
-    return np.stack([v[..., 0], v[..., 1], v[..., 2], gx, gy]).astype(np.float32)
+    for c in range(3):
+        out[c, :H, :W] = v[..., c]
+    out[3, :H, :W] = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=1, borderType=cv2.BORDER_REFLECT) * 0.5
+    out[4, :H, :W] = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=1, borderType=cv2.BORDER_REFLECT) * 0.5
+    return out
 
 
 def _selected_views(S: int, T: int, views: str, stride: int) -> list[tuple[int, int]]:
@@ -215,58 +245,67 @@ def _truncations(centre: np.ndarray, cfg: PlaneSweepConfig) -> tuple[float, floa
             cfg.gradient_truncation if cfg.gradient_truncation is not None else auto)
 
 
-def matching_cost_volume(images: np.ndarray, candidates: np.ndarray, cfg: PlaneSweepConfig) -> np.ndarray:
+def unit_disparity_shifts(S: int, T: int, vertical_step_ratio: float = 1.0) -> np.ndarray:
+    """(S, T, 2) (dy, dx) displacement of a unit-disparity centre point in view (s, t) of an ideal
+    S×T rig: (−(s − s_c)·ratio, −(t − t_c)), as :meth:`LightField.disparity_shifts`."""
+    sc, tc = S // 2, T // 2
+    s, t = np.meshgrid(np.arange(S) - sc, np.arange(T) - tc, indexing="ij")
+    return np.stack([-s * float(vertical_step_ratio), -t.astype(np.float64)], axis=-1)
+
+
+def _padded_features(view: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """:func:`_features` into out (5, H + 1, W + 1), with one replicated row and column (read with
+    weight 0 only)."""
+    H, W = view.shape[:2]
+    _features(view, out)
+    out[:, :H, W] = out[:, :H, W - 1]
+    out[:, H, :] = out[:, H - 1, :]
+    return out
+
+
+def matching_cost_volume(images: np.ndarray, candidates: np.ndarray, cfg: PlaneSweepConfig,
+                         disparity_shifts: np.ndarray | None = None) -> np.ndarray:
     """Raw (unaggregated) plane-sweep cost of every candidate.
+
+    View (s, t) is sampled (bilinear, like cv2.warpAffine) at (y, x) + d·disparity_shifts[s, t] for
+    candidate d, and only where that sample lies inside the view. One compiled pass per image row
+    computes every candidate plane and view from cached rows (lift_nb/disparity/design.md#speed).
 
     Args:
         images: (S, T, H, W, 3) float32 light field.
-        candidates: (K,) disparities, px per view step.
+        candidates: (K,) disparities, px per view (column) step.
         cfg: parameters (views, cost, occlusion rule).
+        disparity_shifts: (S, T, 2) (dy, dx) pixel displacement of a unit-disparity point in each view
+            (:meth:`LightField.disparity_shifts`); None: a square rig, (−(s − s_c), −(t − t_c)).
 
     Returns:
         (H, W, K) float32 mean truncated cost (NaN-free; pixels no view sees get the maximum cost).
     """
-    import cv2
-
     S, T, H, W = images.shape[:4]
     sc, tc = S // 2, T // 2
-    ref = _features(images[sc, tc])
+    unit = unit_disparity_shifts(S, T) if disparity_shifts is None else np.asarray(disparity_shifts, np.float64)
+    if unit.shape != (S, T, 2):
+        raise LiftDataError(f"disparity_shifts must have shape ({S}, {T}, 2), got {unit.shape}")
     views = _selected_views(S, T, cfg.views, cfg.view_stride)
     if not views:
         raise LiftDataError("the plane sweep needs at least one view besides the centre")
-    feats = {v: _features(images[v]) for v in views}
+    ref = _features(images[sc, tc])
+    feats = np.empty((len(views), 5, H + 1, W + 1), np.float32)
+    for i, v in enumerate(views):
+        _padded_features(images[v], feats[i])
     lam = cfg.gradient_weight
     tau_c, tau_g = _truncations(images[sc, tc], cfg)
     worst = (1 - lam) * tau_c + lam * tau_g
-    # Half-grid membership: left, right, top, bottom of the centre (centre row/column views are in two).
+    # Half-grid membership: left, right, top, bottom of the centre (centre row/column views are in one,
+    # the others in two).
     halves = np.array([[t < tc, t > tc, s < sc, s > sc] for s, t in views]) if cfg.occlusion == "halves" \
         else np.ones((len(views), 1), bool)
-    flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
-    volume = np.empty((H, W, len(candidates)), np.float32)
-    for k, d in enumerate(candidates):
-        acc = np.zeros((halves.shape[1], H, W), np.float32)
-        cnt = np.zeros((halves.shape[1], H, W), np.float32)
-        for i, (s, t) in enumerate(views):
-            dx, dy = -(t - tc) * d, -(s - sc) * d
-            M = np.array([[1.0, 0.0, dx], [0.0, 1.0, dy]])
-            f = feats[(s, t)]
-            diff = [cv2.absdiff(cv2.warpAffine(f[c], M, (W, H), flags=flags, borderMode=cv2.BORDER_REPLICATE), ref[c])
-                    for c in range(5)]
-            colour = cv2.min(cv2.add(cv2.add(diff[0], diff[1]), diff[2]), 3.0 * tau_c)
-            grad = cv2.min(cv2.add(diff[3], diff[4]), tau_g)
-            cost = cv2.addWeighted(colour, (1 - lam) / 3.0, grad, lam, 0.0)
-            # Only pixels whose sample lies inside the view count (a rectangle for a pure shift).
-            x0, x1 = int(np.ceil(max(0.0, -dx))), int(np.floor(min(W - 1.0, W - 1 - dx))) + 1
-            y0, y1 = int(np.ceil(max(0.0, -dy))), int(np.floor(min(H - 1.0, H - 1 - dy))) + 1
-            if x1 <= x0 or y1 <= y0:
-                continue
-            for h in np.flatnonzero(halves[i]):
-                acc[h, y0:y1, x0:x1] += cost[y0:y1, x0:x1]
-                cnt[h, y0:y1, x0:x1] += 1.0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            mean = np.where(cnt > 0, acc / np.maximum(cnt, 1e-9), np.inf)
-        best = mean.min(axis=0)
-        volume[..., k] = np.where(np.isfinite(best), best, worst)
+    cand = np.asarray(candidates, np.float64)
+    shifts = np.stack([[d * unit[v] for v in views] for d in cand]) if len(cand) else np.zeros((0, len(views), 2))
+    volume = np.empty((H, W, len(cand)), np.float32)
+    k = _kernels()
+    k.parallel(k.sweep_cost_rows, H, feats, ref, np.ascontiguousarray(shifts), np.ascontiguousarray(halves),
+               float(tau_c), float(tau_g), float(lam), float(worst), volume)
     return volume
 
 
@@ -282,38 +321,23 @@ def winner_take_all(volume: np.ndarray, candidates: np.ndarray,
     Returns:
         disparity (H, W) float32, confidence (H, W) float32 in [0, 1].
     """
-    H, W, K = volume.shape
-    k = np.argmin(volume, axis=-1)
-    c0 = np.take_along_axis(volume, k[..., None], -1)[..., 0]
-    d = candidates[k].astype(np.float64)
-    if subpixel != "none" and K >= 3:
-        km = np.clip(k - 1, 0, K - 1)
-        kp = np.clip(k + 1, 0, K - 1)
-        cm = np.take_along_axis(volume, km[..., None], -1)[..., 0]
-        cp = np.take_along_axis(volume, kp[..., None], -1)[..., 0]
-        inner = (k > 0) & (k < K - 1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            if subpixel == "parabola":
-                curv = cm - 2 * c0 + cp
-                delta = np.where(inner & (curv > 1e-12), 0.5 * (cm - cp) / curv, 0.0)
-            else:  # equiangular (V) fit: suits absolute-difference costs, which are V-shaped near the minimum
-                rise = np.maximum(cm, cp) - c0
-                delta = np.where(inner & (rise > 1e-12), 0.5 * (cm - cp) / rise, 0.0)
-        step = (candidates[-1] - candidates[0]) / (K - 1)
-        d = d + np.clip(delta, -0.5, 0.5) * step
-    idx = np.arange(K)[None, None, :]
-    far = np.abs(idx - k[..., None]) > 2
-    c_second = np.where(far, volume, np.inf).min(axis=-1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        conf = np.where(np.isfinite(c_second) & (c_second > 0), 1.0 - np.maximum(c0, 0) / c_second, 0.0)
-    return d.astype(np.float32), np.clip(conf, 0.0, 1.0).astype(np.float32)
+    volume = np.ascontiguousarray(volume, dtype=np.float32)
+    H, W = volume.shape[:2]
+    d = np.empty((H, W), np.float32)
+    conf = np.empty((H, W), np.float32)
+    k = _kernels()
+    k.parallel(k.winner_take_all_rows, H, volume, np.asarray(candidates, np.float64),
+               {"none": 0, "parabola": 2}.get(subpixel, 1), d, conf)
+    return d, conf
 
 
 def plane_sweep_disparity(lf: LightField, config: PlaneSweepConfig | None = None) -> DisparityResult:
     """Dense centre-view disparity by a plane sweep over the subviews.
 
     Args:
-        lf: the light field (ideal-rig geometry: views on a regular grid, docs/conventions.md).
+        lf: the light field (ideal-rig geometry: views on a regular S×T grid, any counts, rows and columns
+            spaced apart independently; `lf.disparity_shifts()` gives each view's shift, docs/conventions.md).
+            With `disparity_range` given a single view row or column works too.
         config: parameters.
 
     Returns:
@@ -323,14 +347,15 @@ def plane_sweep_disparity(lf: LightField, config: PlaneSweepConfig | None = None
     from .structure_tensor import _check_lightfield, estimate_disparity_range
 
     cfg = (config or PlaneSweepConfig()).validate()
-    _check_lightfield(lf)
+    _check_lightfield(lf, min_views=(1, 1) if cfg.disparity_range is not None else (3, 3))
     t0 = time.perf_counter()
     rng = cfg.disparity_range if cfg.disparity_range is not None else estimate_disparity_range(lf)
     cands = candidate_disparities(rng, cfg.disparity_step, cfg.max_candidates)
-    volume = matching_cost_volume(lf.images, cands, cfg)
+    volume = matching_cost_volume(lf.images, cands, cfg, lf.disparity_shifts())
     if cfg.aggregation == "guided":
         gf = GuidedFilter(lf.centre_view(), cfg.radius, cfg.eps)
-        volume = np.concatenate([gf(volume[..., i:i + 16]) for i in range(0, volume.shape[-1], 16)], axis=-1)
+        for i in range(0, volume.shape[-1], 8):   # in place, eight slices at a time
+            gf(volume[..., i:i + 8], out=volume[..., i:i + 8])
     elif cfg.aggregation == "box":
         volume = box_mean(volume, cfg.radius)
     d, conf = winner_take_all(volume, cands, cfg.subpixel)
@@ -344,6 +369,7 @@ def dense_disparity(lf: LightField, config: PlaneSweepConfig | None = None) -> D
     """The weight-free dense disparity map of the centre view (the default dense prior D_d).
 
     This is :func:`plane_sweep_disparity`; it needs nothing but the light field. Use it to shift masks
-    across subviews: a centre pixel (x, y) lies at (x − (t − t_c)·d, y − (s − s_c)·d) in view (s, t).
+    across subviews: a centre pixel (x, y) lies at (x, y) + d·lf.disparity_shifts()[s, t] in view (s, t),
+    i.e. (x − (t − t_c)·d, y − (s − s_c)·d·lf.vertical_step_ratio).
     """
     return plane_sweep_disparity(lf, config)

@@ -367,7 +367,9 @@ def object_point_cloud(lf: LightField, mask=None, config: PointCloudConfig | Non
         sub = lf
         if cfg.crop:
             reach = max(abs(rng[0]), abs(rng[1])) + sp_cfg.validity
-            margin = int(np.ceil(reach * max(lf.S, lf.T) / 2 + 3 * sp_cfg.outer_sigma + 3 * sp_cfg.inner_sigma)) + 4
+            # the outer views shift a point by up to T/2·d px horizontally and S/2·d·ratio vertically
+            views = max(lf.T, lf.S * lf.vertical_step_ratio)
+            margin = int(np.ceil(reach * views / 2 + 3 * sp_cfg.outer_sigma + 3 * sp_cfg.inner_sigma)) + 4
             ys, xs = np.nonzero(region)
             x0, x1 = max(0, xs.min() - margin), min(W, xs.max() + 1 + margin)
             y0, y1 = max(0, ys.min() - margin), min(H, ys.max() + 1 + margin)

@@ -1,8 +1,9 @@
 """The result type every disparity estimator returns.
 
-Disparity is in pixels per view step, in the sign convention of docs/conventions.md: a centre-view
-point at (x, y) appears at (x − (t − t_c)·d, y − (s − s_c)·d) in view (s, t). For a sheared rig (HCI,
-`meta["disparity_offset"]`) this is the image-space disparity; depth is f·b / (d + offset).
+Disparity is in pixels per view column step (the horizontal disparity), in the sign convention of
+docs/conventions.md: a centre-view point at (x, y) appears at (x − (t − t_c)·d, y − (s − s_c)·d·r) in
+view (s, t), r = LightField.vertical_step_ratio (1 for a square rig). For a sheared rig (HCI,
+`meta["disparity_offset"]`) this is the image-space disparity; depth is f_x·b_x / (d + offset).
 """
 
 from __future__ import annotations
@@ -54,7 +55,7 @@ class DisparityResult:
         """Share of pixels that :meth:`valid` keeps at this threshold."""
         return float(self.valid(min_confidence).mean())
 
-    def thresholded(self, min_confidence: float) -> "DisparityResult":
+    def thresholded(self, min_confidence: float) -> DisparityResult:
         """The sparse map D_s: a copy with NaN where confidence < min_confidence."""
         keep = self.valid(min_confidence)
         d = np.where(keep, self.disparity, np.nan).astype(np.float32)

@@ -14,11 +14,14 @@ the total-least-squares line direction is the eigenvector of J's smallest eigenv
 
 Positive d means the point moves left (and up) as the view moves right (and down): nearer points
 of an unsheared rig have larger positive d, as in docs/conventions.md. Vertical EPIs E(s, y) are
-handled the same way.
+handled the same way; on a rig whose rows are spaced differently from its columns (or with
+f_y ≠ f_x) a point moves d·r px per view row, r = `LightField.vertical_step_ratio`, so the
+vertical slope is divided by r. Any S×T grid of at least 3×3 views works (even counts: the centre
+is the view at S // 2, T // 2).
 
 Large disparities. A finite-difference gradient across views is only meaningful when the EPI
 lines are steep enough not to alias (|d| ≲ 1 px per view). So the light field is sheared
-(refocused) at several offsets d₀: view (s, t) is resampled at (x − (t − t_c)·d₀, y − (s − s_c)·d₀),
+(refocused) at several offsets d₀: view (s, t) is resampled at (x − (t − t_c)·d₀, y − (s − s_c)·d₀·r),
 which turns disparity d into the residual d − d₀. Each shear gives an estimate d₀ + r with its
 coherence; per pixel we keep the shear whose residual |r| is inside the validity range and whose
 coherence is highest (Diebold & Goldluecke's EPI refocusing).
@@ -26,12 +29,18 @@ coherence is highest (Diebold & Goldluecke's EPI refocusing).
 Views. ``views="cross"`` uses only the centre view row and column (as the reference code, via
 plenpy, does). ``views="all"`` also uses every other row and column of views: the tensor of view
 row s is evaluated at the pixels of view (s, t_c), where a centre pixel (x, y) sits at
-y − (s − s_c)·r, so each row's tensor is resampled there (r from the cross estimate of the same
-shear) before the tensors of all rows are summed. Columns are treated alike.
+y − (s − s_c)·r·ρ (ρ the residual from the cross estimate of the same shear), so each row's tensor
+is resampled there before the tensors of all rows are summed. Columns are treated alike.
+
+Speed. The work per shear (shear, both Gaussians, Scharr gradients, products, outer window) runs in
+one compiled kernel per EPI line (lift_nb/disparity/_kernels.py); the numpy/OpenCV functions below
+(:func:`shear_views`, :func:`epi_structure_tensor`, :func:`tensor_orientation`,
+:func:`fuse_by_confidence`) are the readable reference that tests/disparity/test_disparity_fast_paths.py
+compares it with (equal to float32 rounding).
 
 Differences from the reference (lift6dof-paper-and-code.md §2.3): the sign is kept (the reference
 takes |d|), nothing is clipped to whole-image statistics, there is no uint8 quantisation or NL-means
-step, and the work is vectorised over whole view stacks instead of Python loops over EPIs.
+step, and the work is compiled over whole view stacks instead of Python loops over EPIs.
 Why: lift_nb/disparity/design.md#structure-tensor.
 """
 
@@ -86,7 +95,7 @@ class StructureTensorConfig(ConfigNode):
     channels: str = "rgb"
     min_confidence: float = 0.9
 
-    def check(self) -> "StructureTensorConfig":
+    def check(self) -> StructureTensorConfig:
         if self.views not in ("all", "cross"):
             raise LiftDataError(f"StructureTensorConfig.views must be 'all' or 'cross', got {self.views!r}")
         if self.channels not in ("rgb", "gray"):
@@ -270,16 +279,20 @@ def fuse_by_confidence(estimates: np.ndarray, confidences: np.ndarray, axis: int
     return fused.astype(np.float32), conf.astype(np.float32)
 
 
-def shear_views(images: np.ndarray, d0: float) -> np.ndarray:
-    """Refocus: resample view (s, t) at (x − (t − t_c)·d0, y − (s − s_c)·d0).
+def shear_views(images: np.ndarray, d0: float, vertical_step_ratio: float = 1.0) -> np.ndarray:
+    """Refocus: resample view (s, t) at (x − (t − t_c)·d0, y − (s − s_c)·d0·ratio).
 
-    A centre point of disparity d then moves by −(d − d0) px per view step. Integer shifts are
-    exact copies; fractional ones use bicubic interpolation (less blur than bilinear, which would
-    smooth views unequally). Borders replicate; callers mask them out.
+    A centre point of disparity d then moves by −(d − d0) px per view column step (and ratio times
+    that per row step). Integer shifts are exact copies; fractional ones use bicubic interpolation
+    (less blur than bilinear, which would smooth views unequally). Borders replicate; callers mask
+    them out. This is the readable (OpenCV) version; :func:`single_shear_estimate` shears inside its
+    compiled EPI kernel instead, with the same interpolation.
 
     Args:
         images: (S, T, H, W, C) float32.
-        d0: shear offset, px per view step.
+        d0: shear offset, px per view (column) step.
+        vertical_step_ratio: px a point moves per view row over px per view column
+            (:attr:`LightField.vertical_step_ratio`; 1 for a square rig).
 
     Returns:
         (S, T, H, W, C) float32.
@@ -293,7 +306,7 @@ def shear_views(images: np.ndarray, d0: float) -> np.ndarray:
     sc, tc = S // 2, T // 2
     for s in range(S):
         for t in range(T):
-            dx, dy = -(t - tc) * d0, -(s - sc) * d0
+            dx, dy = -(t - tc) * d0, -(s - sc) * d0 * vertical_step_ratio
             M = np.array([[1.0, 0.0, dx], [0.0, 1.0, dy]])
             interp = cv2.INTER_NEAREST if (float(dx).is_integer() and float(dy).is_integer()) else cv2.INTER_CUBIC
             res = cv2.warpAffine(images[s, t], M, (W, H), flags=interp | cv2.WARP_INVERSE_MAP,
@@ -302,63 +315,154 @@ def shear_views(images: np.ndarray, d0: float) -> np.ndarray:
     return out
 
 
-def _sample_along(J: np.ndarray, offset: np.ndarray, axis: int) -> np.ndarray:
-    """Linear resampling of (H, W, K) maps at y + offset (axis 0) or x + offset (axis 1), clamped."""
-    H, W = J.shape[:2]
-    n = H if axis == 0 else W
-    base = np.arange(n, dtype=np.float32)[:, None] if axis == 0 else np.arange(n, dtype=np.float32)[None, :]
-    pos = np.clip(base + offset, 0, n - 1)
-    i0 = np.floor(pos).astype(np.int64)
-    i1 = np.minimum(i0 + 1, n - 1)
-    f = (pos - i0)[..., None].astype(np.float32)
-    if axis == 0:
-        cols = np.arange(W)[None, :]
-        return J[i0, cols] * (1 - f) + J[i1, cols] * f
-    rows = np.arange(H)[:, None]
-    return J[rows, i0] * (1 - f) + J[rows, i1] * f
+def _kernels():
+    from . import _kernels
+
+    return _kernels
 
 
-def single_shear_estimate(images: np.ndarray, d0: float, cfg: StructureTensorConfig) -> dict:
+def transposed_views(images: np.ndarray) -> np.ndarray:
+    """(S, T, H, W, C) → (T, S, W, H, C): the view columns as stacks whose lines are image columns, so
+    that vertical EPIs go through the same line-contiguous kernel as horizontal ones (made once per
+    light field: cheaper than gathering columns with a stride for every shear)."""
+    images = np.ascontiguousarray(images, dtype=np.float32)
+    S, T, H, W, C = images.shape
+    out = np.empty((T, S, W, H, C), np.float32)
+    k = _kernels()
+    k.parallel(k.transpose_views, S * T, images, out)
+    return out
+
+
+def sheared_epi_tensors(stacks: np.ndarray, first: int, line_shift: np.ndarray, spatial_shift: np.ndarray,
+                        centre: int, inner_sigma: float = 0.75, outer_sigma: float = 2.0,
+                        out: np.ndarray | None = None) -> np.ndarray:
+    """Structure tensor of sheared EPI stacks on their centre angular line (compiled).
+
+    The stacks are the view rows of a light field (S, T, H, W, C) — horizontal EPIs — or its view
+    columns, :func:`transposed_views` (T, S, W, H, C) — vertical EPIs. In stack r (from `first` on,
+    line_shift.shape[0] of them) view a is first resampled at (line + line_shift[r, a],
+    spatial + spatial_shift[r, a]) — lines are image rows (of the transposed views: columns),
+    "spatial" the pixels along them — with the interpolation of :func:`shear_views`; then every
+    EPI goes through exactly the steps of :func:`epi_structure_tensor` and is evaluated on the
+    angular line `centre`. One EPI at a time stays in cache through all steps
+    (lift_nb/disparity/design.md#speed).
+
+    Args:
+        stacks: (R_all, A, NL, NS, C) float32.
+        first: index of the first stack computed.
+        line_shift, spatial_shift: (R, A) shifts, px.
+        centre: angular index of the output line.
+        out: optional (R, NL, NS, C, 3) output buffer (reused across calls).
+
+    Returns:
+        (R, NL, NS, C, 3) float32 (J_ss, J_aa, J_sa).
+    """
+    stacks = np.ascontiguousarray(stacks, dtype=np.float32)
+    R_all, A, NL, NS, C = stacks.shape
+    R = line_shift.shape[0]
+    if A < 2:
+        raise LiftDataError(f"EPI stacks need at least 2 views, got {A}")
+    if out is None or out.shape != (R, NL, NS, C, 3):
+        out = np.empty((R, NL, NS, C, 3), np.float32)
+    g = gaussian_kernel(inner_sigma)
+    og = gaussian_kernel(outer_sigma)
+    Mg = angular_filter_matrix(A, g).astype(np.float32)
+    wout = angular_filter_matrix(A, og, "renormalise")[centre].astype(np.float32)
+    k = _kernels()
+    k.parallel(k.epi_tensor_lines, R * NL, stacks.reshape(R_all, A, NL, NS * C), C, int(first),
+               np.ascontiguousarray(line_shift, dtype=np.float64), np.ascontiguousarray(spatial_shift, dtype=np.float64),
+               Mg, g.astype(np.float32), wout, og.astype(np.float32), out.reshape(R, NL, NS * C * 3))
+    return out
+
+
+def _resample_sum(Jst: np.ndarray, coef: np.ndarray, centre: int, r0: np.ndarray,
+                  out: np.ndarray | None = None) -> np.ndarray:
+    """Mean over r of Jst[r] (R, N1, N2, ...) linearly resampled at row i + coef[r]·r0[i, j] (row `centre` as is)."""
+    R, N1 = Jst.shape[:2]
+    flat = np.ascontiguousarray(Jst.reshape(R, N1, -1))
+    if out is None or out.shape != Jst.shape[1:]:
+        out = np.empty(Jst.shape[1:], np.float32)
+    k = _kernels()
+    k.parallel(k.resample_sum, N1, flat, np.asarray(coef, np.float32), int(centre),
+               np.ascontiguousarray(r0, dtype=np.float32), out.reshape(flat.shape[1:]))
+    return out
+
+
+def _fused_estimate(Jh: np.ndarray, Jv: np.ndarray, min_energy: float, agreement_scale: float | None,
+                    return_parts: bool = False, vertical_step_ratio: float = 1.0):
+    """Fuse channels and both EPI directions by confidence: compiled :func:`tensor_orientation` +
+    :func:`fuse_by_confidence`. Jh, Jv: (H, W, C, 3); the vertical slopes (px per view row) are
+    divided by the vertical step ratio, so that both are px per view column."""
+    H, W = Jh.shape[:2]
+    out = np.empty((6 if return_parts else 2, H, W), np.float32)
+    k = _kernels()
+    tau = float(agreement_scale) if agreement_scale else 0.0
+    k.parallel(k.fused_estimate, H, Jh, Jv, float(min_energy), tau, 1.0 / float(vertical_step_ratio),
+               bool(return_parts), out)
+    if not return_parts:
+        return out[0], out[1]
+    return out[0], out[1], (out[2], out[3]), (out[4], out[5])
+
+
+def single_shear_estimate(images: np.ndarray, d0: float, cfg: StructureTensorConfig,
+                          vertical_step_ratio: float = 1.0, workspace: dict | None = None,
+                          transposed: np.ndarray | None = None) -> dict:
     """Structure-tensor estimate of one shear.
 
     Args:
         images: (S, T, H, W, C) float32 light field (C = 3 or 1).
-        d0: shear offset, px per view step.
+        d0: shear offset, px per view (column) step.
         cfg: parameters.
+        vertical_step_ratio: px per view row over px per view column of a point's motion
+            (:attr:`LightField.vertical_step_ratio`): the shear and the resampling of the view rows
+            scale the vertical shifts by it, and the vertical EPI slopes are divided by it.
+        workspace: optional dict in which the large intermediate arrays are kept and reused by the
+            next call (the shears of one light field).
+        transposed: optional :func:`transposed_views` of `images` (for views="cross" it may hold
+            the centre view column alone), shared by the shears.
 
     Returns:
         dict with "disparity" (H, W) = d0 + residual, "confidence" (H, W), "residual" (H, W),
         and per-direction maps "h", "v": (disparity, confidence) of the horizontal and vertical EPIs.
     """
-    S, T, H, W, C = images.shape
+    images = np.ascontiguousarray(images, dtype=np.float32)
+    S, T, H, W = images.shape[:4]
     sc, tc = S // 2, T // 2
-    L = shear_views(images, d0)
+    ratio = float(vertical_step_ratio)
+    # View (s, t) is sampled at (y + dy[s], x + dx[t]): the shear of shear_views.
+    dy = np.array([-(s - sc) * d0 * ratio for s in range(S)], np.float64)
+    dx = np.array([-(t - tc) * d0 for t in range(T)], np.float64)
     si, so = cfg.inner_sigma, cfg.outer_sigma
+    rows = [sc] if cfg.views == "cross" else list(range(S))
+    cols = [tc] if cfg.views == "cross" else list(range(T))
+    ws = {} if workspace is None else workspace
+    if transposed is None:
+        transposed = transposed_views(images if cfg.views == "all" else images[:, tc:tc + 1])
+    # Row s's horizontal tensor lives at view (s, t_c); column t's vertical one at view (s_c, t)
+    # (its maps come transposed, (W, H)).
+    Jh_rows = ws["Jh_rows"] = sheared_epi_tensors(images, rows[0], np.repeat(dy[rows, None], T, 1),
+                                                  np.repeat(dx[None], len(rows), 0), tc, si, so,
+                                                  ws.get("Jh_rows"))                       # (R, H, W, C, 3)
+    first_col = cols[0] if transposed.shape[0] == T else 0   # the centre column alone
+    Jv_colsT = ws["Jv_colsT"] = sheared_epi_tensors(transposed, first_col, np.repeat(dx[cols, None], S, 1),
+                                                    np.repeat(dy[None], len(cols), 0), sc, si, so,
+                                                    ws.get("Jv_colsT"))                    # (R', W, H, C, 3)
     if cfg.views == "cross":
-        Jh = epi_structure_tensor(L[sc], 2, tc, si, so)[0]       # (H, W, C, 3)
-        Jv = epi_structure_tensor(L[:, tc], 1, sc, si, so)[0]
+        Jh, Jv = Jh_rows[0], Jv_colsT[0].transpose(1, 0, 2, 3)
     else:
-        # Row s's horizontal tensor lives at view (s, t_c); column t's vertical one at view (s_c, t).
-        Jh_rows = np.stack([epi_structure_tensor(L[s], 2, tc, si, so)[0] for s in range(S)])  # (S, H, W, C, 3)
-        Jv_cols = np.stack([epi_structure_tensor(L[:, t], 1, sc, si, so)[0] for t in range(T)])
-        r0 = _fused_estimate(Jh_rows[sc], Jv_cols[tc], cfg.min_energy, None)[0]
+        r0 = _fused_estimate(Jh_rows[sc], Jv_colsT[tc].transpose(1, 0, 2, 3), cfg.min_energy, None,
+                             vertical_step_ratio=ratio)[0]
         r0 = np.where(np.isfinite(r0), np.clip(r0, -cfg.validity * 2, cfg.validity * 2), 0.0).astype(np.float32)
-        Jh = np.zeros_like(Jh_rows[0])
-        Jv = np.zeros_like(Jv_cols[0])
-        K = C * 3
-        for s in range(S):
-            Js = Jh_rows[s].reshape(H, W, K)
-            Jh += (Js if s == sc else _sample_along(Js, -(s - sc) * r0, axis=0)).reshape(Jh.shape)
-        for t in range(T):
-            Jt = Jv_cols[t].reshape(H, W, K)
-            Jv += (Jt if t == tc else _sample_along(Jt, -(t - tc) * r0, axis=1)).reshape(Jv.shape)
-        Jh /= S
-        Jv /= T
+        # A centre pixel (x, y) lies at y − (s − s_c)·ratio·r in view row s and at x − (t − t_c)·r in column t.
+        Jh = ws["Jh"] = _resample_sum(Jh_rows, np.array([-(s - sc) * ratio for s in range(S)]), sc, r0, ws.get("Jh"))
+        JvT = ws["JvT"] = _resample_sum(Jv_colsT, np.array([-(t - tc) for t in range(T)], np.float64), tc,
+                                        np.ascontiguousarray(r0.T), ws.get("JvT"))
+        Jv = JvT.transpose(1, 0, 2, 3)
     residual, conf, (dh, ch), (dv, cv_) = _fused_estimate(Jh, Jv, cfg.min_energy, cfg.agreement_scale,
-                                                          return_parts=True)
+                                                          return_parts=True, vertical_step_ratio=ratio)
     # Replicated borders make straight (zero-residual) EPI lines: no estimate where any view sampled outside.
     margin_x = int(np.ceil(abs(d0) * max(tc, T - 1 - tc))) + 1 if d0 else 0
-    margin_y = int(np.ceil(abs(d0) * max(sc, S - 1 - sc))) + 1 if d0 else 0
+    margin_y = int(np.ceil(abs(d0) * ratio * max(sc, S - 1 - sc))) + 1 if d0 else 0
     inside = np.zeros((H, W), bool)
     if H > 2 * margin_y and W > 2 * margin_x:
         inside[margin_y:H - margin_y, margin_x:W - margin_x] = True
@@ -366,19 +470,6 @@ def single_shear_estimate(images: np.ndarray, d0: float, cfg: StructureTensorCon
     return {"disparity": (d0 + residual).astype(np.float32), "confidence": conf.astype(np.float32),
             "residual": residual, "h": (d0 + dh, np.where(inside, ch, 0.0)),
             "v": (d0 + dv, np.where(inside, cv_, 0.0))}
-
-
-def _fused_estimate(Jh: np.ndarray, Jv: np.ndarray, min_energy: float, agreement_scale: float | None,
-                    return_parts: bool = False):
-    """Fuse channels and both EPI directions by confidence. Jh, Jv: (H, W, C, 3)."""
-    dh, ch = tensor_orientation(Jh, min_energy)   # (H, W, C)
-    dv, cv_ = tensor_orientation(Jv, min_energy)
-    est = np.concatenate([dh, dv], axis=-1)
-    con = np.concatenate([ch, cv_], axis=-1)
-    d, c = fuse_by_confidence(est, con, -1, agreement_scale)
-    if not return_parts:
-        return d, c
-    return d, c, fuse_by_confidence(dh, ch, -1, agreement_scale), fuse_by_confidence(dv, cv_, -1, agreement_scale)
 
 
 def _as_channels(images: np.ndarray, channels: str) -> np.ndarray:
@@ -395,31 +486,36 @@ def shear_offsets(disparity_range: tuple[float, float], step: float) -> np.ndarr
     return np.arange(k0, max(k0, k1) + 1) * step
 
 
-def structure_tensor_maps(images: np.ndarray, cfg: StructureTensorConfig, offsets: np.ndarray) -> dict:
+def structure_tensor_maps(images: np.ndarray, cfg: StructureTensorConfig, offsets: np.ndarray,
+                          vertical_step_ratio: float = 1.0) -> dict:
     """Multi-shear structure-tensor disparity of a view array (the array-level core).
 
     Args:
         images: (S, T, H, W, 3) float32 light field.
         cfg: parameters.
         offsets: (K,) shear offsets d₀, px per view step.
+        vertical_step_ratio: :attr:`LightField.vertical_step_ratio` of the rig (see
+            :func:`single_shear_estimate`).
 
     Returns:
         dict with "disparity", "confidence" (H, W) float32, "shear_index" (H, W) int (which offset won),
         and the horizontal/vertical maps "h_disparity", "h_confidence", "v_disparity", "v_confidence".
     """
-    imgs = _as_channels(images, cfg.channels)
+    imgs = np.ascontiguousarray(_as_channels(images, cfg.channels))
     offsets = np.asarray(offsets, dtype=np.float64)
+    workspace = {}  # the large per-shear arrays, allocated once
+    tc = imgs.shape[1] // 2
+    transposed = transposed_views(imgs if cfg.views == "all" else imgs[:, tc:tc + 1])  # shared by all shears
     names = ("disparity", "confidence", "h_disparity", "h_confidence", "v_disparity", "v_confidence")
-    stack = {n: [] for n in names}
-    for d0 in offsets:
-        est = single_shear_estimate(imgs, float(d0), cfg)
+    stack = {n: np.empty((len(offsets),) + imgs.shape[2:4], np.float32) for n in names}  # (K, H, W)
+    for i, d0 in enumerate(offsets):
+        est = single_shear_estimate(imgs, float(d0), cfg, vertical_step_ratio, workspace, transposed)
         ok = np.isfinite(est["residual"]) & (np.abs(est["residual"]) <= cfg.validity)
-        stack["disparity"].append(est["disparity"])
-        stack["confidence"].append(np.where(ok, est["confidence"], 0.0))
+        stack["disparity"][i] = est["disparity"]
+        stack["confidence"][i] = np.where(ok, est["confidence"], 0.0)
         for name in ("h", "v"):
-            stack[f"{name}_disparity"].append(est[name][0])
-            stack[f"{name}_confidence"].append(np.where(ok, est[name][1], 0.0))
-    stack = {n: np.stack(v).astype(np.float32) for n, v in stack.items()}  # (K, H, W)
+            stack[f"{name}_disparity"][i] = est[name][0]
+            stack[f"{name}_confidence"][i] = np.where(ok, est[name][1], 0.0)
     conf = stack["confidence"]
     disp = np.where(np.isfinite(stack["disparity"]), stack["disparity"], offsets[:, None, None])
     # The most coherent shear gives a reference; the estimate is then taken from the shear nearest
@@ -468,7 +564,7 @@ def estimate_disparity_range(lf: LightField, min_side: int = 48, max_abs: float 
     cfg = StructureTensorConfig(views="cross", channels="gray", validity=0.5, shear_step=1.0)
     reach = max(1, int(np.ceil(max_abs / k)))
     offsets = np.arange(-reach, reach + 1, dtype=np.float64)
-    maps = structure_tensor_maps(small[..., None], cfg, offsets)
+    maps = structure_tensor_maps(small[..., None], cfg, offsets, lf.vertical_step_ratio)
     conf, d = maps["confidence"], maps["disparity"]
     keep = conf >= 0.9
     if keep.sum() < max(10, 0.001 * conf.size):
@@ -482,11 +578,15 @@ def estimate_disparity_range(lf: LightField, min_side: int = 48, max_abs: float 
     return float(lo - pad), float(hi + pad)
 
 
-def _check_lightfield(lf: LightField) -> None:
+def _check_lightfield(lf: LightField, min_views: tuple[int, int] = (3, 3)) -> None:
+    """Raise LiftDataError unless `lf` is a finite light field with at least min_views (rows, columns)
+    of views (and two views in all) and views of at least 8×8 px."""
     if not isinstance(lf, LightField):
         raise LiftDataError(f"expected a LightField, got {type(lf).__name__}")
-    if lf.S < 3 or lf.T < 3:
-        raise LiftDataError(f"structure-tensor disparity needs at least 3x3 views, got {lf.S}x{lf.T}")
+    if lf.S < min_views[0] or lf.T < min_views[1] or lf.n_views < 2:
+        what = "structure-tensor disparity (and the disparity range estimate)" if min_views[0] >= 3 else "disparity"
+        raise LiftDataError(f"{what} needs at least {max(min_views[0], 1)}x{max(min_views[1], 2)} views, "
+                            f"got {lf.S}x{lf.T}")
     if lf.H < 8 or lf.W < 8:
         raise LiftDataError(f"views of {lf.W}x{lf.H} px are too small for disparity estimation")
     if not np.all(np.isfinite(lf.images)):
@@ -497,7 +597,8 @@ def structure_tensor_disparity(lf: LightField, config: StructureTensorConfig | N
     """Sparse-ready centre-view disparity with coherence confidence (D_s before thresholding).
 
     Args:
-        lf: the light field (any S×T ≥ 3×3 grid; ideal-rig geometry, see docs/conventions.md).
+        lf: the light field (any S×T ≥ 3×3 grid, even counts included; ideal-rig geometry with its own
+            row and column spacing, `lf.vertical_step_ratio`; docs/conventions.md).
         config: parameters (defaults: σ 0.75 / 2.0, all views, range estimated, shears every 0.5 px).
 
     Returns:
@@ -512,7 +613,7 @@ def structure_tensor_disparity(lf: LightField, config: StructureTensorConfig | N
     t0 = time.perf_counter()
     rng = cfg.disparity_range if cfg.disparity_range is not None else estimate_disparity_range(lf)
     offsets = shear_offsets(rng, cfg.shear_step)
-    maps = structure_tensor_maps(lf.images, cfg, offsets)
+    maps = structure_tensor_maps(lf.images, cfg, offsets, lf.vertical_step_ratio)
     info = {"method": "structure-tensor", "views": cfg.views, "disparity_range": tuple(float(v) for v in rng),
             "shear_offsets": offsets.tolist(), "shear_index": maps["shear_index"],
             "horizontal": DisparityResult(maps["h_disparity"], maps["h_confidence"]),
