@@ -152,7 +152,7 @@ class LiftTracker:
                 suspect.append("refinement_loss_jump")
             self.last_loss = info["refine"]["best_loss"]
         if cfg.refine.ray_translation_scale < 1 and objective is not None:
-            # the depth the refinement left alone comes from the geometry (refine/design.md#depth-along-the-ray)
+            # the depth the refinement left alone comes from the geometry (lift_nb/refine/design.md#depth-along-the-ray)
             rel, shift = objective.along_ray(rel)
             info["depth_from_geometry_mm"] = 1000 * shift
         if self._far_from(rel, prediction, curr):
