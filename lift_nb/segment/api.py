@@ -13,8 +13,8 @@ prompt on the first frame and seeds every later frame from the one before it (la
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
-from typing import Callable, Iterable, Iterator
 
 import numpy as np
 
@@ -101,33 +101,63 @@ def _estimate(lf) -> np.ndarray:
     except ImportError as exc:
         raise LiftDataError("disparity_source='estimate' needs lift_nb.disparity.dense_disparity, which is not "
                             f"available ({exc}); pass disparity= or use disparity_source='depth'") from None
-    est = dense_disparity(lf)
-    return np.asarray(getattr(est, "disparity", est), dtype=np.float64)
+    return dense_disparity(lf)
 
 
-def resolve_disparity(lf, disparity=None, source: str = "auto", need_map: bool = True):
+def _at_range_limits(disparity, d: np.ndarray) -> np.ndarray:
+    """`d` with NaN where a plane sweep's estimate sits on a limit of its search range.
+
+    A pixel the sweep could not match (dark glass, a textureless patch) often wins at the first or
+    last candidate, i.e. exactly at the range's floor (farther than the whole scene) or ceiling; such
+    a value is no measurement. Only for results that report `info["disparity_range"]`
+    (`lift_nb.disparity`); NaN pixels are then filled from the nearest valid one.
+    """
+    info = getattr(disparity, "info", None)
+    rng = info.get("disparity_range") if isinstance(info, dict) else None
+    if rng is None or len(rng) != 2:
+        return d
+    lo, hi = float(rng[0]), float(rng[1])
+    tol = 1e-3 * max(hi - lo, 1e-6)
+    bad = (d <= lo + tol) | (d >= hi - tol)
+    if not bad.any() or bad.all():
+        return d
+    return np.where(bad, np.nan, d)
+
+
+def resolve_disparity(lf, disparity=None, source: str = "auto", need_map: bool = True, return_unknown: bool = False):
     """The centre-view disparity a backend works with.
 
     Args:
         lf: LightField.
         disparity: an explicit (H, W) disparity (pixels per view step), or an object with a
-            `.disparity` attribute (e.g. the result of `lift_nb.disparity.dense_disparity`).
+            `.disparity` attribute (e.g. the result of `lift_nb.disparity.dense_disparity`; pixels
+            on a limit of its `info["disparity_range"]` are refilled from their nearest valid
+            neighbour, see `_at_range_limits`).
         source: where to get it when `disparity` is None: "estimate" (`dense_disparity(lf)`),
             "depth" (the dataset's geometry, `disparity_from_depth`), "match" (no map; the foundation
             backend then matches one disparity for the object), or "auto": estimate when
             `lift_nb.disparity` is installed, else depth when the light field has it, else match.
         need_map: the caller cannot work without a map (lf-grabcut).
+        return_unknown: also return the (H, W) bool pixels that had no value (non-finite, or on a
+            limit of the sweep's range) and were filled from their nearest valid neighbour.
 
     Returns:
-        ((H, W) float64 or None, name of the source used).
+        ((H, W) float64 or None, name of the source used), plus the unknown pixels (or None) when
+        `return_unknown`.
     """
+    out = _resolve(lf, disparity, source, need_map)
+    return out if return_unknown else out[:2]
+
+
+def _resolve(lf, disparity, source: str, need_map: bool):
     if source not in DISPARITY_SOURCES:
         raise LiftDataError(f"disparity_source must be one of {DISPARITY_SOURCES}, got {source!r}")
     if disparity is not None:
         d = np.asarray(getattr(disparity, "disparity", disparity), dtype=np.float64)
         if d.shape != (lf.H, lf.W):
             raise LiftDataError(f"disparity must have shape (H, W) = {(lf.H, lf.W)}, got {d.shape}")
-        return _fill_non_finite(d, "the given disparity")[0], "given"
+        d = _at_range_limits(disparity, d)
+        return _fill_non_finite(d, "the given disparity")[0], "given", ~np.isfinite(d)
     if source == "auto":
         try:
             import importlib
@@ -138,16 +168,18 @@ def resolve_disparity(lf, disparity=None, source: str = "auto", need_map: bool =
             has_geometry = lf.depth is not None or lf.meta.get("gt_disparity") is not None
             source = "depth" if has_geometry else "match"
     if source == "estimate":
-        d = _estimate(lf)
+        est = _estimate(lf)
+        d = np.asarray(getattr(est, "disparity", est), dtype=np.float64)
         if d.shape != (lf.H, lf.W):
             raise LiftDataError(f"dense_disparity returned shape {d.shape}, expected {(lf.H, lf.W)}")
-        return _fill_non_finite(d, "the estimated disparity")[0], "estimate"
+        d = _at_range_limits(est, d)
+        return _fill_non_finite(d, "the estimated disparity")[0], "estimate", ~np.isfinite(d)
     if source == "depth":
-        return disparity_from_depth(lf), "depth"
+        return disparity_from_depth(lf), "depth", None
     if need_map:
         raise LiftDataError("lf-grabcut needs a per-pixel disparity: pass disparity=, install lift_nb.disparity, "
                             "or use a light field with depth (disparity_source='depth')")
-    return None, "match"
+    return None, "match", None
 
 
 # --- one frame ------------------------------------------------------------------------------------
@@ -180,8 +212,11 @@ def segment_lightfield(lf, backend: str = "lf-grabcut", prompt=None, config=None
             disparity layer; foundation: `lf.meta["prompt"]` when present), a box (x0, y0, x1, y1),
             a point (x, y) (lf-grabcut) or a text (foundation). Ignored when `previous` is given.
         config: LFGrabCutConfig or FoundationConfig for that backend (None = defaults).
-        previous: masks of the previous frame ((S, T, H, W) bool or a SegmentationResult); they
-            seed this frame (box of the previous centre mask, grown by a margin).
+        previous: masks of the previous frame, or the model's silhouettes rendered at the predicted
+            pose ((S, T, H, W) bool or a SegmentationResult); they seed this frame (lf-grabcut: the
+            centre mask grown by a motion band plus the matching disparity layer, see
+            `lf_grabcut.centre_trimap`; foundation: each view's box). Check the result against them
+            with `quality.plausibility`.
         disparity: optional (H, W) centre-view disparity or an object with `.disparity`.
         models: foundation only: preloaded FoundationModels.
 
@@ -210,8 +245,8 @@ def segment_lightfield(lf, backend: str = "lf-grabcut", prompt=None, config=None
             raise LiftDataError(f"backend 'lf-grabcut' takes an LFGrabCutConfig, got {type(cfg).__name__}")
         cfg.validate()
         p = parse_prompt(prompt, lf.W, lf.H) if prev is None else parse_prompt(None, lf.W, lf.H)
-        d, src = resolve_disparity(lf, disparity, cfg.disparity_source, need_map=True)
-        masks, info = segment_lf_grabcut(lf, p, d, cfg, None if prev is None else prev[lf.centre_index])
+        d, src, unknown = resolve_disparity(lf, disparity, cfg.disparity_source, need_map=True, return_unknown=True)
+        masks, info = segment_lf_grabcut(lf, p, d, cfg, None if prev is None else prev[lf.centre_index], unknown)
         info["disparity_source"] = src
     else:
         cfg = config if config is not None else FoundationConfig()

@@ -52,7 +52,8 @@ def parse_prompt(prompt, width: int, height: int) -> Prompt:
 
     Args:
         prompt: None (automatic), a str (text; or "x0,y0,x1,y1" a box and "x,y" a point, in
-            pixels), 4 numbers (box x0, y0, x1, y1), 2 numbers (point x, y), a dict with one of the
+            pixels; a comma-separated string with a number among non-numbers is refused as a
+            mistyped box or point), 4 numbers (box x0, y0, x1, y1), 2 numbers (point x, y), a dict with one of the
             keys "box", "point", "text", or a Prompt.
         width, height: view size, pixels.
 
@@ -60,7 +61,7 @@ def parse_prompt(prompt, width: int, height: int) -> Prompt:
         A validated Prompt.
 
     Raises:
-        LiftDataError: for a malformed prompt, an empty text, a degenerate box (x1 < x0 or y1 < y0),
+        LiftDataError: for a malformed prompt (e.g. "10,20,30,4O"), an empty text, a degenerate box (x1 < x0 or y1 < y0),
             or a box corner / point outside the image `[-0.5, W - 0.5] × [-0.5, H - 0.5]`.
     """
     if isinstance(prompt, Prompt):
@@ -76,6 +77,9 @@ def parse_prompt(prompt, width: int, height: int) -> Prompt:
         else:
             raise LiftDataError(f"prompt {prompt!r}: numbers make a box 'x0,y0,x1,y1' or a point 'x,y', "
                                 f"not {len(values)} values")
+    elif isinstance(prompt, str) and _looks_numeric(prompt):
+        raise LiftDataError(f"prompt {prompt!r} is neither a box 'x0,y0,x1,y1' nor a point 'x,y': "
+                            f"{_first_non_number(prompt)!r} is not a number")
     elif isinstance(prompt, str):
         p = Prompt("text", text=prompt)
     elif isinstance(prompt, dict):
@@ -102,6 +106,24 @@ def parse_prompt(prompt, width: int, height: int) -> Prompt:
         else:
             raise LiftDataError(f"a prompt of {n} numbers is neither a box (x0, y0, x1, y1) nor a point (x, y)")
     return _check_prompt(p, width, height)
+
+
+def _is_number(token: str) -> bool:
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return True
+
+
+def _looks_numeric(text: str) -> bool:
+    """A comma-separated string with a number among its fields: a box or point typed wrong."""
+    fields = [f.strip() for f in text.split(",")]
+    return len(fields) >= 2 and any(_is_number(f) for f in fields if f)
+
+
+def _first_non_number(text: str) -> str:
+    return next((f.strip() for f in text.split(",") if not _is_number(f.strip())), text)
 
 
 def _inside(x: float, y: float, width: int, height: int) -> bool:

@@ -298,3 +298,55 @@ def harmonise_disparity(disparity: np.ndarray, mask: np.ndarray, radius: int = 2
         fix = band & (np.abs(d - ref) > tol)
         out[fix] = ref[fix]
     return out
+
+
+def fill_object_disparity(disparity: np.ndarray, mask: np.ndarray, ring_px: int = 2, iterations: int = 300,
+                          kernel_px: int = 2) -> np.ndarray:
+    """Raise the object's disparity to its smooth upper envelope, keeping its outer ring.
+
+    A reflection on a shiny (planar or convex) surface is a virtual image behind the surface, so the
+    plane sweep reads such pixels too far (too small a disparity); where the diffuse texture wins it
+    reads them right. Inside the mask, f is iterated to f = max(d, blur(f)) (the blur a normalised box
+    filter over the mask), i.e. the smallest function at least d that is smooth where it is above d:
+    dips (reflections) are filled from the surrounding surface, true values stay. The outer ring of
+    `ring_px` keeps its own disparity, so the silhouette moves as the estimate says (and a slope
+    leaving the object is not flattened at the edge). Warping with the filled map keeps a shiny
+    face's pixels inside the object in every view. Measured on the suite's shiny box:
+    lift_nb/segment/design.md#object-disparity-fill.
+
+    Args:
+        disparity: (H, W) float, pixels per view step.
+        mask: (H, W) bool object mask (centre view).
+        ring_px: width of the ring that keeps its values, pixels (0: none).
+        iterations: fixed-point iterations (information moves about `kernel_px` pixels per iteration).
+        kernel_px: box filter radius, pixels.
+
+    Returns:
+        (H, W) float64; unchanged outside the mask.
+    """
+    import cv2
+
+    d = _check_disparity(disparity, np.asarray(mask).shape)
+    m = np.asarray(mask, dtype=bool)
+    out = d.copy()
+    box = np.nonzero(m)
+    if box[0].size == 0 or iterations <= 0:
+        return out
+    r0, r1, c0, c1 = box[0].min(), box[0].max() + 1, box[1].min(), box[1].max() + 1
+    mc = m[r0:r1, c0:c1]
+    dc = d[r0:r1, c0:c1].astype(np.float32)
+    w = mc.astype(np.float32)
+    k = (2 * kernel_px + 1, 2 * kernel_px + 1)
+    den = np.maximum(cv2.blur(w, k, borderType=cv2.BORDER_CONSTANT), 1e-6)
+    fixed = np.zeros_like(mc)
+    if ring_px > 0:
+        se = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * ring_px + 1, 2 * ring_px + 1))
+        fixed = mc & ~cv2.erode(mc.astype(np.uint8), se, borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
+    free = mc & ~fixed
+    f = np.where(mc, dc, 0).astype(np.float32)
+    for _ in range(iterations):
+        b = cv2.blur(f, k, borderType=cv2.BORDER_CONSTANT) / den
+        f[free] = np.maximum(dc[free], b[free])
+    lifted = free & (f > dc)
+    out[r0:r1, c0:c1][lifted] = f[lifted]
+    return out

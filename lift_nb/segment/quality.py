@@ -90,3 +90,74 @@ def cross_view_consistency(masks: np.ndarray, disparity: np.ndarray, visible_tol
     iou = np.where(union > 0, inter / np.maximum(union, 1), 1.0)
     vis = valid.mean(axis=(2, 3))
     return Consistency(iou=iou, visible_fraction=vis, mean=float(iou.mean()), min=float(iou.min()))
+
+
+# --- plausibility of a frame's masks against its prior ------------------------------------------------
+# Thresholds of `plausibility` (their measured basis: lift_nb/segment/design.md#plausibility-check).
+AREA_RATIO_MAX = 1.5
+"""Flag "area_jump" when the masks' total area differs from the prior's by more than this factor
+(new / prior above it or below its inverse)."""
+PRIOR_IOU_MIN = 0.5
+"""Flag "low_prior_iou" when the centre mask's IoU with the prior's centre mask is below this."""
+CONSISTENCY_MIN = 0.9
+"""Flag "low_consistency" when the mean cross-view consistency (`cross_view_consistency`) is below this."""
+EMPTY_VIEWS_MAX = 0
+"""Flag "empty_views" when more views than this have an empty mask."""
+
+
+def plausibility(masks: np.ndarray, prior: np.ndarray | None = None, disparity: np.ndarray | None = None,
+                 area_ratio_max: float = AREA_RATIO_MAX, prior_iou_min: float = PRIOR_IOU_MIN,
+                 consistency_min: float = CONSISTENCY_MIN) -> dict:
+    """Whether a frame's masks look like the same object as the prior: numbers and flags, no ground truth.
+
+    Meant for the tracker: `prior` is the previous frame's masks or the model's silhouette rendered at
+    the predicted pose (the masks that seeded this frame). A flagged frame is one to re-seed, re-prompt
+    or not trust.
+
+    Args:
+        masks: (S, T, H, W) bool new masks.
+        prior: optional (S, T, H, W) bool (or (H, W) centre-view) prior masks.
+        disparity: optional (H, W) centre-view disparity (pixels per view step) for the cross-view
+            consistency; without it that check is skipped.
+        area_ratio_max, prior_iou_min, consistency_min: thresholds (defaults: the module constants).
+
+    Returns:
+        {"area_ratio": new / prior total area (None without a prior), "prior_iou": centre-view IoU
+        with the prior (None without one), "consistency_mean", "consistency_min" (None without
+        disparity), "empty_views": count, "flags": list of names among "area_jump", "low_prior_iou",
+        "low_consistency", "empty_views", "ok": no flag}.
+    """
+    m = np.asarray(masks, dtype=bool)
+    if m.ndim != 4:
+        raise LiftDataError(f"masks must be (S, T, H, W), got shape {m.shape}")
+    S, T = m.shape[:2]
+    centre = m[S // 2, T // 2]
+    out: dict = {"area_ratio": None, "prior_iou": None, "consistency_mean": None, "consistency_min": None}
+    flags = []
+    n_empty = int(np.count_nonzero(~m.any(axis=(2, 3))))
+    out["empty_views"] = n_empty
+    if n_empty > EMPTY_VIEWS_MAX:
+        flags.append("empty_views")
+    if prior is not None:
+        p = np.asarray(prior, dtype=bool)
+        if p.shape == m.shape:
+            p_centre, p_area, area = p[S // 2, T // 2], int(p.sum()), int(m.sum())
+        elif p.shape == centre.shape:
+            p_centre, p_area, area = p, int(p.sum()), int(centre.sum())
+        else:
+            raise LiftDataError(f"prior masks must have shape {m.shape} or {centre.shape}, got {p.shape}")
+        ratio = area / p_area if p_area else float("inf")
+        out["area_ratio"] = float(ratio)
+        if not (1.0 / area_ratio_max <= ratio <= area_ratio_max):
+            flags.append("area_jump")
+        out["prior_iou"] = float(iou_per_view(centre, p_centre))
+        if out["prior_iou"] < prior_iou_min:
+            flags.append("low_prior_iou")
+    if disparity is not None:
+        c = cross_view_consistency(m, disparity)
+        out["consistency_mean"], out["consistency_min"] = c.mean, c.min
+        if c.mean < consistency_min:
+            flags.append("low_consistency")
+    out["flags"] = flags
+    out["ok"] = not flags
+    return out

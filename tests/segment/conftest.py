@@ -37,11 +37,20 @@ def build_tiny_models(root):
     """Save randomly initialised tiny Grounding DINO (+ processor) and SAM2 under root/grounding-dino
     and root/sam2 (configs from ../shared/reference/dependencies.md §9)."""
     import torch
-    from transformers import (BertTokenizerFast, GroundingDinoConfig, GroundingDinoForObjectDetection,
-                              GroundingDinoProcessor, Sam2Config, Sam2HieraDetConfig, Sam2MaskDecoderConfig,
-                              Sam2Model, Sam2PromptEncoderConfig, Sam2VisionConfig, SwinConfig)
-    from transformers.models.grounding_dino.image_processing_pil_grounding_dino import (
-        GroundingDinoImageProcessorPil)
+    from transformers import (
+        BertTokenizerFast,
+        GroundingDinoConfig,
+        GroundingDinoForObjectDetection,
+        GroundingDinoProcessor,
+        Sam2Config,
+        Sam2HieraDetConfig,
+        Sam2MaskDecoderConfig,
+        Sam2Model,
+        Sam2PromptEncoderConfig,
+        Sam2VisionConfig,
+        SwinConfig,
+    )
+    from transformers.models.grounding_dino.image_processing_pil_grounding_dino import GroundingDinoImageProcessorPil
 
     torch.manual_seed(0)
     swin = SwinConfig(window_size=7, embed_dim=8, depths=[1, 1, 1, 1], num_heads=[1, 1, 1, 1], image_size=64,
@@ -89,3 +98,89 @@ def square_labels():
     lab = np.zeros((40, 60), np.int8)
     lab[15:25, 24:36] = 1
     return lab
+
+
+def render_tabletop(box_x: float = 0.0, size=(96, 72), views=(9, 9), baseline: float = 0.005, supersample: int = 2,
+                    yaw: float = 0.35):
+    """A box resting on a table in front of a wall, ray cast exactly in every view (tests only).
+
+    The case the plain nearest-layer prompt gets wrong: the camera looks along the table, so the
+    table in front of the box is nearer than the box and touches it. Camera frame: x right, y down,
+    z forward; the table is the plane y = 0.06 m up to the wall at z = 0.9 m; the box (9 × 5 × 6 cm,
+    turned by `yaw` about the vertical) stands on it at z ≈ 0.48 m, `box_x` metres right of the axis.
+
+    Returns:
+        LightField with images, exact masks and exact centre-view depth.
+    """
+    from lift_nb.lightfield import LightField, ideal_rig_poses
+
+    W, H = size
+    S, T = views
+    f = 0.5 * W / np.tan(np.radians(30.0) / 2)
+    K = np.array([[f, 0, (W - 1) / 2], [0, f, (H - 1) / 2], [0, 0, 1.0]])
+    poses = ideal_rig_poses(S, T, baseline)
+    table_y, wall_z = 0.06, 0.9
+    half = np.array([0.045, 0.025, 0.03])
+    centre = np.array([box_x, table_y - half[1], 0.48])
+    c, s_ = np.cos(yaw), np.sin(yaw)
+    R = np.array([[c, 0, s_], [0, 1, 0], [-s_, 0, c]])  # box -> camera
+    offs = (np.arange(supersample) + 0.5) / supersample - 0.5
+    ys, xs = np.mgrid[0:H, 0:W].astype(np.float64)
+
+    def cast(o, px, py):
+        dirs = np.stack([(px - K[0, 2]) / f, (py - K[1, 2]) / f, np.ones_like(px)], -1)
+        z = np.full(px.shape, wall_z - o[2])
+        kind = np.zeros(px.shape, np.int8)  # 0 wall, 1 table, 2 box
+        with np.errstate(divide="ignore", invalid="ignore"):
+            zt = (table_y - o[1]) / dirs[..., 1]
+        table = (dirs[..., 1] > 0) & (zt > 0) & (zt < z)
+        z = np.where(table, zt, z)
+        kind[table] = 1
+        ob = (o - centre) @ R
+        db = dirs @ R
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t1 = (-half - ob) / db
+            t2 = (half - ob) / db
+        tn = np.nanmax(np.minimum(t1, t2), -1)
+        tf = np.nanmin(np.maximum(t1, t2), -1)
+        box = (tn <= tf) & (tn > 0) & (tn < z)
+        z = np.where(box, tn, z)
+        kind[box] = 2
+        P = o + dirs * z[..., None]
+        col = np.empty(px.shape + (3,))
+        pw = P[kind == 0]
+        v = 0.55 + 0.08 * np.sin(70 * pw[:, 0]) * np.sin(60 * pw[:, 1]) + 0.05 * np.sin(190 * pw[:, 0] + 40 * pw[:, 1])
+        col[kind == 0] = v[:, None] * np.array([1.0, 0.97, 0.9])
+        pt = P[kind == 1]
+        grain = 0.5 + 0.5 * np.sin(260 * pt[:, 2] + 6 * np.sin(40 * pt[:, 0]))
+        col[kind == 1] = np.array([0.55, 0.36, 0.2]) * (0.8 + 0.35 * grain[:, None])
+        pb = (P[kind == 2] - centre) @ R
+        tex = 0.5 + 0.5 * np.sin(150 * pb[:, 0] + 90 * pb[:, 2]) * np.cos(120 * pb[:, 1])
+        col[kind == 2] = np.array([0.85, 0.3, 0.55]) * (0.75 + 0.3 * tex[:, None])
+        return col, kind == 2, z
+
+    images = np.zeros((S, T, H, W, 3), np.float32)
+    masks = np.zeros((S, T, H, W), bool)
+    sx = (xs[..., None, None] + offs[None, None, None, :]) * np.ones((1, 1, supersample, 1))
+    sy = (ys[..., None, None] + offs[None, None, :, None]) * np.ones((1, 1, 1, supersample))
+    for s in range(S):
+        for t in range(T):
+            o = poses[s, t, :3, 3]
+            col, box, _ = cast(o, sx, sy)
+            images[s, t] = np.clip(col.mean(axis=(2, 3)), 0, 1)
+            masks[s, t] = box.mean(axis=(2, 3)) >= 0.5
+    _, _, z = cast(poses[S // 2, T // 2, :3, 3], xs, ys)
+    return LightField(images=images, K=K, baseline=baseline, poses=poses, masks=masks, depth=z.astype(np.float32),
+                      meta={"format": "tabletop"})
+
+
+@pytest.fixture(scope="session")
+def tabletop_lf():
+    """A box on a table (96×72, 9×9, exact masks and depth; see render_tabletop)."""
+    return render_tabletop()
+
+
+@pytest.fixture(scope="session")
+def tabletop_renderer():
+    """`render_tabletop` itself, for other box positions."""
+    return render_tabletop

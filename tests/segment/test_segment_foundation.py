@@ -13,8 +13,14 @@ import pytest
 
 from lift_nb.errors import LiftDataError
 from lift_nb.segment import FoundationConfig, mask_to_box, segment_lightfield, view_boxes
-from lift_nb.segment.foundation import (detect_box, detector_text, load_foundation_models, sam_postprocess,
-                                        sam_preprocess, sam_scale_boxes)
+from lift_nb.segment.foundation import (
+    detect_box,
+    detector_text,
+    load_foundation_models,
+    sam_postprocess,
+    sam_preprocess,
+    sam_scale_boxes,
+)
 from lift_nb.segment.prompts import clip_box, dilate_box
 from lift_nb.segment.propagate import grid_offsets
 

@@ -105,3 +105,54 @@ def test_grabcut_cannot_find_an_object_in_a_flat_image():
     lf = LightField(images=np.full((3, 3, 30, 40, 3), 0.5, np.float32), K=np.eye(3), baseline=0.005)
     with pytest.raises(LiftDataError, match="GrabCut"):
         segment_lightfield(lf, "lf-grabcut", prompt=(10, 10, 20, 20), disparity=np.ones((30, 40)))
+
+
+@pytest.mark.parametrize("prompt, match", [
+    ("10,20,30,4O", "'4O' is not a number"),
+    ("10, 20, x", "neither a box 'x0,y0,x1,y1' nor a point 'x,y'"),
+    ("1,2,3", "not 3 values"),
+    ("10,20,300,40", "outside the 96x72 image"),
+])
+def test_malformed_box_strings_give_one_line(prompt, match):
+    with pytest.raises(LiftDataError, match=match) as exc:
+        parse_prompt(prompt, 96, 72)
+    assert "\n" not in str(exc.value)
+
+
+def test_text_with_commas_is_still_text():
+    assert parse_prompt("a red mug, on the left", 96, 72).kind == "text"
+
+
+@pytest.mark.parametrize("point, match", [
+    ((48, 20), "is on the background"),                  # the wall behind the box
+    ((48, 68), "is on the supporting surface"),          # the table in front of it
+])
+def test_a_point_off_the_object_gives_one_line(tabletop_lf, point, match):
+    d = tabletop_lf.depth_to_disparity(tabletop_lf.depth)
+    with pytest.raises(LiftDataError, match=match) as exc:
+        segment_lightfield(tabletop_lf, "lf-grabcut", prompt=point, disparity=d)
+    assert "\n" not in str(exc.value) and f"({point[0]}, {point[1]})" in str(exc.value)
+
+
+@pytest.mark.parametrize("point", [(45, 50), (52, 58)], ids=["face", "contact band"])
+def test_a_point_on_the_object_works(tabletop_lf, point):
+    from lift_nb.segment import iou_per_view
+    from lift_nb.segment.lf_grabcut import LFGrabCutConfig as Cfg
+    from lift_nb.segment.lf_grabcut import SceneGeometry
+
+    d = tabletop_lf.depth_to_disparity(tabletop_lf.depth)
+    # (52, 58) is on the box but within above_tol of the table plane (the band an upright face keeps
+    # near its contact line; a shiny face reads like that all over): it is taken through the
+    # automatic region whose box holds it.
+    on_support = not SceneGeometry.of(d, Cfg()).above[point[1], point[0]]
+    assert tabletop_lf.masks[4, 4][point[1], point[0]] and on_support == (point == (52, 58))
+    res = segment_lightfield(tabletop_lf, "lf-grabcut", prompt=point, disparity=d)
+    # Measured 0.971 for both (the automatic prompt: 0.979).
+    assert res.info["seed"] == "point" and iou_per_view(res.masks, tabletop_lf.masks).mean() > 0.95
+
+
+@pytest.mark.parametrize("prompt", ["box", "a red mug, on the left"])
+def test_text_for_lf_grabcut_gives_one_line(procedural_lf, exact_disparity, prompt):
+    with pytest.raises(LiftDataError, match="text prompts need backend='foundation'") as exc:
+        segment_lightfield(procedural_lf, "lf-grabcut", prompt=prompt, disparity=exact_disparity)
+    assert "\n" not in str(exc.value)

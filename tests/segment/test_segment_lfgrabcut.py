@@ -2,12 +2,20 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
 from lift_nb.errors import LiftDataError
-from lift_nb.segment import (LFGrabCutConfig, iou_per_view, mask_to_box, nearest_compact_layer, segment_lightfield,
-                             segment_sequence)
+from lift_nb.segment import (
+    LFGrabCutConfig,
+    iou_per_view,
+    mask_to_box,
+    nearest_compact_layer,
+    segment_lightfield,
+    segment_sequence,
+)
 from lift_nb.segment.prompts import dilate_box
 
 
@@ -87,11 +95,16 @@ def test_sequence_seeds_each_frame_from_the_previous(tmp_path):
         gt = seq.read_masks(k)
         iou = iou_per_view(res.masks, gt)
         assert iou.mean() > 0.93 and iou.min() > 0.9, (k, iou.mean(), iou.min())
-    # Frame k+1's box is frame k's centre mask box grown by the configured margin.
+    # Frame k+1's probable region holds frame k's centre mask grown by the motion band
+    # (prior_band_px + prior_band_frac · larger box side), clipped to the image.
     cfg = LFGrabCutConfig()
-    for prev, cur in zip(results, results[1:]):
-        expected = dilate_box(mask_to_box(prev.centre_mask), cfg.seed_margin_px, cfg.seed_margin_frac, 96, 72)
-        np.testing.assert_allclose(cur.info["centre_box"], expected)
+    for prev, cur in itertools.pairwise(results):
+        x0, y0, x1, y1 = mask_to_box(prev.centre_mask)
+        band = round(cfg.prior_band_px + cfg.prior_band_frac * max(x1 - x0 + 1, y1 - y0 + 1))
+        assert cur.info["prior_band_px"] == band
+        grown = dilate_box((x0, y0, x1, y1), band, 0.0, 96, 72)
+        box = cur.info["centre_box"]
+        assert box[0] <= grown[0] and box[1] <= grown[1] and box[2] >= grown[2] and box[3] >= grown[3], (box, grown)
 
 
 def test_sequence_is_lazy():

@@ -7,8 +7,15 @@ import pytest
 
 from lift_nb.errors import LiftDataError
 from lift_nb.segment.prompts import view_boxes
-from lift_nb.segment.propagate import (UNKNOWN, forward_warp_labels, grid_offsets, harmonise_disparity,
-                                       propagate_mask, region_disparity_by_matching, warp_to_centre)
+from lift_nb.segment.propagate import (
+    UNKNOWN,
+    forward_warp_labels,
+    grid_offsets,
+    harmonise_disparity,
+    propagate_mask,
+    region_disparity_by_matching,
+    warp_to_centre,
+)
 
 
 def shifted(mask: np.ndarray, dx: int, dy: int) -> np.ndarray:
@@ -109,7 +116,7 @@ def test_warp_to_centre_marks_occluded_pixels_invalid():
     d[10:20, 10:20] = 1.0           # object
     d[10:20, 22:26] = 5.0           # near bar just right of it
     masks = np.zeros((1, 3, H, W), bool)
-    pulled, valid = warp_to_centre(masks, d)
+    _, valid = warp_to_centre(masks, d)
     # View t = 2 (Δt = +1): bar moves by −5 → columns 17..20; object moves by −1 → centre columns 18..19
     # land on 17..18, behind the bar.
     assert not valid[0, 2, 12, 18] and not valid[0, 2, 12, 19]
