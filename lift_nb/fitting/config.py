@@ -140,6 +140,14 @@ class TrainConfig(ConfigNode):
         prune_opacity: opacity threshold of pruning (gsplat default 0.005).
         eval_every: held-out PSNR is measured every this many steps (0: only at the end); the
             evaluation time is excluded from the training seconds.
+        early_stop_window: 0 (default): always run `steps`. W > 0: stop once the mean training loss
+            of the last W steps improved on that of the W steps before by less than
+            `early_stop_rel_tol` of it; only counted once the SH schedule of the run is complete (the
+            last degree that opens within `steps` is open) and since the last pruning, so a stop never
+            skips an SH degree (:func:`lift_nb.fitting.train.loss_converged`; why off:
+            design.md#early-stopping).
+        early_stop_rel_tol: the relative improvement between the two windows below which training
+            stops.
         backend: renderer backend ("auto": gsplat on CUDA, numba "cpu" otherwise).
         torch_threads: torch intra-op threads while training on the CPU (restored afterwards);
             None leaves torch's setting alone (why 1: design.md#threads).
@@ -170,6 +178,8 @@ class TrainConfig(ConfigNode):
     prune_every: int = 100
     prune_opacity: float = 0.005
     eval_every: int = 25
+    early_stop_window: int = 0
+    early_stop_rel_tol: float = 0.01
     backend: str = "auto"
     torch_threads: int | None = 1
     device: str = "auto"
@@ -197,6 +207,52 @@ class TrainConfig(ConfigNode):
             raise LiftDataError(f"torch_threads must be >= 1 or None, got {self.torch_threads}")
         if self.device not in ("auto", "cpu", "cuda"):
             raise LiftDataError(f"device must be 'auto', 'cpu' or 'cuda', got {self.device!r}")
+        if self.early_stop_window < 0 or self.early_stop_rel_tol < 0:
+            raise LiftDataError(f"early_stop_window and early_stop_rel_tol must be >= 0, got "
+                                f"{self.early_stop_window}, {self.early_stop_rel_tol}")
+
+
+@dataclass
+class WarmStartConfig(ConfigNode):
+    """Frame t+1's Gaussians from frame t's trained ones, moved by a motion, then a short update
+    (:func:`lift_nb.fitting.warm_start.warm_start_gaussians` and
+    :func:`lift_nb.fitting.warm_start.warm_train_config`). Why and the measured numbers:
+    lift_nb/fitting/design.md#warm-start.
+
+    Attributes:
+        enabled: False (default): every frame's Gaussians are SH-initialised and trained from scratch.
+            The tracker decides where a warm start applies; this node holds its settings.
+        steps: training steps of the short update (replaces ``train.steps``); 40 rather than 20: robust
+            to a motion that is off by 0.5° / 2 mm, or by the 6° of a reversing motion (design.md#warm-start).
+        sh_unfreeze_every: SH schedule of the short update (replaces ``train.sh_unfreeze_every``): the
+            moved Gaussians' colours are trained already, so every degree opens early (1: degree l
+            from step l + 1).
+        prune_outside_mask: drop moved Gaussians whose centre falls outside the new frame's
+            centre-view mask dilated by `mask_margin` px (or behind the camera, or outside the image).
+        mask_margin: dilation of that mask, pixels.
+        add_new_points: add a Gaussian for new-frame cloud points that no moved Gaussian covers
+            (surface that came into view): points farther than `add_distance` × the median
+            nearest-neighbour spacing of the moved centres from every one of them, subsampled to the
+            moved set's density, with SH-initialisation scales and opacity and the cloud's colour as DC.
+        add_distance: that distance, in units of the median spacing of the moved centres.
+    """
+
+    enabled: bool = False
+    steps: int = 40
+    sh_unfreeze_every: int = 1
+    prune_outside_mask: bool = True
+    mask_margin: int = 2
+    add_new_points: bool = True
+    add_distance: float = 2.0
+
+    def check(self) -> None:
+        if self.steps < 0:
+            raise LiftDataError(f"warm_start.steps must be >= 0, got {self.steps}")
+        if self.sh_unfreeze_every < 1:
+            raise LiftDataError(f"warm_start.sh_unfreeze_every must be >= 1, got {self.sh_unfreeze_every}")
+        if self.mask_margin < 0 or not self.add_distance > 0:
+            raise LiftDataError(f"warm_start.mask_margin must be >= 0 and add_distance > 0, got "
+                                f"{self.mask_margin}, {self.add_distance}")
 
 
 @dataclass
@@ -210,9 +266,11 @@ class GaussiansConfig(ConfigNode):
             Gaussians that training must colour from scratch).
         init: :class:`SHInitConfig`.
         train: :class:`TrainConfig` (steps 0: the "no-online-training" ablation).
+        warm_start: :class:`WarmStartConfig` (off by default).
     """
 
     enabled: bool = True
     sh_init: bool = True
     init: SHInitConfig = field(default_factory=SHInitConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
+    warm_start: WarmStartConfig = field(default_factory=WarmStartConfig)

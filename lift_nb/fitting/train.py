@@ -21,9 +21,9 @@ import torch
 
 from ..config import seed_of
 from ..errors import LiftDataError
-from ..geometry import bounding_box_diagonal
 from ..gaussians.container import Gaussians
 from ..gaussians.quaternion import normalize_quat
+from ..geometry import bounding_box_diagonal
 from ..lightfield import LightField
 from ..render import render
 from .config import GaussiansConfig, TrainConfig
@@ -101,6 +101,28 @@ def lr_factor(step: int, steps: int, schedule: str) -> float:
     if schedule == "constant" or steps <= 1:
         return 1.0
     return 0.01 + 0.99 * 0.5 * (1.0 + math.cos(math.pi * step / (steps - 1)))
+
+
+def loss_converged(losses, window: int, rel_tol: float) -> bool:
+    """Whether a loss curve has converged: mean(last `window`) ≥ (1 − rel_tol) · mean(the `window` before).
+
+    Args:
+        losses: the per-step losses of one stationary stretch of training (same SH degrees trained,
+            no pruning in between), oldest first.
+        window: W ≥ 1; fewer than 2W losses are never converged.
+        rel_tol: relative improvement below which the curve counts as converged.
+
+    The per-step losses are of random view subsets, hence noisy; averaging W of them on each side
+    keeps one lucky or unlucky step from deciding (design.md#early-stopping).
+
+    >>> loss_converged([1.0] * 20, 10, 0.01), loss_converged(list(range(20, 0, -1)), 10, 0.01)
+    (True, False)
+    """
+    if window < 1 or len(losses) < 2 * window:
+        return False
+    before = float(np.mean(losses[-2 * window : -window]))
+    last = float(np.mean(losses[-window:]))
+    return before - last < rel_tol * abs(before)
 
 
 # ---- parameters + optimiser ---------------------------------------------------------------------
@@ -229,6 +251,7 @@ class TrainResult:
         train_views, heldout_views: flat view indices.
         heldout_psnr_init, heldout_psnr_native_init: the same for the initial Gaussians.
         n_pruned: Gaussians removed by pruning.
+        steps_run: steps actually run (below `steps` after an early stop).
     """
 
     gaussians: Gaussians
@@ -242,6 +265,7 @@ class TrainResult:
     cpu_seconds: float = 0.0
     heldout_psnr_native: float = float("nan")
     heldout_psnr_native_init: float = float("nan")
+    steps_run: int = 0
 
 
 def resolve_device(name: str) -> torch.device:
@@ -288,7 +312,9 @@ def train_gaussians(
     then unit quaternions and log-scales clamped to [log lo·d, log hi·d] (d = diagonal of the
     initial means' bounding box). SH degree l trains from step (l + 1)·sh_unfreeze_every. Every
     `prune_every` steps Gaussians with opacity < prune_opacity are removed (optimiser state kept
-    for the survivors).
+    for the survivors). With ``early_stop_window`` W > 0 the loop ends early once
+    :func:`loss_converged` holds for the per-step losses since the run's last SH degree opened (and
+    since the last pruning); ``TrainResult.steps_run`` says how many steps ran.
 
     Args:
         lf: the frame (images, K, poses, masks for every view).
@@ -346,6 +372,10 @@ def _train(lf: LightField, gaussians: Gaussians, cfg: TrainConfig, callback) -> 
 
     psnr0, psnr0_native = evaluate(0)
     seconds, cpu_seconds, n_pruned = 0.0, 0.0, 0
+    # Early stopping counts only once the run's last SH degree is open, and restarts after a pruning.
+    final_degree = sh_degree_trained(cfg.steps - 1, cfg.sh_unfreeze_every, trainer.sh_degree) if cfg.steps else -1
+    stretch: list[float] = []
+    steps_run = 0
     for step in range(cfg.steps):
         t0, c0 = time.perf_counter(), time.process_time()
         degree = sh_degree_trained(step, cfg.sh_unfreeze_every, trainer.sh_degree)
@@ -363,7 +393,10 @@ def _train(lf: LightField, gaussians: Gaussians, cfg: TrainConfig, callback) -> 
             with torch.no_grad():
                 keep = torch.sigmoid(trainer.params["opacity_logits"]) >= cfg.prune_opacity
             if bool(keep.any()):
-                n_pruned += trainer.prune(keep)
+                removed = trainer.prune(keep)
+                n_pruned += removed
+                if removed:
+                    stretch.clear()
         seconds += time.perf_counter() - t0
         cpu_seconds += time.process_time() - c0
         psnr = masked_psnr(out.rgb.detach(), images, masks)
@@ -371,12 +404,19 @@ def _train(lf: LightField, gaussians: Gaussians, cfg: TrainConfig, callback) -> 
         history["loss"].append(float(loss.detach()))
         history["psnr"].append(psnr)
         history["n"].append(len(trainer))
-        if cfg.eval_every and (step + 1) % cfg.eval_every == 0 and step + 1 < cfg.steps:
+        steps_run = step + 1
+        stop = False
+        if cfg.early_stop_window and trainer.trained_sh_degree == final_degree:
+            stretch.append(history["loss"][-1])
+            stop = loss_converged(stretch, cfg.early_stop_window, cfg.early_stop_rel_tol)
+        if cfg.eval_every and (step + 1) % cfg.eval_every == 0 and step + 1 < cfg.steps and not stop:
             evaluate(step + 1)
         if callback is not None:
             callback(step, trainer.gaussians().detach(), {"loss": history["loss"][-1], "psnr": psnr,
                                                           "views": train_idx[rows], "trainer": trainer})
-    final, final_native = evaluate(cfg.steps)
+        if stop:
+            break
+    final, final_native = evaluate(steps_run)
     return TrainResult(
         gaussians=trainer.gaussians().detach().to("cpu"),
         history=history,
@@ -389,4 +429,5 @@ def _train(lf: LightField, gaussians: Gaussians, cfg: TrainConfig, callback) -> 
         cpu_seconds=cpu_seconds,
         heldout_psnr_native=final_native,
         heldout_psnr_native_init=psnr0_native,
+        steps_run=steps_run,
     )
