@@ -305,9 +305,11 @@ def compact_calls(calls: list[dict]) -> list[dict]:
 
 
 def compact(raw: dict) -> dict:
-    for r in raw.get("profile", []):
-        for f in r["frames"]:
-            f["calls"] = compact_calls(f["calls"])
+    profiles = [raw.get("profile", [])] + [rows for _label, rows in raw.get("profile_runs", [])]
+    for prof in profiles:
+        for r in prof:
+            for f in r["frames"]:
+                f["calls"] = compact_calls(f["calls"])
     return raw
 
 
@@ -739,6 +741,8 @@ def write_report(raw: dict, out: Path, args) -> None:
               f"{raw['threads']['render']}. CPU s = process time, all threads."), "",
              ("What paid, what did not and why, read from these tables: lift_nb/fitting/design.md, sections "
               "\"Early stopping\" and \"Warm start\"."), ""]
+    if raw.get("note"):
+        lines += [raw["note"], ""]
     for label, prof in _section_runs(raw, "profile"):
         lines += [f"## Where a frame's time goes (`fast`, 320×240, 9×9 views){' — ' + label if label else ''}", "",
                   "Mean over the tracked frames (1 …) of " + ", ".join(

@@ -58,10 +58,9 @@ def test_loss_converged_rule():
 
 
 def _tiny(**kw) -> TrainConfig:
-    base = dict(steps=40, views_per_step=3, n_heldout=0, eval_every=0, prune_every=0, sh_unfreeze_every=100,
-                backend="cpu", device="cpu", seed=0)
-    base.update(kw)
-    return TrainConfig(**base)
+    base = {"steps": 40, "views_per_step": 3, "n_heldout": 0, "eval_every": 0, "prune_every": 0,
+            "sh_unfreeze_every": 100, "backend": "cpu", "device": "cpu", "seed": 0}
+    return TrainConfig(**{**base, **kw})
 
 
 @pytest.fixture(scope="module")
