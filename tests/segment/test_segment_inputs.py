@@ -147,7 +147,7 @@ def test_a_point_on_the_object_works(tabletop_lf, point):
     on_support = not SceneGeometry.of(d, Cfg()).above[point[1], point[0]]
     assert tabletop_lf.masks[4, 4][point[1], point[0]] and on_support == (point == (52, 58))
     res = segment_lightfield(tabletop_lf, "lf-grabcut", prompt=point, disparity=d)
-    # Measured 0.971 for both (the automatic prompt: 0.979).
+    # Measured 0.971 and 0.979 (the automatic prompt: 0.979).
     assert res.info["seed"] == "point" and iou_per_view(res.masks, tabletop_lf.masks).mean() > 0.95
 
 
