@@ -15,10 +15,10 @@ Steps (paper §3.1 asks for object masks in all subviews; this is our weight-fre
      component that best matches it (`prior_candidate`) is probable object, that component (eroded)
      sure object.
    Inside, pixels that stand above the support but are clearly farther than the object (the wall
-   behind it) start as probable background: farther than the layer's threshold by `far_tol`, and
-   with a prior also farther than a near/far split of the region, but never pixels deep inside the
-   prior (dark glass reads far) nor pixels without an estimate. Outside is sure background. Colour
-   and geometry (`FeatureMap`) then decide.
+   behind it) start as probable background: farther than the layer's threshold by `far_tol`, or
+   than a near/far split of the region; never pixels the object's layer encloses (a shiny body or
+   dark glass reads far; with a prior, only deep inside it) nor pixels without an estimate.
+   Outside is sure background. Colour and geometry (`FeatureMap`) then decide.
 3. Propagation: the centre mask is forward-warped to view (s, t) pixel by pixel,
    (x, y) → (x − (t − t_c)·d, y − (s − s_c)·d), nearest first (`propagate`), with the object's own
    disparity made consistent first (`propagate.harmonise_disparity`, `propagate.fill_object_disparity`).
@@ -377,6 +377,15 @@ def prior_candidate(g: np.ndarray, prior: np.ndarray, zone: np.ndarray, cfg: Aut
 
 
 # --- centre view ---------------------------------------------------------------------------------
+def _filled(mask: np.ndarray, close_px: int = 3) -> np.ndarray:
+    """The mask closed by `close_px` with its holes filled."""
+    import cv2
+    from scipy.ndimage import binary_fill_holes
+
+    closed = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_CLOSE, _disc(close_px)).astype(bool)
+    return binary_fill_holes(closed)
+
+
 def _point_region(point, px: int, py: int, geo: SceneGeometry, cfg: LFGrabCutConfig):
     """The layer region a point prompt selects: (region or None, layer info or None, box, grow box?).
 
@@ -459,7 +468,7 @@ def centre_trimap(prompt: Prompt, geo: SceneGeometry, cfg: LFGrabCutConfig,
         band = round(cfg.prior_band_px + cfg.prior_band_frac * side)
         zone = cv2.dilate(prev.astype(np.uint8), _disc(band)).astype(bool) if band > 0 else prev.copy()
         # Deep inside the prior (farther than the motion band from its edge) is the object still,
-        # whatever the disparity says there (dark glass, a reflection): never far background.
+        # whatever the disparity says there (dark glass, a reflection): never far background ...
         keep_in = cv2.erode(prev.astype(np.uint8), _disc(band), borderType=cv2.BORDER_CONSTANT,
                             borderValue=0).astype(bool) if band > 0 else prev.copy()
         cand, cinfo = prior_candidate(g, prev, zone, cfg.auto)
@@ -468,6 +477,9 @@ def centre_trimap(prompt: Prompt, geo: SceneGeometry, cfg: LFGrabCutConfig,
             grow = round(cfg.auto_margin_px + cfg.auto_margin_frac * side)
             region |= cv2.dilate(cand.astype(np.uint8), _disc(max(grow, 1))).astype(bool)
             core, far_from = cand, cinfo["threshold"]
+            # ... but only where the object's layer encloses it now (its holes: windows, a shiny
+            # patch), so a mistake in the prior beside the object does not stay object for good.
+            keep_in &= _filled(cand, max(grow, 3))
         elif (prev & geo.above).any():
             far_from = float(np.quantile(d[prev & geo.above], 0.05))
         info = {"seed": "previous", "previous_box": pbox, "prior_band_px": band, "prior_match": cinfo}
@@ -477,6 +489,7 @@ def centre_trimap(prompt: Prompt, geo: SceneGeometry, cfg: LFGrabCutConfig,
         box = dilate_box(mask_to_box(region_px), cfg.auto_margin_px, cfg.auto_margin_frac, W, H)
         box = (box[0], box[1], box[2], min(box[3] + geo.contact_rows(cfg), H - 1.0))
         region, far_from = box_region(box), layer["threshold"]
+        keep_in = _filled(core)  # what the object's layer encloses (a shiny body reads far inside its rim)
         info = {"seed": "auto", "layer": layer}
     elif prompt.kind == "point":
         px, py = int(np.clip(round(prompt.point[0]), 0, W - 1)), int(np.clip(round(prompt.point[1]), 0, H - 1))
@@ -484,6 +497,7 @@ def centre_trimap(prompt: Prompt, geo: SceneGeometry, cfg: LFGrabCutConfig,
         if region_px is not None:
             core = layer.pop("core")
             far_from = layer["threshold"]
+            keep_in = _filled(core)
         region = box_region(rbox if not grow else dilate_box(rbox, cfg.seed_margin_px, cfg.seed_margin_frac, W, H))
         pin = np.zeros((H, W), bool)
         pin[max(py - 1, 0):py + 2, max(px - 1, 0):px + 2] = True

@@ -148,3 +148,24 @@ def test_tabletop_holds_when_the_box_moves(tabletop_lf, tabletop_renderer):
             # itself (the exact centre mask propagated: 0.966 / 0.933 at +1 cm): at 96×72 the box's
             # side faces that the centre view does not see are a large share of it.
             assert iou.mean() > 0.94 and iou.min() > 0.915, (box_x, iou.mean(), iou.min())
+
+
+def test_tabletop_with_a_reflection_on_the_box(tabletop_lf):
+    # A patch of the box's front face (128 of its 816 pixels) reads as far as the wall, as a
+    # reflection does. GrabCut still finds the face by colour; the object-disparity fill keeps the
+    # patch with the face in every view.
+    import cv2
+
+    lf = tabletop_lf
+    d = lf.depth_to_disparity(lf.depth)
+    m = lf.masks[4, 4]
+    patch = np.zeros_like(m)
+    patch[47:55, 40:56] = True
+    patch &= cv2.erode(m.astype(np.uint8), np.ones((7, 7), np.uint8)).astype(bool)
+    d[patch] = d[~m].min()
+    filled = iou_per_view(segment_lightfield(lf, "lf-grabcut", disparity=d).masks, lf.masks)
+    plain = iou_per_view(segment_lightfield(lf, "lf-grabcut", disparity=d,
+                                            config=LFGrabCutConfig(fill_object=False)).masks, lf.masks)
+    # Measured 0.971 / 0.953 with the fill, 0.956 / 0.915 without (the clean scene: 0.979 / 0.957).
+    assert filled.mean() > 0.95 and filled.min() > 0.93, (filled.mean(), filled.min())
+    assert filled.min() > plain.min() + 0.02
