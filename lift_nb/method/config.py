@@ -52,10 +52,15 @@ class SegmentConfig(ConfigNode):
             (foundation), or None (automatic; foundation: the sequence's gdino_prompt.txt).
         lf_grabcut: settings of the weight-free backend.
         foundation: settings of the foundation backend (model_dir, device, thresholds).
+        plausibility: when tracking, check a computed segmentation against the tracker's prior
+            (the predicted silhouette): an area jump, a low IoU with it, empty views or low
+            cross-view consistency (`lift_nb.segment.quality.plausibility`) make the frame fall
+            back to the prior, as a failed segmentation does. Never applied to the dataset's masks.
     """
 
     backend: str = "auto"
     prompt: str | None = None
+    plausibility: bool = True
     lf_grabcut: LFGrabCutConfig = field(default_factory=LFGrabCutConfig)
     foundation: FoundationConfig = field(default_factory=FoundationConfig)
 

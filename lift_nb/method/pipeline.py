@@ -286,9 +286,21 @@ class FrameModel:
         return g.means.double().numpy(), features.numpy()
 
 
+def _plausibility(ctx: FrameContext, masks: np.ndarray, prior: np.ndarray) -> dict:
+    """`segment.quality.plausibility` of a frame's masks against the tracker's prior (JSON-plain)."""
+    from ..segment.api import resolve_disparity
+    from ..segment.quality import plausibility
+
+    # The cross-view check reuses the disparity the segmentation worked on (filled where unknown).
+    disparity = resolve_disparity(ctx.lf, ctx.cache["dense_disparity"])[0] if "dense_disparity" in ctx.cache else None
+    check = plausibility(masks, prior, disparity=disparity)
+    return {k: v for k, v in check.items() if _is_plain(v)}
+
+
 def build_frame_model(lf: LightField, config: LiftConfig, previous_masks: np.ndarray | None = None,
                       context: FrameContext | None = None, step_bar=None,
-                      fallback_masks: np.ndarray | None = None) -> FrameModel:
+                      fallback_masks: np.ndarray | None = None,
+                      fallback_depth: tuple[float, float] | None = None) -> FrameModel:
     """segment → points → Gaussians for one frame.
 
     Args:
@@ -298,20 +310,37 @@ def build_frame_model(lf: LightField, config: LiftConfig, previous_masks: np.nda
             tracker's predicted silhouette), or None.
         context: an existing FrameContext of this frame (its cached products are reused).
         step_bar: progress-bar factory for the training steps (see FrameContext), or None.
-        fallback_masks: (S, T, H, W) masks used instead when the segmentation fails (its error is
-            then in info["segment"]["error"] and info["segment"]["fallback"] is True), or None
-            (the error is raised).
+        fallback_masks: (S, T, H, W) masks used instead when the segmentation fails or, with
+            ``segment.plausibility``, looks implausible against them (then info["segment"]
+            ["fallback"] is True and ["error"] says why), or None (a failure is raised).
+        fallback_depth: (z_min, z_max) metres, centre camera: where the object is expected. A
+            silhouette is not a segmentation: with fallback masks, the points outside this range
+            (the background its closed footprint takes in) are dropped.
     """
     ctx = context or FrameContext(lf, config.resolved(), step_bar=step_bar)
     info: dict = {"seconds": {}}
+    has_fallback = fallback_masks is not None and bool(np.any(fallback_masks))
     try:
-        _masks, info["segment"] = segment_frame(ctx, previous_masks)
+        masks, info["segment"] = segment_frame(ctx, previous_masks)
     except LiftDataError as exc:
-        if fallback_masks is None or not np.any(fallback_masks):
+        if not has_fallback:
             raise
-        ctx.lf = LightField(lf.images, lf.K, lf.baseline, lf.poses, masks=fallback_masks, depth=lf.depth, meta=lf.meta)
         info["segment"] = {"backend": "fallback", "fallback": True, "error": str(exc), "seconds": 0.0}
+    else:
+        if has_fallback and ctx.config.segment.plausibility and info["segment"]["backend"] != "gt":
+            check = _plausibility(ctx, masks, fallback_masks)
+            info["segment"]["plausibility"] = check
+            if not check["ok"]:
+                info["segment"].update(fallback=True, error="implausible segmentation: " + ", ".join(check["flags"]))
+    if info["segment"].get("fallback"):
+        ctx.lf = LightField(lf.images, lf.K, lf.baseline, lf.poses, masks=fallback_masks, depth=lf.depth, meta=lf.meta)
     cloud, info["points"] = frame_points(ctx)
+    if info["segment"].get("fallback") and fallback_depth is not None:
+        z = cloud.points[:, 2]
+        inside = np.flatnonzero((z >= fallback_depth[0]) & (z <= fallback_depth[1]))
+        if len(inside) >= 10:
+            info["points"].update(n_before_depth_trim=len(cloud), n=len(inside))
+            cloud = cloud.subset(inside)
     info["seconds"].update(segment=info["segment"].pop("seconds"), points=info["points"].pop("seconds"))
     if not ctx.config.gaussians.enabled:
         return FrameModel(ctx.lf, cloud, None, info)

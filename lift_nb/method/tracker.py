@@ -128,7 +128,7 @@ class LiftTracker:
         flags: list[str] = []
 
         prior = self._silhouette(lf, prediction, predicted_pose) if tr.silhouette_prompt else self.prev.masks
-        curr, seg_flag = self._build(lf, prior)
+        curr, seg_flag = self._build(lf, prior, self._depth_range(prediction, predicted_pose))
         if seg_flag:
             flags.append(seg_flag)
         info = {**curr.info, "seconds": dict(curr.info["seconds"])}
@@ -208,18 +208,31 @@ class LiftTracker:
         return self.pose.copy(), info
 
     # --- pieces ------------------------------------------------------------------------------------
-    def _build(self, lf: LightField, prior: np.ndarray | None) -> tuple[FrameModel, str | None]:
+    def _build(self, lf: LightField, prior: np.ndarray | None,
+               depth_range: tuple[float, float] | None = None) -> tuple[FrameModel, str | None]:
         """The frame's model; a failed or implausible segmentation falls back to the prior silhouette."""
-        model = build_frame_model(lf, self.config, previous_masks=prior, step_bar=self.step_bar, fallback_masks=prior)
+        model = build_frame_model(lf, self.config, previous_masks=prior, step_bar=self.step_bar, fallback_masks=prior,
+                                  fallback_depth=depth_range)
         return model, ("segmentation_fallback" if model.info["segment"].get("fallback") else None)
+
+    def _expected_points(self, prediction: np.ndarray, predicted_pose: np.ndarray) -> np.ndarray:
+        """(N, 3) the object's points where the prediction puts them, centre camera frame, metres."""
+        if self.model is not None:
+            return self.model.points @ predicted_pose[:3, :3].T + predicted_pose[:3, 3]
+        return self.prev.cloud.points.astype(np.float64) @ prediction[:3, :3].T + prediction[:3, 3]
+
+    def _depth_range(self, prediction: np.ndarray, predicted_pose: np.ndarray) -> tuple[float, float]:
+        """Camera z the object's points should span at the prediction, widened by a quarter of its
+        size (the prediction's own error) — what a fallback silhouette's points are trimmed to.
+        Percentiles 5–95 (as the size is trimmed), not the extremes: a mask's edge pixels can carry
+        the background's depth."""
+        lo, hi = np.percentile(self._expected_points(prediction, predicted_pose)[:, 2], [5, 95])
+        margin = 0.25 * self.prev.size
+        return float(lo - margin), float(hi + margin)
 
     def _silhouette(self, lf: LightField, prediction: np.ndarray, predicted_pose: np.ndarray) -> np.ndarray | None:
         """The predicted footprint of the object in every view of `lf` (model, else previous cloud)."""
-        if self.model is not None:
-            P = self.model.points @ predicted_pose[:3, :3].T + predicted_pose[:3, 3]
-        else:
-            P = self.prev.cloud.points.astype(np.float64) @ prediction[:3, :3].T + prediction[:3, 3]
-        masks = project_silhouette(P, lf)
+        masks = project_silhouette(self._expected_points(prediction, predicted_pose), lf)
         return masks if masks.any() else self.prev.masks
 
     def _far_from(self, rel: np.ndarray, prediction: np.ndarray, curr: FrameModel) -> bool:

@@ -206,3 +206,44 @@ def test_a_lost_frame_is_marked_and_the_track_picked_up_again(sequence):
     assert "lost" not in info3["flags"] and "recovered" in info3["flags"]
     mm, deg = _err(p3, poses[3])
     assert mm < 5 and deg < 3, (mm, deg)
+
+
+@pytest.mark.parametrize("failure", ["raises", "implausible"])
+def test_a_failed_or_implausible_segmentation_falls_back_to_the_silhouette(sequence, monkeypatch, failure):
+    """Frame 2's segmentation either raises or returns a patch of the background (an area jump and
+    no overlap with the predicted silhouette). The frame is flagged, its masks are the tracker's
+    silhouette at the predicted pose, and it is tracked; a good segmentation is left alone."""
+    from lift_nb.errors import LiftDataError
+    from lift_nb.method import pipeline
+
+    _, poses, lfs = sequence
+    cfg = build_config("fast", "full", {**TINY, "refine.steps": 0})
+    real = pipeline.segment_frame
+    calls = {"n": 0}
+
+    def segment(ctx, previous=None):
+        masks, info = real(ctx, previous)
+        calls["n"] += 1
+        if calls["n"] == 3:  # frame 2
+            if failure == "raises":
+                raise LiftDataError("no object found")
+            masks = np.zeros_like(masks)
+            masks[..., 0:12, 0:12] = True
+        return masks, {**info, "backend": "lf-grabcut"}  # computed masks, as a real capture has
+
+    monkeypatch.setattr(pipeline, "segment_frame", segment)
+    tr = LiftTracker(cfg)
+    tr.init(lfs[0], poses[0])
+    _, info1 = tr.step(lfs[1])
+    assert "segmentation_fallback" not in info1["flags"] and info1["segment"]["plausibility"]["ok"]
+    pose, info2 = tr.step(lfs[2])
+    assert "segmentation_fallback" in info2["flags"]
+    if failure == "implausible":
+        assert {"area_jump", "low_prior_iou"} <= set(info2["segment"]["plausibility"]["flags"])
+    masks = tr.prev.masks
+    iou = (masks & lfs[2].masks).sum() / (masks | lfs[2].masks).sum()
+    assert iou > 0.6, iou  # the silhouette at the predicted pose, not the planted patch
+    mm, deg = _err(pose, poses[2])
+    # Measured 0.03 mm / 0.05° (the true masks: 0.06 mm / 0.05°). Without trimming the silhouette's
+    # points to the predicted depth range, its closed footprint took in background: 0.6 mm / 3.2°.
+    assert mm < 1 and deg < 1, (mm, deg)
