@@ -13,8 +13,8 @@ scored by its training loss on every training view, its masked PSNR on 8 held-ou
 from the SH fit and training of both frames), and the motion the tracker's coarse + refinement
 stages then find between frame t and it, against the ground truth.
 
-Part 3, tracking: the first frames tracked by `LiftTracker` and by `WarmStartTracker` (defined here:
-the same tracker with its `_build` warm starting frames ≥ 2), ADD AUC and CPU s per frame.
+Part 3, tracking: the first frames tracked by `LiftTracker` with and without
+`gaussians.warm_start.enabled` (frames ≥ 2 warm started), ADD AUC and CPU s per frame.
 
 Part 4, chain: warm starts chained over a whole sequence (each frame from the previous frame's
 warm-started Gaussians), with exact and perturbed motions, against training every frame from scratch.
@@ -487,36 +487,12 @@ def pair_table(rows: list[dict]) -> list[str]:
 
 
 # ---- part 3: tracking with warm start --------------------------------------------------------------
-class WarmStartTracker(LiftTracker):
-    """LiftTracker whose frames from `first_warm` on start from the previous frame's Gaussians moved by
-    the tracker's prediction, with the short update instead of training from scratch (the SH
-    initialisation still runs: the registration uses the SH-initialised centres). A stand-in for the
-    lead's wiring, written against ``LiftTracker._build``."""
-
-    def __init__(self, config, warm: WarmStartConfig, first_warm: int = 2):
-        super().__init__(config)
-        self.warm, self.first_warm = warm, first_warm
-        self._no_train = replace(self.config, gaussians=replace(self.config.gaussians, train=replace(
-            self.config.gaussians.train, steps=0)))
-        self._no_train._resolved = True
-
-    def _build(self, lf, prior):
-        if self.prev is None or self.prev.gaussians is None or self.frame < self.first_warm:
-            return super()._build(lf, prior)
-        model = pipeline.build_frame_model(lf, self._no_train, previous_masks=prior, fallback_masks=prior)
-        m_lf = model.lf
-        g0 = warm_start_gaussians(self.prev.gaussians, self.prediction(), m_lf, m_lf.masks[m_lf.centre_index],
-                                  model.cloud, self.warm, self.config.gaussians.init)
-        short = warm_train_config(self.config.gaussians.train, self.warm)
-        g = train_mod.train_gaussians(m_lf, g0, short).gaussians if short.steps > 0 else g0
-        model = pipeline.FrameModel(m_lf, model.cloud, g, model.info, initial=model.initial)
-        return model, ("segmentation_fallback" if model.info["segment"].get("fallback") else None)
-
-
 def track(name: str, n_frames: int, warm: WarmStartConfig | None) -> dict:
     seq = LiftSequence(DATA / name)
     cfg = build_config("fast")
-    tracker = LiftTracker(cfg) if warm is None else WarmStartTracker(cfg, warm)
+    if warm is not None:  # the tracker's own wiring: frames >= 2 warm started (not after a lost frame)
+        cfg = replace(cfg, gaussians=replace(cfg.gaussians, warm_start=replace(warm, enabled=True)))
+    tracker = LiftTracker(cfg)
     tracker.init(load(seq, 0), seq.obj_to_cam[0])
     est, cpu = [seq.obj_to_cam[0].copy()], []
     for i in range(1, n_frames):
@@ -763,7 +739,7 @@ def write_report(raw: dict, out: Path, args) -> None:
         raw["track"] = track_rows
         lines += [f"## Tracking with warm start{' — ' + label if label else ''}", "",
                   ("`LiftTracker(build_config(\"fast\"))` against the same tracker with frames ≥ 2 warm started "
-                  "(`WarmStartTracker` in this script: previous Gaussians moved by the tracker's prediction, "
+                  "(`gaussians.warm_start.enabled`: previous Gaussians moved by the tracker's prediction, "
                   "pruned / completed, short update; frame 1 from scratch, there is no velocity yet)."), "",
                   "| sequence | mode | frames | ADD AUC | mean ADD (mm) | CPU s / tracked frame | ADD per frame (mm) |",
                   "|---|---|---|---|---|---|---|"]

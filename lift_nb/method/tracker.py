@@ -210,10 +210,44 @@ class LiftTracker:
     # --- pieces ------------------------------------------------------------------------------------
     def _build(self, lf: LightField, prior: np.ndarray | None,
                depth_range: tuple[float, float] | None = None) -> tuple[FrameModel, str | None]:
-        """The frame's model; a failed or implausible segmentation falls back to the prior silhouette."""
-        model = build_frame_model(lf, self.config, previous_masks=prior, step_bar=self.step_bar, fallback_masks=prior,
+        """The frame's model; a failed or implausible segmentation falls back to the prior silhouette.
+        With ``gaussians.warm_start.enabled`` its Gaussians start from the previous frame's, moved by
+        the prediction, and get the short update instead of training from scratch."""
+        warm = self._warm_start_applies()
+        config = self._without_training() if warm else self.config
+        model = build_frame_model(lf, config, previous_masks=prior, step_bar=self.step_bar, fallback_masks=prior,
                                   fallback_depth=depth_range)
+        if warm and model.gaussians is not None:
+            model = self._warm_started(model)
         return model, ("segmentation_fallback" if model.info["segment"].get("fallback") else None)
+
+    def _warm_start_applies(self) -> bool:
+        """Not on frame 1 (no velocity yet, so no prediction to move the Gaussians by) nor after a
+        lost frame (the previous model is not the last frame's)."""
+        return (self.config.gaussians.warm_start.enabled and self.config.gaussians.enabled and self.frame >= 2
+                and not self.lost and self.prev is not None and self.prev.gaussians is not None)
+
+    def _without_training(self) -> LiftConfig:
+        if "no_training" not in self.__dict__:
+            g = self.config.gaussians
+            cfg = replace(self.config, gaussians=replace(g, train=replace(g.train, steps=0)))
+            cfg._resolved = True  # a copy of a resolved tree with one count changed
+            self.__dict__["no_training"] = cfg
+        return self.__dict__["no_training"]
+
+    def _warm_started(self, model: FrameModel) -> FrameModel:
+        from ..fitting.train import train_gaussians
+        from ..fitting.warm_start import warm_start_gaussians, warm_train_config
+
+        t0 = time.perf_counter()
+        g_cfg, lf = self.config.gaussians, model.lf
+        g0 = warm_start_gaussians(self.prev.gaussians, self.prediction(), lf, lf.masks[lf.centre_index], model.cloud,
+                                  g_cfg.warm_start, g_cfg.init)
+        short = warm_train_config(g_cfg.train, g_cfg.warm_start)
+        g = train_gaussians(lf, g0, short).gaussians.detach() if short.steps > 0 else g0
+        info = {**model.info, "seconds": {**model.info["seconds"], "train": time.perf_counter() - t0},
+                "warm_start": {"steps": short.steps, "n_gaussians": len(g)}, "n_gaussians": len(g)}
+        return FrameModel(lf, model.cloud, g, info, initial=model.initial, cache=model.cache)
 
     def _expected_points(self, prediction: np.ndarray, predicted_pose: np.ndarray) -> np.ndarray:
         """(N, 3) the object's points where the prediction puts them, centre camera frame, metres."""

@@ -247,3 +247,26 @@ def test_a_failed_or_implausible_segmentation_falls_back_to_the_silhouette(seque
     # Measured 0.03 mm / 0.05° (the true masks: 0.06 mm / 0.05°). Without trimming the silhouette's
     # points to the predicted depth range, its closed footprint took in background: 0.6 mm / 3.2°.
     assert mm < 1 and deg < 1, (mm, deg)
+
+
+def test_warm_started_gaussians_track_like_trained_ones(sequence):
+    """With gaussians.warm_start on, frames ≥ 2 start from the previous Gaussians moved by the
+    prediction (frame 1 has no prediction yet and is trained from scratch); the track stays close to
+    the truth, as the one trained from scratch on every frame does."""
+    _, poses, lfs = sequence
+    errors = {}
+    for warm in (False, True):
+        cfg = build_config("fast", "full", {**TINY, "gaussians.warm_start.enabled": warm,
+                                            "gaussians.warm_start.steps": 12})
+        tr = LiftTracker(cfg)
+        tr.init(lfs[0], poses[0])
+        errors[warm] = []
+        for i in range(1, len(lfs)):
+            pose, info = tr.step(lfs[i])
+            assert ("warm_start" in info) == (warm and i >= 2), (warm, i)
+            errors[warm].append(_err(pose, poses[i]))
+    # Measured over frames 1–4: scratch 0.01–0.47 mm / 0.05–0.26°, warm 0.01–0.56 mm / 0.06–0.56°
+    # (the refinement on warm Gaussians ends 0.2 mm / 0.3° farther off on frame 2 here; on the suite
+    # the mean ADD did not change, reports/frame_cost.md). Both stay well inside 1 mm / 1°.
+    for warm in (False, True):
+        assert all(mm < 1 and deg < 1 for mm, deg in errors[warm]), errors
