@@ -6,8 +6,9 @@ tables and the drift runs, and write a report.
 
 Reads `bench_sensor.csv` (lift on the light field only, lift+depth and the peers on the simulated
 sensor) and, when present, `bench_gt.csv` (exact depth), both written by `lift bench`, and the
-drift runs of notebook 09 (`DRIFT/keyframes/SEQ` and `DRIFT/f2f/SEQ` run folders); nothing is
-recomputed. Every target is listed with the measured numbers and met / missed; a target whose data
+drift runs of notebook 09 (`DRIFT/keyframes/SEQ` and `DRIFT/f2f/SEQ` run folders), and, when
+present, `no_masks/bench_sensor.csv` (lift on copies without masks) and `rig5x5/bench_sensor.csv`
+(lift on 5×5 versions of suite sequences); nothing is recomputed. Every target is listed with the measured numbers and met / missed; a target whose data
 is missing says so.
 """
 
@@ -142,10 +143,11 @@ def check(bench: Path, drift: Path | None = None) -> str:
                 lines.append(f"| {name} | ΔR_abs at the return ≤ ⅓ of frame to frame | {ra:.2f}° | {rb:.2f}° | "
                              f"{_mark(ra <= rb / 3)} |")
             n = len(pa["t_abs_m"])
-            if n > 100:
-                e20, e100 = 1000 * pa["t_abs_m"][20], 1000 * pa["t_abs_m"][100]
-                lines.append(f"| {name} | Δt_abs at frame 100 ≤ 2 × at frame 20 | {e20:.2f} → {e100:.2f} mm | "
-                             f"{1000 * pb['t_abs_m'][20]:.2f} → {1000 * pb['t_abs_m'][100]:.2f} mm | "
+            if n >= 100:  # "frame 100" of a 100-frame sequence is its last one
+                k = min(100, n - 1)
+                e20, e100 = 1000 * pa["t_abs_m"][20], 1000 * pa["t_abs_m"][k]
+                lines.append(f"| {name} | Δt_abs at frame {k} ≤ 2 × at frame 20 | {e20:.2f} → {e100:.2f} mm | "
+                             f"{1000 * pb['t_abs_m'][20]:.2f} → {1000 * pb['t_abs_m'][k]:.2f} mm | "
                              f"{_mark(e100 <= 2 * max(e20, 1e-9))} |")
         lines.append("")
 
@@ -155,7 +157,37 @@ def check(bench: Path, drift: Path | None = None) -> str:
     if cpu is not None:
         lines.append(f"| ≤ 15 CPU-s per frame on average (fast, light field) | {cpu:.1f} | {_mark(cpu <= 15)} |")
     lines.append("")
+    lines += _capture_targets(bench, t, seqs)
     return "\n".join(lines)
+
+
+def _capture_targets(bench: Path, t: dict, seqs: list[str]) -> list[str]:
+    """The real-capture targets: `lift` on copies without masks (BENCH/no_masks) and on 5×5 rigs
+    (BENCH/rig5x5) against the same sequences with ground-truth masks on the 9×9 rig."""
+    lines = ["## Without masks, and on a 5×5 rig", ""]
+    nm_path, rig_path = bench / "no_masks" / "bench_sensor.csv", bench / "rig5x5" / "bench_sensor.csv"
+    if not nm_path.is_file() and not rig_path.is_file():
+        return lines + ["No `no_masks/` or `rig5x5/` tables: **missed** (not run).", ""]
+    lines += ["| target | measured | |", "|---|---|---|"]
+    if nm_path.is_file():
+        nm = read_table(nm_path)
+        common = [s for s in seqs if (s, "lift") in nm]
+        if common:
+            diffs = {s: nm[(s, "lift")]["add_auc"] - t[(s, "lift")]["add_auc"] for s in common}
+            mean_nm = sum(nm[(s, "lift")]["add_auc"] for s in common) / len(common)
+            mean_gt = sum(t[(s, "lift")]["add_auc"] for s in common) / len(common)
+            worst = min(diffs, key=diffs.get)
+            lines.append(f"| no masks (`--segmentation auto`): mean ADD AUC within 0.02 of GT masks | {mean_nm:.3f} vs "
+                         f"{mean_gt:.3f} over {len(common)} | {_mark(mean_nm >= mean_gt - 0.02)} |")
+            lines.append(f"| no masks: no sequence more than 0.05 below GT masks | worst {worst} "
+                         f"{diffs[worst]:+.3f} | {_mark(diffs[worst] >= -0.05)} |")
+    if rig_path.is_file():
+        rig = read_table(rig_path)
+        for s in [x for x in seqs if (x, "lift") in rig]:
+            a, b = rig[(s, "lift")]["add_auc"], t[(s, "lift")]["add_auc"]
+            lines.append(f"| 5×5 within 0.05 ADD AUC of 9×9 on {s} | {a:.3f} vs {b:.3f} | {_mark(a >= b - 0.05)} |")
+    lines.append("")
+    return lines
 
 
 def main() -> None:

@@ -52,6 +52,10 @@ MAX_SPACING = 0.2  # metres: a larger view spacing was given in millimetres
 _OBJECT_SEEDS = {name: 100 + k for k, name in enumerate(sorted(OBJECTS))}
 # Bumped whenever the rendered output changes, so that folders made by older code are regenerated.
 GENERATOR_VERSION = 2
+# Bumped when one motion's poses change (only that motion's folders are then regenerated).
+# tilt 2: it tipped the object about its +x bottom edge the wrong way, into the table (up to ~15 mm
+# at the 21° peak of 15 frames); now it lifts the -x side.
+MOTION_VERSIONS = {"tilt": 2}
 
 
 def parse_scene(name: str) -> tuple[str, str, str]:
@@ -154,6 +158,9 @@ class SequenceSpec:
             del d["y_spacing"]
         d["render"]["lights"] = [asdict(light) for light in self.render.lights]
         d["generator_version"] = GENERATOR_VERSION
+        motion = parse_scene(self.scene)[2]
+        if motion in MOTION_VERSIONS:
+            d["motion_version"] = MOTION_VERSIONS[motion]
         return json.loads(json.dumps(d))
 
 

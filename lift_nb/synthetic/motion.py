@@ -37,9 +37,10 @@ def tilt(n: int, lo: np.ndarray, hi: np.ndarray, yaw0: float = np.radians(30), p
     for i in range(n):
         theta = np.radians(3.0) * min(i, n - 1 - i)
         base = _upright(lo, STAGE, yaw0 + np.radians(0.8) * i)
-        # Pivot: the bottom edge at x = hi_x of the object, rotating about the object's y axis.
+        # Pivot: the bottom edge at x = hi_x of the object, rotating about the object's y axis; +theta
+        # lifts the -x side (every bottom point has x <= pivot_x), so the object never enters the table.
         pivot = make_pose(None, [hi[0] if pivot_x is None else pivot_x, 0.0, lo[2]])
-        rot = make_pose(rotvec_to_matrix([0.0, -theta, 0.0]))
+        rot = make_pose(rotvec_to_matrix([0.0, theta, 0.0]))
         out.append(base @ pivot @ rot @ np.linalg.inv(pivot))
     return np.stack(out)
 

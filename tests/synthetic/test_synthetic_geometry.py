@@ -235,3 +235,19 @@ def test_cli_generate(tmp_path, capsys):
     seq = LiftSequence(out)
     assert len(seq) == 2 and seq.image_size() == (40, 30) and seq.prompt == "tea box"
     assert main(["generate", "teabox_wooden_rotate", "--out", str(out)]) == 2  # clear error, no traceback
+
+
+@pytest.mark.parametrize("obj", ["box", "teabox", "jug", "car"])
+@pytest.mark.parametrize("motion", ["slide", "tilt", "rotate", "zmotion", "throw", "revisit", "long"])
+def test_no_motion_puts_the_object_into_the_table(obj, motion):
+    """The table top is z = 0 of the base frame: over every frame of every motion, the mesh's lowest
+    vertex stays on or above it (resting objects touch it, within float error)."""
+    from lift_nb.synthetic.generate import trajectory
+    from lift_nb.synthetic.objects import make_object
+
+    spec = SequenceSpec.preset(f"{obj}_diffuse_{motion}")  # the suite's frame counts
+    mesh = make_object(obj, "diffuse", np.random.default_rng(0)).mesh
+    lo, hi = mesh.bounds()
+    V = np.c_[mesh.vertices, np.ones(len(mesh.vertices))]
+    lowest = [float((V @ P.T)[:, 2].min()) for P in trajectory(spec, lo, hi, mesh.vertices)]
+    assert min(lowest) > -1e-6, (min(lowest), int(np.argmin(lowest)))
