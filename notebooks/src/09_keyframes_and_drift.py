@@ -101,8 +101,8 @@ for s in sequences:
         row = {"sequence": name, "setting": label, "ADD_AUC": results[(name, label)][0]["ADD_AUC"],
                "return_frame": back, "t_abs_mm_at_return": 1000 * pf["t_abs_m"][back],
                "R_abs_deg_at_return": pf["R_abs_deg"][back]}
-        if n > 100:
-            row["t_abs_mm_f20"], row["t_abs_mm_f100"] = 1000 * pf["t_abs_m"][20], 1000 * pf["t_abs_m"][100]
+        if n >= 100:  # "frame 100" of a 100-frame sequence is its last one
+            row["t_abs_mm_f20"], row["t_abs_mm_f100"] = 1000 * pf["t_abs_m"][20], 1000 * pf["t_abs_m"][min(100, n - 1)]
         rows.append(row)
 nb.save_table(rows, "drift", caption="Errors at the return frame (and at frames 20 / 100 of long sequences)")
 
