@@ -66,7 +66,7 @@ def run(args) -> int:
     try:
         res = run_bench(args.suite, methods, args.out, depth_source=args.depth_source, sequences=seqs,
                         options=bench_options(methods, args), max_frames=args.max_frames, log=line,
-                        track_log=track_log, engine=engine)
+                        track_log=track_log, engine=engine, tables_only=args.tables_only)
     except BenchFailed as exc:
         res, failed = exc.result, exc
     finally:
@@ -91,6 +91,8 @@ def register(sub) -> None:
     p.add_argument("--depth-source", default="sensor", choices=["sensor", "gt"])
     p.add_argument("--only", default=None, help="comma-separated subset of sequence names")
     p.add_argument("--max-frames", type=int, default=None, help="track only the first N frames of each sequence")
+    p.add_argument("--tables-only", action="store_true",
+                   help="compute nothing: tabulate the finished runs, list the unfinished ones as left out")
     add_set_argument(p)
     add_quiet_argument(p)
     add_method_arguments(p)

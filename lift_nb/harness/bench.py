@@ -170,7 +170,8 @@ def run_is_finished(seq, run_dir, method: str, options: dict | None, depth_sourc
 
 def run_bench(suite_dir, methods: list[str], out, depth_source: str = "sensor", sequences: list[str] | None = None,
               options: dict | None = None, max_frames: int | None = None, note: str = "", log=None,
-              track_log=None, engine: Engine | None = None, raise_on_failure: bool = True) -> BenchResult:
+              track_log=None, engine: Engine | None = None, raise_on_failure: bool = True,
+              tables_only: bool = False) -> BenchResult:
     """Run (or resume) every method on every sequence and write the tables (see the module docstring).
 
     log: optional callable(str) for one line per run (and one about the engine); track_log: optional
@@ -178,6 +179,8 @@ def run_bench(suite_dir, methods: list[str], out, depth_source: str = "sensor", 
     bar), which is closed afterwards when it has a close() (serial runs only: a worker has no console).
     engine: where the runs go (default: serial, in this process). raise_on_failure: raise BenchFailed
     after writing the tables when a run failed (else the failures are in the result's `failed`).
+    tables_only: compute nothing; tabulate the runs that are finished (e.g. while a long bench is
+    still going) and list the others, left out, in the table's note.
     The suite, the sequence names and the method names are checked first (LiftDataError)."""
     from . import get_method
 
@@ -217,7 +220,22 @@ def run_bench(suite_dir, methods: list[str], out, depth_source: str = "sensor", 
             f"({res['computed']} frames computed, {o.seconds:.1f} s{on}{lost})")
 
     outcomes: dict[str, Outcome] = {}
-    if engine.kind == "serial":
+    if tables_only:
+        left_out = []
+        for t in tasks:
+            if run_is_finished(t.args[0], t.args[1], t.args[2], t.args[3], depth_source):
+                outcomes[t.key] = call(t.fn, t.args, t.kwargs, None, t.key)
+                report(outcomes[t.key])
+            else:
+                left_out.append(t.key)
+                seq, method = where[t.key]
+                say(f"[bench] {seq} / {method}: not finished, left out (--tables-only)")
+        tasks_plan = [(t, p) for t, p in zip(tasks, plan) if t.key in outcomes]
+        tasks, plan = [t for t, _ in tasks_plan], [p for _, p in tasks_plan]
+        if left_out:
+            note = (note + "\n\n" if note else "") + ("Not finished when this table was written, left out "
+                                                     "(means are over the rest): " + ", ".join(left_out) + ".")
+    elif engine.kind == "serial":
         for t in tasks:
             seq, method = where[t.key]
             tlog = track_log(seq, method) if track_log is not None else None

@@ -156,3 +156,20 @@ def test_lift_bench_joins_a_running_cluster(suite, tmp_path, capsys):
     assert len(ran) == 2 and all("ADD AUC" in s for s in ran)
     assert {int(re.search(r" s on [^:]+:(\d+)", s).group(1)) for s in ran} <= pids  # on the cluster's workers
     assert (out / "runs" / "gt" / "cv-odometry" / "slide" / "poses.npy").is_file()
+
+
+def test_tables_only_tabulates_the_finished_runs_and_computes_nothing(suite, tmp_path, capsys):
+    from lift_nb.cli import main
+
+    out = tmp_path / "t"
+    run_bench(suite, ["icp"], out, depth_source="gt", sequences=["slide"])
+    before = _csv(out / "bench_gt.csv")
+    capsys.readouterr()
+    assert main(["bench", str(suite), "--methods", "icp,colored-icp", "--out", str(out), "--depth-source", "gt",
+                 "--only", "slide,depth", "--tables-only", "--quiet"]) == 0
+    cap = capsys.readouterr()
+    rows = _csv(out / "bench_gt.csv")
+    assert [(r["sequence"], r["method"]) for r in rows] == [("slide", "icp"), ("mean", "icp")]
+    assert rows == before  # the finished run's numbers, read back; the unfinished ones left out
+    assert "left out" in cap.out and "gt/colored-icp/depth" in cap.out
+    assert not (out / "runs" / "gt" / "colored-icp").exists() and not (out / "runs" / "gt" / "icp" / "depth").exists()
