@@ -68,9 +68,8 @@ data: $(STAMP)
 # The lift bench runs that notebooks 07 and 08 read (reports/bench/runs/, not committed; needs
 # `make data`; resumable: rerun after an interruption). Commands as in reports/bench/README.md.
 bench: $(STAMP)
-	$(VENV)/bin/lift bench data/synthetic --methods icp,colored-icp,rgbd-odometry,cv-odometry --out reports/bench --depth-source sensor
-	$(VENV)/bin/lift bench data/synthetic --methods icp,colored-icp,rgbd-odometry,cv-odometry --out reports/bench --depth-source gt
-	LIFT=$(VENV)/bin/lift benchmarks/bench_lift_suite.sh data/synthetic reports/bench
+	LIFT=$(VENV)/bin/lift PY=$(PY) benchmarks/bench_lift_suite.sh data/synthetic reports/bench
+	$(PY) benchmarks/lift_targets.py --bench reports/bench --drift reports/bench/drift
 
 # Full run regenerates the committed reports/ from data/ and the bench runs (on a clean clone it stops
 # in one line naming `make data` / `make bench`); SMOKE=1 (or reports-smoke) runs tiny data into reports/_smoke/.
