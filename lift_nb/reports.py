@@ -53,7 +53,7 @@ def load_params(params_dir: Path, stem: str) -> dict:
 # order to run them). Times: 2 CPU cores (issue #15's measurement on a fresh machine).
 PREREQUISITES = (
     ("data/", "make data", "the synthetic suite, about 35 min"),
-    ("reports/bench/runs", "make bench", "the lift bench runs, about 47 min; needs make data"),
+    ("reports/bench/runs", "make bench", "the lift bench runs with the drift and no-masks runs, about 2 h on 2 cores; needs make data"),
     ("../shared/data/real", "put the real light fields (HCI 4D benchmark) at ../shared/data/real",
      "or change the path in reports/params/"),
 )
@@ -94,7 +94,7 @@ def check_inputs(notebooks: list[Path], params_dir: Path, root: Path = ROOT) -> 
     k = rank((nb, path))
     if k < len(PREREQUISITES):
         _, cmd, what = PREREQUISITES[k]
-        then = " then `make bench` (about 47 min)," if cmd == "make data" and any(
+        then = " then `make bench` (about 2 h)," if cmd == "make data" and any(
             rank(m) == 1 for m in missing) else ""
         fix = f"run `{cmd}` first ({what}),{then} or `make reports-smoke` for the tiny-data run"
     else:
@@ -220,7 +220,7 @@ def write_index_file(out: Path, runs: list[NotebookRun], total_seconds: float, s
              "(finished runs are read, not tracked again); `bench/README.md` says how those were made and "
              "what they cost.", "",
              "From a clean clone the full chain is `make data` (the synthetic suite, about 35 min), `make bench` "
-             "(the bench runs, about 47 min), then `make reports` (the time above), on 2 CPU cores; `make reports` "
+             "(the bench runs, about 2 h), then `make reports` (the time above), on 2 CPU cores; `make reports` "
              "stops in one line naming the step that is missing (`data/README.md`).", ""]
     failed = [r for r in runs if not r.ok]
     if failed:
