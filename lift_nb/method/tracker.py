@@ -82,6 +82,7 @@ class LiftTracker:
         self.model: ObjectModel | None = None
         self.frame = 0
         self.lost = 0  # frames lost in a row
+        self._no_training: LiftConfig | None = None
 
     # --- state ------------------------------------------------------------------------------------
     @property
@@ -228,12 +229,13 @@ class LiftTracker:
                 and not self.lost and self.prev is not None and self.prev.gaussians is not None)
 
     def _without_training(self) -> LiftConfig:
-        if "no_training" not in self.__dict__:
+        """The config with no training steps (the warm start trains instead), built once."""
+        if self._no_training is None:
             g = self.config.gaussians
             cfg = replace(self.config, gaussians=replace(g, train=replace(g.train, steps=0)))
             cfg._resolved = True  # a copy of a resolved tree with one count changed
-            self.__dict__["no_training"] = cfg
-        return self.__dict__["no_training"]
+            self._no_training = cfg
+        return self._no_training
 
     def _warm_started(self, model: FrameModel) -> FrameModel:
         from ..fitting.train import train_gaussians
