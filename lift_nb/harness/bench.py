@@ -220,16 +220,23 @@ def run_bench(suite_dir, methods: list[str], out, depth_source: str = "sensor", 
             f"({res['computed']} frames computed, {o.seconds:.1f} s{on}{lost})")
 
     outcomes: dict[str, Outcome] = {}
-    if tables_only:
-        left_out = []
-        for t in tasks:
+
+    def read_finished(todo: list) -> list:
+        """Read the finished runs here (nothing to compute, no cluster for them); the rest back."""
+        rest = []
+        for t in todo:
             if run_is_finished(t.args[0], t.args[1], t.args[2], t.args[3], depth_source):
                 outcomes[t.key] = call(t.fn, t.args, t.kwargs, None, t.key)
                 report(outcomes[t.key])
             else:
-                left_out.append(t.key)
-                seq, method = where[t.key]
-                say(f"[bench] {seq} / {method}: not finished, left out (--tables-only)")
+                rest.append(t)
+        return rest
+
+    if tables_only:
+        left_out = [t.key for t in read_finished(tasks)]
+        for key in left_out:
+            seq, method = where[key]
+            say(f"[bench] {seq} / {method}: not finished, left out (--tables-only)")
         tasks_plan = [(t, p) for t, p in zip(tasks, plan) if t.key in outcomes]
         tasks, plan = [t for t, _ in tasks_plan], [p for _, p in tasks_plan]
         if left_out:
@@ -247,14 +254,7 @@ def run_bench(suite_dir, methods: list[str], out, depth_source: str = "sensor", 
             outcomes[t.key] = o
             report(o)
     else:
-        todo = []
-        for t in tasks:  # finished runs: read here (nothing to compute), no cluster for them
-            if run_is_finished(t.args[0], t.args[1], t.args[2], t.args[3], depth_source):
-                outcomes[t.key] = call(t.fn, t.args, t.kwargs, None, t.key)
-                report(outcomes[t.key])
-            else:
-                todo.append(t)
-        for o in run_tasks(todo, engine, on_done=report, log=say):
+        for o in run_tasks(read_finished(tasks), engine, on_done=report, log=say):
             outcomes[o.key] = o
     rows, failed = [], []
     for t, (seq, method, run_dir) in zip(tasks, plan):
