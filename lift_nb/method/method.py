@@ -42,7 +42,17 @@ def lift_config(options: dict | None = None) -> tuple[LiftConfig, dict]:
     preset = options.pop("preset", None) or "fast"
     ablation = options.pop("ablation", None) or "full"
     cfg = build_config(preset, ablation, options).resolved()
-    return cfg, {"preset": preset, "ablation": ablation, "overrides": {k: str(v) for k, v in options.items()}}
+    # Only the overrides that change something are recorded, so that a run asked for with the preset's
+    # own values (`points.source=lightfield`) is the same run, resumed and reused, as one asked without.
+    base, ours = build_config(preset, ablation, {}).resolved().to_dict(), cfg.to_dict()
+    changed = {k: str(v) for k, v in options.items() if _at(ours, k) != _at(base, k)}
+    return cfg, {"preset": preset, "ablation": ablation, "overrides": changed}
+
+
+def _at(tree: dict, path: str):
+    for part in path.split("."):
+        tree = tree.get(part) if isinstance(tree, dict) else None
+    return tree
 
 
 @register_method

@@ -39,6 +39,17 @@ def test_track_writes_results_and_resumes(seq, tmp_path):
     assert again.computed == 0 and np.array_equal(again.poses, second.poses)
 
 
+def test_options_with_the_presets_own_values_are_the_same_run(seq, tmp_path):
+    out = tmp_path / "same"
+    first = track_sequence(seq, out, "lift", TINY, max_frames=2)
+    with_defaults = {**TINY, "seed": 0, "tracking.keyframes": True, "preset": "fast"}  # the preset's own values
+    again = track_sequence(seq, out, "lift", with_defaults, max_frames=2)
+    assert first.computed == 2 and again.computed == 0  # reused, not refused or retracked
+    assert json.loads((out / "run.json").read_text())["overrides"] == {k: str(v) for k, v in TINY.items()}
+    track_sequence(seq, tmp_path / "other", "lift", {**TINY, "seed": 1}, max_frames=1)
+    assert json.loads((tmp_path / "other" / "run.json").read_text())["overrides"]["seed"] == "1"
+
+
 def test_ablation_variants_are_rows_of_the_ablation_table():
     from lift_nb.harness.registry import make_method
     from lift_nb.method.presets import ABLATIONS, build_config
