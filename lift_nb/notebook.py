@@ -162,12 +162,14 @@ def savefig(fig, name: str, caption: str | None = None, dpi: int = 110) -> Path:
 
 
 def save_table(rows: list[dict], name: str, caption: str | None = None, floatfmt: str = ".4g") -> Path:
-    """Write rows (dicts with the same keys) as out_dir/name.md (markdown) and name.csv; returns the .md."""
+    """Write rows (dicts) as out_dir/name.md (markdown) and name.csv; returns the .md.
+
+    The columns are every key of any row, in first-seen order; a row without a key leaves its cell empty."""
     import csv
 
     if not rows:
         raise ValueError("save_table needs at least one row")
-    keys = list(rows[0].keys())
+    keys = list(dict.fromkeys(k for r in rows for k in r))
 
     def fmt(v):
         return format(v, floatfmt) if isinstance(v, float) else ("" if v is None else str(v))
@@ -177,7 +179,7 @@ def save_table(rows: list[dict], name: str, caption: str | None = None, floatfmt
     path = out_dir() / f"{name}.md"
     path.write_text((f"{caption}\n\n" if caption else "") + "\n".join(md) + "\n")
     with open(out_dir() / f"{name}.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=keys)
+        w = csv.DictWriter(fh, fieldnames=keys, restval="")
         w.writeheader()
         w.writerows(rows)
     _record_caption(path.name, caption)

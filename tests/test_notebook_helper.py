@@ -75,3 +75,16 @@ def test_lab_command_as_root_and_not(monkeypatch):
     port = lab.free_port(18999)
     assert lab.port_is_free(port)
     assert lab.lab_url(port, "tok").startswith(f"http://127.0.0.1:{port}/lab/tree/notebooks/00_")
+
+
+def test_save_table_takes_every_rows_keys(monkeypatch, tmp_path):
+    import csv
+
+    monkeypatch.chdir(REPO)
+    nb.setup(tmp_path / "tables", interactive=False)
+    md = nb.save_table([{"a": 1, "b": 0.5}, {"a": 2, "c": "x"}], "t", caption="c")
+    lines = md.read_text().splitlines()
+    assert lines[2] == "| a | b | c |" and lines[4] == "| 1 | 0.5 |  |" and lines[5] == "| 2 |  | x |"
+    with open(tmp_path / "tables" / "t.csv") as fh:
+        got = list(csv.DictReader(fh))
+    assert got == [{"a": "1", "b": "0.5", "c": ""}, {"a": "2", "b": "", "c": "x"}]

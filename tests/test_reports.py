@@ -70,11 +70,16 @@ def test_index_lists_benchmark_tables_and_says_when_a_run_was_partial(project):
     (out / "bench").mkdir(parents=True)
     (out / "bench" / "bench_sensor.md").write_text("# Peer trackers on the suite\n\n| a |\n")
     (out / "rasterizer.md").write_text("intro\n## Rasterizer speed\n")
+    run_reports(out=out, notebooks_dir=project / "notebooks", params_dir=project / "params", log=lambda *_: None)
+    first = json.loads((out / "01_a" / "notebook_run.json").read_text())
     runs = run_reports(out=out, notebooks_dir=project / "notebooks", params_dir=project / "params",
                        only=["02"], log=lambda *_: None)
     assert [r.name for r in runs] == ["02_b"]
     index = (out / "README.md").read_text()
-    assert "the run of 02_b took" in index
+    assert "this run (of 02_b) took" in index
+    # the notebook not rerun keeps its own time, date and commit in the index
+    assert f"## 01_a — {first['seconds']:.0f} s, {first['utc']} at `{first['commit']}`" in index
+    assert json.loads((out / "01_a" / "notebook_run.json").read_text()) == first
     assert "[bench_sensor.md](bench/bench_sensor.md) — Peer trackers on the suite" in index
     assert "[rasterizer.md](rasterizer.md) — Rasterizer speed" in index
 
