@@ -234,11 +234,11 @@ def write_index_file(out: Path, runs: list[NotebookRun], total_seconds: float, s
              f"Indexed by `lift reports{' --smoke' if smoke else ''}` on {_now()} at commit `{_git_commit()}`; "
              f"{what} {total_seconds / 60:.1f} min on this machine. Each notebook's heading says how long "
              "it took, when it last ran and at which commit.", "",
-             "Notebooks 07 and 08 reuse the `lift bench` runs under `bench/runs/` when they are up to date "
-             "(finished runs are read, not tracked again); `bench/README.md` says how those were made and "
-             "what they cost.", "",
+             "Notebooks 07 and 08 reuse the `lift bench` runs under `bench/runs/`, and notebook 09 the drift "
+             "runs under `bench/drift/`, when they are up to date (finished runs are read, not tracked again); "
+             "`bench/README.md` says how those were made and what they cost.", "",
              "From a clean clone the full chain is `make data` (the synthetic suite, about 35 min), `make bench` "
-             "(the bench runs, about 2 h), then `make reports` (the time above), on 2 CPU cores; `make reports` "
+             "(the bench runs, about 2 h), then `make reports` (the notebooks' times below added up), on 2 CPU cores; `make reports` "
              "stops in one line naming the step that is missing (`data/README.md`).", ""]
     failed = [r for r in runs if not r.ok]
     if failed:
