@@ -171,6 +171,9 @@ class TrackingConfig(ConfigNode):
         pose_graph: loop edges between keyframes (full-density ICP) and the pose-graph optimisation
             of the keyframe poses: "auto" (on a depth sensor's points only), "always" or "never".
         loop_min_overlap: a loop edge is added when the direct registration overlaps at least this.
+        revisit_deg: a frame within this view change (degrees) of a keyframe other than the latest is
+            registered to that keyframe directly and its candidates ranked against it, not the model
+            (0: never).
         recover: re-register suspect frames globally against the keyframes, and mark frames lost.
         recovery_seeds: RANSAC seeds per keyframe in the re-registration.
         suspect_deg: a motion differing from the prediction by more than this (degrees) ...
@@ -191,6 +194,7 @@ class TrackingConfig(ConfigNode):
     model_gaussians: int = 8192
     pose_graph: str = "auto"
     loop_min_overlap: float = 0.5
+    revisit_deg: float = 5.0
     recover: bool = True
     recovery_seeds: int = 3
     suspect_deg: float = 30.0

@@ -11,6 +11,8 @@ Per frame:
    objective;
 4. **against the model** (``tracking.keyframes``): the fused object model is registered onto the
    frame from that pose, and the joint objective against the model picks between the two poses;
+   back within ``tracking.revisit_deg`` of an older keyframe's view, that keyframe is registered
+   onto the frame too and the candidates are ranked against it instead (design.md#revisits);
 5. **suspect frames** (low fitness, a loss jump, a motion far from the prediction) are re-registered
    globally (FPFH + RANSAC with several seeds) against the nearest keyframes and the model, the
    candidates ranked by the same objective; a frame still not overlapping the model is **lost**:
@@ -168,10 +170,24 @@ class LiftTracker:
             candidates = {"frame": pose, "model": self._register_model(curr, pose)}
             if tr.recover and (suspect or self.lost):
                 candidates.update(self._reregister(curr, predicted_pose))
-            inv = {name: np.linalg.inv(P) for name, P in candidates.items()}
-            chosen, terms = model_obj.rank(inv, photometric=self._photometric_ok(prediction))
+            photometric = self._photometric_ok(prediction)
+            older = self._revisited(pose)
+            if older is None:
+                inv = {name: np.linalg.inv(P) for name, P in candidates.items()}
+                chosen, terms = model_obj.rank(inv, photometric=photometric)
+            else:
+                # back at an older keyframe's view: that keyframe, seen the same way, is the reference
+                # and its own registration joins the candidates. Seen from (nearly) the same view its
+                # light-field depth errors are the frame's own, so geometry decides, as it does on exact
+                # depth (design.md#revisits)
+                kf = self.keyframes[older]
+                candidates[f"keyframe{kf.frame}"] = self._register_keyframe(curr, kf, pose)
+                ref_obj = self._objective_against(kf.model.cloud.points, None, curr, views)
+                into_kf = {name: kf.pose @ np.linalg.inv(P) for name, P in candidates.items()}
+                chosen, terms = ref_obj.rank(into_kf, photometric=False)
             pose = candidates[chosen]
-            info["model"] = {"chosen": chosen, "candidates": terms}
+            info["model"] = {"chosen": chosen, "candidates": terms,
+                             "against": "model" if older is None else f"keyframe{self.keyframes[older].frame}"}
             if cfg.refine.ray_translation_scale < 1:
                 # depth against the model, not the previous frame: no frame-to-frame accumulation along z
                 centre = pose[:3, :3] @ self.model.points.mean(0) + pose[:3, 3]
@@ -283,15 +299,21 @@ class LiftTracker:
 
     def _model_objective(self, curr: FrameModel, views) -> MotionObjective:
         """Objective of motions curr-camera → object frame (candidates are inv(pose))."""
+        return self._objective_against(self.model.points, self.model.gaussians, curr, views)
+
+    def _objective_against(self, points: np.ndarray, gaussians, curr: FrameModel, views) -> MotionObjective:
+        """Objective of motions from the current camera into a reference (the model's object frame, or
+        a keyframe's camera) holding `points` and `gaussians`; the photometric term on the current
+        frame's selection views."""
         cfg = self.config
         selection = None
-        with_g = cfg.gaussians.enabled and self.model.gaussians is not None and curr.gaussians is not None \
+        with_g = cfg.gaussians.enabled and gaussians is not None and curr.gaussians is not None \
             and views is not None and cfg.objective.selection_views > 0
         if with_g:
             sel = split_selection(views[1], cfg.objective.selection_views)[1]
             selection = None if sel is None else (sel, None)
-        return MotionObjective(curr.cloud.points, self.model.points, cfg.objective,
-                               curr.gaussians if selection else None, self.model.gaussians if selection else None,
+        return MotionObjective(curr.cloud.points, points, cfg.objective,
+                               curr.gaussians if selection else None, gaussians if selection else None,
                                selection, replace(cfg.refine, supervision="t"))
 
     def _register_model(self, curr: FrameModel, pose: np.ndarray) -> np.ndarray:
@@ -301,6 +323,24 @@ class LiftTracker:
         T, _ = multiscale_icp(self.model.points, curr.cloud.points, pose, curr.size, self.config.coarse.dense,
                               caches=(self.model_cache, curr.cache.setdefault("icp", {})))
         return T
+
+    def _revisited(self, pose: np.ndarray) -> int | None:
+        """Position of the keyframe, other than the latest, nearest in view to `pose` when within
+        ``tracking.revisit_deg``: the object is back at a view it has shown before; else None."""
+        deg = self.config.tracking.revisit_deg
+        if deg <= 0 or len(self.keyframes) < 2:
+            return None
+        i = nearest_keyframe(pose, self.keyframes, exclude=(len(self.keyframes) - 1,))
+        return i if i is not None and view_change_deg(pose, self.keyframes[i].pose) < deg else None
+
+    def _register_keyframe(self, curr: FrameModel, kf: Keyframe, pose: np.ndarray) -> np.ndarray:
+        """The keyframe's full cloud registered onto the frame's from `pose` (full-density ICP): a pose."""
+        from ..register.dense import multiscale_icp
+
+        T, _ = multiscale_icp(kf.model.cloud.points, curr.cloud.points, pose @ np.linalg.inv(kf.pose), curr.size,
+                              self.config.coarse.dense, caches=(kf.model.cache.setdefault("icp", {}),
+                                                                curr.cache.setdefault("icp", {})))
+        return T @ kf.pose
 
     def _reregister(self, curr: FrameModel, predicted_pose: np.ndarray) -> dict:
         """Global re-registration of the nearest keyframes onto the frame, several RANSAC seeds each,
