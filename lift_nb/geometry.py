@@ -45,6 +45,32 @@ def rigid_error(T: np.ndarray) -> float:
     return float(max(ortho, det, last))
 
 
+def nearest_rigid(T: np.ndarray) -> np.ndarray:
+    """The rigid transform nearest to T: its rotation block replaced by the nearest rotation in the
+    Frobenius norm (the orthogonal polar factor, U Vᵀ of its SVD, det +1), its translation kept.
+
+    Why: motions composed frame after frame, some from float32 optimisers, drift off SO(3) (about
+    1e-6 per frame measured on the suite); chained over 100 frames that reaches the 1e-4 at which a
+    logged pose is no longer accepted as rigid.
+
+    Args:
+        T: (..., 4, 4) near-rigid transforms.
+
+    Returns:
+        (..., 4, 4) float64 rigid transforms.
+    """
+    T = np.asarray(T, dtype=np.float64)
+    U, _, Vt = np.linalg.svd(T[..., :3, :3])
+    flip = np.where(np.linalg.det(U @ Vt) < 0, -1.0, 1.0)
+    U = U.copy()
+    U[..., :, 2] *= flip[..., None]
+    out = np.zeros(T.shape)
+    out[..., :3, :3] = U @ Vt
+    out[..., :3, 3] = T[..., :3, 3]
+    out[..., 3, 3] = 1.0
+    return out
+
+
 def check_rigid(T: np.ndarray, what: str, path=None, tol: float = 1e-4) -> np.ndarray:
     """Return T as float64 after checking it is a (stack of) finite rigid 4×4 transform(s).
 

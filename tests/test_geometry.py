@@ -135,3 +135,28 @@ def test_disparity_result_holds_the_cloud_it_reports(procedural):
     d = depth_point_cloud(lf)
     np.testing.assert_array_equal(d.points, unproject(d.pixels, lf.depth[d.pixels[:, 1], d.pixels[:, 0]], lf.K)
                                   .astype(np.float32))
+
+
+def test_nearest_rigid_is_the_polar_factor_and_keeps_rigid_transforms():
+    from scipy.linalg import sqrtm
+
+    from lift_nb.geometry import nearest_rigid, rigid_error, rotvec_to_matrix
+
+    rng = np.random.default_rng(3)
+    T = np.eye(4)
+    T[:3, :3] = rotvec_to_matrix(np.array([0.3, -0.2, 0.9]))
+    T[:3, 3] = [0.1, -0.05, 0.6]
+    np.testing.assert_allclose(nearest_rigid(T), T, atol=1e-14)  # rigid in, the same out
+    M = T.copy()
+    M[:3, :3] += 1e-4 * rng.standard_normal((3, 3))  # what a long float32 chain leaves
+    out = nearest_rigid(M)
+    assert rigid_error(M) > 1e-5 and rigid_error(out) < 1e-14
+    A = M[:3, :3]
+    polar = A @ np.linalg.inv(np.real(sqrtm(A.T @ A)))  # independent: A (AᵀA)^(-1/2)
+    np.testing.assert_allclose(out[:3, :3], polar, atol=1e-12)
+    np.testing.assert_array_equal(out[:3, 3], M[:3, 3])
+    stack = nearest_rigid(np.stack([M, T]))
+    assert stack.shape == (2, 4, 4) and rigid_error(stack) < 1e-14
+    reflect = T.copy()
+    reflect[:3, 2] *= -1  # det −1: the nearest rotation, not the reflection
+    assert np.linalg.det(nearest_rigid(reflect)[:3, :3]) > 0

@@ -34,7 +34,7 @@ import numpy as np
 import torch
 
 from ..errors import LiftDataError
-from ..geometry import rotation_angle_deg
+from ..geometry import nearest_rigid, rotation_angle_deg
 from ..lightfield import LightField
 from .config import LiftConfig
 from .keyframes import Keyframe, ObjectModel, information_matrix, nearest_keyframe, needs_keyframe, \
@@ -201,9 +201,10 @@ class LiftTracker:
                 flags.append("lost")
                 info["model"]["overlap"] = overlap
         flags += suspect
+        pose = nearest_rigid(pose)  # float32 refinements would otherwise drift the chain off SO(3)
         if "lost" in flags:
             self.lost += 1
-            pose = predicted_pose
+            pose = nearest_rigid(predicted_pose)
             self.motions.append(prediction)
             self.pose = pose
             # the last good frame stays the reference; the next frame tries again against the model

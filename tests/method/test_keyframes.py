@@ -297,3 +297,28 @@ def test_back_at_a_keyframes_view_the_frame_is_registered_to_that_keyframe():
     mm, deg = _err(pose, poses[4])
     assert planted[0] > 2.5 and planted[1] > 1.5  # the plant took
     assert mm < planted[0] / 3 and deg < planted[1] / 3, (mm, deg, planted, info["model"])
+
+
+def test_the_tracked_pose_stays_rigid_when_a_stage_returns_a_near_rigid_motion(sequence, monkeypatch):
+    """A float32 optimiser's motion is off SO(3) by ~1e-6; chained over a long sequence that grows
+    until a logged pose is refused on resume. The tracker hands on the nearest rigid pose."""
+    from lift_nb.geometry import rigid_error
+    from lift_nb.method import tracker as tracker_module
+
+    _, poses, lfs = sequence
+    real = tracker_module.coarse_motion
+
+    def sloppy(*args, **kw):
+        rel, info = real(*args, **kw)
+        rel = rel.copy()
+        rel[:3, :3] *= 1 + 1e-4  # a scaled rotation: rigid_error 2e-4
+        return rel, info
+
+    monkeypatch.setattr(tracker_module, "coarse_motion", sloppy)
+    tr = LiftTracker(build_config("fast", "full", {**TINY, "refine.steps": 0, "tracking.keyframes": False}))
+    tr.init(lfs[0], poses[0])
+    for i in (1, 2):
+        pose, _ = tr.step(lfs[i])
+        assert rigid_error(pose) < 1e-12 and rigid_error(tr.pose) < 1e-12
+        mm, deg = _err(pose, poses[i])
+        assert mm < 2 and deg < 1, (mm, deg)
