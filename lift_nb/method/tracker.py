@@ -171,7 +171,8 @@ class LiftTracker:
             if tr.recover and (suspect or self.lost):
                 candidates.update(self._reregister(curr, predicted_pose))
             photometric = self._photometric_ok(prediction)
-            older = self._revisited(pose)
+            # a suspect pose does not choose the reference: recovery is judged against the whole model
+            older = None if (suspect or self.lost) else self._revisited(pose)
             if older is None:
                 inv = {name: np.linalg.inv(P) for name, P in candidates.items()}
                 chosen, terms = model_obj.rank(inv, photometric=photometric)
@@ -325,22 +326,29 @@ class LiftTracker:
                               caches=(self.model_cache, curr.cache.setdefault("icp", {})))
         return T
 
-    def _revisited(self, pose: np.ndarray) -> int | None:
-        """Position of the keyframe, other than the latest, nearest in view to `pose` when within
-        ``tracking.revisit_deg``: the object is back at a view it has shown before; else None."""
-        deg = self.config.tracking.revisit_deg
-        if deg <= 0 or len(self.keyframes) < 2:
-            return None
+    def _nearest_older(self, pose: np.ndarray, within_deg: float) -> int | None:
+        """Position of the keyframe, other than the latest, nearest in view to `pose` when its view
+        differs by less than `within_deg`; else None. The latest is left out: it is where frame to
+        frame already registers from. An older one within the bound counts even when the latest is
+        nearer."""
         i = nearest_keyframe(pose, self.keyframes, exclude=(len(self.keyframes) - 1,))
-        return i if i is not None and view_change_deg(pose, self.keyframes[i].pose) < deg else None
+        return i if i is not None and view_change_deg(pose, self.keyframes[i].pose) < within_deg else None
+
+    def _revisited(self, pose: np.ndarray) -> int | None:
+        """The older keyframe `pose` is back at (within ``tracking.revisit_deg``), or None."""
+        deg = self.config.tracking.revisit_deg
+        return self._nearest_older(pose, deg) if deg > 0 and len(self.keyframes) >= 2 else None
+
+    def _icp(self, source: FrameModel, target: FrameModel, init: np.ndarray) -> tuple[np.ndarray, dict]:
+        """Full-density ICP of one frame's cloud onto another's from `init` (source → target camera)."""
+        from ..register.dense import multiscale_icp
+
+        return multiscale_icp(source.cloud.points, target.cloud.points, init, target.size, self.config.coarse.dense,
+                              caches=(source.cache.setdefault("icp", {}), target.cache.setdefault("icp", {})))
 
     def _register_keyframe(self, curr: FrameModel, kf: Keyframe, pose: np.ndarray) -> np.ndarray:
         """The keyframe's full cloud registered onto the frame's from `pose` (full-density ICP): a pose."""
-        from ..register.dense import multiscale_icp
-
-        T, _ = multiscale_icp(kf.model.cloud.points, curr.cloud.points, pose @ np.linalg.inv(kf.pose), curr.size,
-                              self.config.coarse.dense, caches=(kf.model.cache.setdefault("icp", {}),
-                                                                curr.cache.setdefault("icp", {})))
+        T, _ = self._icp(kf.model, curr, pose @ np.linalg.inv(kf.pose))
         return T @ kf.pose
 
     def _reregister(self, curr: FrameModel, predicted_pose: np.ndarray) -> dict:
@@ -386,8 +394,8 @@ class LiftTracker:
         if not add:
             return False
         kf = Keyframe(self.frame, self.pose.copy(), self._slim(curr))
-        older = nearest_keyframe(kf.pose, self.keyframes, exclude=(len(self.keyframes) - 1,))
-        if self._loops and older is not None and view_change_deg(kf.pose, self.keyframes[older].pose) < 3 * tr.keyframe_deg:
+        older = self._nearest_older(kf.pose, 3 * tr.keyframe_deg)
+        if self._loops and older is not None:
             loop = self._loop_edge(self.keyframes[older], kf)
             if loop is not None:
                 kf.loops.append((self.keyframes[older].frame, loop))
@@ -415,12 +423,7 @@ class LiftTracker:
     def _loop_edge(self, older: Keyframe, new: Keyframe) -> np.ndarray | None:
         """Direct registration older → new keyframe (full-density ICP from their current poses), kept
         when its fitness reaches tracking.loop_min_overlap."""
-        from ..register.dense import multiscale_icp
-
-        init = new.pose @ np.linalg.inv(older.pose)
-        T, reg = multiscale_icp(older.model.cloud.points, new.model.cloud.points, init, new.model.size,
-                                self.config.coarse.dense, caches=(older.model.cache.setdefault("icp", {}),
-                                                                  new.model.cache.setdefault("icp", {})))
+        T, reg = self._icp(older.model, new.model, new.pose @ np.linalg.inv(older.pose))
         return T if reg.get("ok") and reg.get("fitness", 0.0) >= self.config.tracking.loop_min_overlap else None
 
     def _optimise(self) -> dict:

@@ -275,28 +275,30 @@ def test_warm_started_gaussians_track_like_trained_ones(sequence):
 def test_back_at_a_keyframes_view_the_frame_is_registered_to_that_keyframe():
     """The box turns away (frame 2 becomes a keyframe) and comes back to frame 0's view. Before the
     last step a drift of 2° (about the object's origin) and 3 mm is planted in the tracker's pose:
-    frame 4 is within
-    tracking.revisit_deg of keyframe 0, is ranked against it, and the planted error comes back down."""
+    frame 4 is within tracking.revisit_deg of keyframe 0, is ranked against it, takes keyframe 0's
+    registration, and ends nearer the truth than the same track ranked against the model alone
+    (revisit_deg = 0), which also takes out most of the plant here (exact depth)."""
     scene = ProceduralScene(size=(80, 60), views=(5, 5), fov_deg=26)
-    out_and_back = [0.0, 0.12, 0.24, 0.12, 0.0]
     start = procedural_trajectory(1)[0]
-    poses = [_motion([0, a, 0], [0, 0, 0]) @ start for a in out_and_back]
+    poses = [_motion([0, a, 0], [0, 0, 0]) @ start for a in (0.0, 0.12, 0.24, 0.12, 0.0)]
     lfs = [scene.render(P) for P in poses]
-    tr = LiftTracker(build_config("fast", "full", {**TINY, "refine.steps": 0}))
-    tr.init(lfs[0], poses[0])
-    against = []
-    for i in (1, 2, 3):
-        _, info = tr.step(lfs[i])
-        against.append(info["model"]["against"])
-    assert [kf.frame for kf in tr.keyframes] == [0, 2] and against == ["model"] * 3
-    drift = _motion([0, np.radians(2), 0], [0.003, 0, 0])
-    tr.pose = tr.pose @ drift
-    planted = _err(tr.pose, poses[3])
-    pose, info = tr.step(lfs[4])
-    assert info["model"]["against"] == "keyframe0" and "keyframe0" in info["model"]["candidates"]
-    mm, deg = _err(pose, poses[4])
-    assert planted[0] > 2.5 and planted[1] > 1.5  # the plant took
-    assert mm < planted[0] / 3 and deg < planted[1] / 3, (mm, deg, planted, info["model"])
+    ends = {}
+    for revisit_deg in (5.0, 0.0):
+        tr = LiftTracker(build_config("fast", "full", {**TINY, "refine.steps": 0, "tracking.revisit_deg": revisit_deg}))
+        tr.init(lfs[0], poses[0])
+        against = [tr.step(lfs[i])[1]["model"]["against"] for i in (1, 2, 3)]
+        assert [kf.frame for kf in tr.keyframes] == [0, 2] and against == ["model"] * 3
+        tr.pose = tr.pose @ _motion([0, np.radians(2), 0], [0.003, 0, 0])
+        planted = _err(tr.pose, poses[3])
+        assert planted[0] > 2.5 and planted[1] > 1.5  # the plant took
+        pose, info = tr.step(lfs[4])
+        ends[revisit_deg] = (_err(pose, poses[4]), info["model"])
+    (mm, deg), model = ends[5.0]
+    assert model["against"] == "keyframe0" and model["chosen"] == "keyframe0", model
+    assert ends[0.0][1]["against"] == "model"
+    assert mm < planted[0] / 3 and deg < planted[1] / 3, (mm, deg, planted)
+    (mm_off, deg_off), _ = ends[0.0]
+    assert deg < deg_off / 3 and mm < mm_off, (mm, deg, mm_off, deg_off)
 
 
 def test_the_tracked_pose_stays_rigid_when_a_stage_returns_a_near_rigid_motion(sequence, monkeypatch):
