@@ -49,8 +49,8 @@ def nearest_rigid(T: np.ndarray) -> np.ndarray:
     """The rigid transform nearest to T: its rotation block replaced by the nearest rotation in the
     Frobenius norm (the orthogonal polar factor, U Vᵀ of its SVD, det +1), its translation kept.
 
-    Why: motions composed frame after frame, some from float32 optimisers, drift off SO(3) (about
-    1e-6 per frame measured on the suite); chained over 100 frames that reaches the 1e-4 at which a
+    Why: motions composed frame after frame, some from float32 optimisers, drift off SO(3); on
+    teabox_diffuse_long the chained pose was 1.1e-4 off by frame 90, past the 1e-4 at which a
     logged pose is no longer accepted as rigid.
 
     Args:

@@ -44,15 +44,9 @@ def lift_config(options: dict | None = None) -> tuple[LiftConfig, dict]:
     cfg = build_config(preset, ablation, options).resolved()
     # Only the overrides that change something are recorded, so that a run asked for with the preset's
     # own values (`points.source=lightfield`) is the same run, resumed and reused, as one asked without.
-    base, ours = build_config(preset, ablation, {}).resolved().to_dict(), cfg.to_dict()
-    changed = {k: str(v) for k, v in options.items() if _at(ours, k) != _at(base, k)}
+    base, ours = build_config(preset, ablation, {}).resolved().flat(), cfg.flat()
+    changed = {k: str(v) for k, v in options.items() if ours.get(k) != base.get(k)}
     return cfg, {"preset": preset, "ablation": ablation, "overrides": changed}
-
-
-def _at(tree: dict, path: str):
-    for part in path.split("."):
-        tree = tree.get(part) if isinstance(tree, dict) else None
-    return tree
 
 
 @register_method

@@ -394,8 +394,8 @@ class LiftTracker:
         if not add:
             return False
         kf = Keyframe(self.frame, self.pose.copy(), self._slim(curr))
-        older = self._nearest_older(kf.pose, 3 * tr.keyframe_deg)
-        if self._loops and older is not None:
+        older = self._nearest_older(kf.pose, 3 * tr.keyframe_deg) if self._loops else None
+        if older is not None:
             loop = self._loop_edge(self.keyframes[older], kf)
             if loop is not None:
                 kf.loops.append((self.keyframes[older].frame, loop))

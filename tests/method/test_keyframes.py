@@ -298,6 +298,8 @@ def test_back_at_a_keyframes_view_the_frame_is_registered_to_that_keyframe():
     assert ends[0.0][1]["against"] == "model"
     assert mm < planted[0] / 3 and deg < planted[1] / 3, (mm, deg, planted)
     (mm_off, deg_off), _ = ends[0.0]
+    # Measured over seeds 0-2, OMP_NUM_THREADS 1 and 2 (identical): with the revisit 0.003-0.012 mm /
+    # <2e-5°, against the model alone 0.031-0.079 mm / 0.033-0.29°.
     assert deg < deg_off / 3 and mm < mm_off, (mm, deg, mm_off, deg_off)
 
 
