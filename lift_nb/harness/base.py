@@ -157,6 +157,17 @@ class Method:
         """Small JSON-able state a resumed run needs besides the pose (logged as info["state"])."""
         return {}
 
+    def checkpoint(self) -> bytes | None:
+        """The method's whole state after its last frame, as bytes the run loop saves beside the log,
+        or None (the default: a resume then restarts from the logged pose, ``resume``). A method
+        that returns bytes must continue after ``restore`` exactly as it would have without the
+        interruption."""
+        return None
+
+    def restore(self, frame: Frame, blob: bytes) -> None:
+        """Continue after `frame` from the bytes ``checkpoint`` returned after it."""
+        raise NotImplementedError(f"method {self.name!r} saves no state")
+
     def resume(self, frame: Frame, pose: np.ndarray, last_rel: np.ndarray | None, state: dict | None = None) -> None:
         """Continue after `frame`, whose logged pose is `pose`, logged motion into it `last_rel`, and
         logged info["state"] `state`."""

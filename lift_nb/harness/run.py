@@ -10,8 +10,12 @@ and writes the result files of lift_nb.io.results into OUT:
     metrics.json     lift_nb.metrics.evaluate against object_poses/ with SEQ/object.ply
     results_bop.csv  BOP format (time = the method's seconds for the frame)
 
-A rerun of the same command resumes after the last logged frame: earlier frames are not recomputed;
-the method restarts from the logged pose and motion (Method.resume). A rerun with different settings
+A rerun of the same command resumes after the last logged frame: earlier frames are not recomputed.
+A method that saves its state (Method.checkpoint: the LiFT tracker's keyframes, model, motion prior)
+has it written to OUT/state/ after every frame, before the frame's record, and is restored from it, so
+its later poses are those of an uninterrupted run; any other method restarts from the logged pose and
+motion (Method.resume). run.json lists every resume ("resumes": after which frame, restored or
+restarted, when). A rerun with different settings
 is refused unless `overwrite` (start over in any case) or `restart_on_change` (start over only then).
 
 One writer per run folder: the run holds an exclusive lock on OUT/.lock (io.results.RunLock) from
@@ -111,6 +115,34 @@ def _read_run_json(path: Path) -> tuple[dict | None, str | None]:
 
 
 RESULT_FILES = ("frames.jsonl", "poses.npy", "poses.txt", "metrics.json", "results_bop.csv")
+STATE_DIR = "state"
+
+
+def _state_path(out: Path, frame: int) -> Path:
+    return out / STATE_DIR / f"after_{frame:06d}.pkl"
+
+
+def _save_state(out: Path, m: Method, frame: int) -> None:
+    """The method's state after `frame`, written atomically before that frame's record is logged;
+    the state of the frame before stays until the record is in (a kill between the two finds it)."""
+    from ..io.files import atomic_path
+
+    blob = m.checkpoint()
+    if blob is None:
+        return
+    path = _state_path(out, frame)
+    path.parent.mkdir(exist_ok=True)
+    with atomic_path(path, "tracker state") as tmp:
+        tmp.write_bytes(blob)
+
+
+def _drop_states(out: Path, keep: int | None) -> None:
+    """Remove the saved states other than the one after frame `keep` (all with None)."""
+    folder = out / STATE_DIR
+    if folder.is_dir():
+        for f in folder.glob("after_*.pkl"):
+            if keep is None or f != _state_path(out, keep):
+                f.unlink(missing_ok=True)
 
 
 def track_sequence(seq_path, out, method: str | Method = "icp", options: dict | None = None,
@@ -159,7 +191,7 @@ def _track_locked(seq, out: Path, m: Method, depth_source: str, init_pose, max_f
     records, n_lines, clean_end, damage = flog.scan()
     old, run_json_problem = _read_run_json(run_json)
     if old is not None:
-        same = {k: v for k, v in old.items() if k not in ("state", "updated", "settings_hash")} == canon
+        same = {k: v for k, v in old.items() if k not in ("state", "updated", "settings_hash", "resumes")} == canon
         theirs = f"{old.get('method')}, depth {old.get('depth_source')}, {old.get('sequence')}"
     elif records:  # run.json missing or cut short beside logged frames: the frames say whose they are
         same = records[0].get("settings_hash") == digest
@@ -177,7 +209,9 @@ def _track_locked(seq, out: Path, m: Method, depth_source: str, init_pose, max_f
                                 out)
         for f in RESULT_FILES:
             (out / f).unlink(missing_ok=True)
+        _drop_states(out, None)
         records, n_lines, clean_end, damage = [], 0, True, None
+        old = None
     if init_pose is None and seq.obj_to_cam is not None:
         init_pose = seq.obj_to_cam[0]
     if init_pose is None and not m.defines_object_frame:
@@ -197,8 +231,9 @@ def _track_locked(seq, out: Path, m: Method, depth_source: str, init_pose, max_f
             say(f"{flog.path}: {why}; kept the first {k} frames, the rest is recomputed")
         flog.rewrite(records[:k])  # drop a record cut short by an interruption (and anything after it)
     records = records[:k]
+    resumes = list((old or {}).get("resumes") or []) if k else []
     write_json(run_json, {**settings, "settings_hash": digest, "state": "running" if k < n else "complete",
-                          "updated": time.time()}, "run.json")
+                          "updated": time.time(), "resumes": resumes}, "run.json")
     stop = n if max_frames is None else min(n, max(int(max_frames), 1))
     computed = 0
 
@@ -218,6 +253,7 @@ def _track_locked(seq, out: Path, m: Method, depth_source: str, init_pose, max_f
             t0, c0 = time.perf_counter(), time.process_time()
             info = m.init(fr, init_pose) or {}
             dt, dc = time.perf_counter() - t0, time.process_time() - c0
+            _save_state(out, m, 0)
             if init_pose is None:  # the method defined the object frame on frame 0 (Method.defines_object_frame)
                 init_pose = check_rigid(np.array(info["init_pose"]), "initial pose defined by the method")
                 say("frame 0 defines the object frame (no initial pose and no object_poses/): origin at the "
@@ -225,28 +261,30 @@ def _track_locked(seq, out: Path, m: Method, depth_source: str, init_pose, max_f
             rec = {"frame": 0, "pose": _pose16(init_pose), "rel": None, "step_s": dt, "step_cpu_s": dc,
                    "load_s": t_load, "time": time.time(), "settings_hash": digest, "info": info}
             flog.append(rec)
+            _drop_states(out, 0)
             records.append(rec)
             computed += 1
             k = 1
             say(f"frame 0/{n}: init in {dt:.2f} s")
         else:
-            fr, _ = load(k - 1)
-            last = records[-1]
-            m.resume(fr, np.array(last["pose"]).reshape(4, 4),
-                     None if last.get("rel") is None else np.array(last["rel"]).reshape(4, 4),
-                     (last.get("info") or {}).get("state"))
-            say(f"resuming after frame {k - 1}")
+            how = _resume(out, m, load(k - 1)[0], records[-1])
+            resumes.append({"after_frame": k - 1, "how": how, "time": time.time()})
+            write_json(run_json, {**settings, "settings_hash": digest, "state": "running", "updated": time.time(),
+                                  "resumes": resumes}, "run.json")
+            say(f"resuming after frame {k - 1} ({how})")
         for i in range(k, stop):
             fr, t_load = load(i)
             t0, c0 = time.perf_counter(), time.process_time()
             pose, info = m.step(fr)
             dt, dc = time.perf_counter() - t0, time.process_time() - c0
             pose = check_rigid(pose, f"pose returned by {m.name} for frame {i}", tol=1e-3)
+            _save_state(out, m, i)
             prev = np.array(records[-1]["pose"]).reshape(4, 4)
             rel = pose @ np.linalg.inv(prev)
             rec = {"frame": i, "pose": _pose16(pose), "rel": _pose16(rel), "step_s": dt, "step_cpu_s": dc,
                    "load_s": t_load, "time": time.time(), "settings_hash": digest, "info": info or {}}
             flog.append(rec)
+            _drop_states(out, i)
             records.append(rec)
             computed += 1
             why = untracked_reasons(info)
@@ -261,8 +299,24 @@ def _track_locked(seq, out: Path, m: Method, depth_source: str, init_pose, max_f
     poses = np.stack([np.array(r["pose"]).reshape(4, 4) for r in records]) if records else np.zeros((0, 4, 4))
     metrics = _finish(out, seq, poses, records, settings, points) if complete else None
     write_json(run_json, {**settings, "settings_hash": digest, "state": "complete" if complete else "running",
-                          "updated": time.time()}, "run.json")
+                          "updated": time.time(), "resumes": resumes}, "run.json")
     return RunResult(out, poses, metrics, computed, complete, records, untracked)
+
+
+def _resume(out: Path, m: Method, frame: Frame, last: dict) -> str:
+    """Restart `m` after the last logged frame: from its saved state when there is one ("restored"),
+    else from the logged pose and motion ("restarted")."""
+    path = _state_path(out, last["frame"])
+    if path.is_file():
+        try:
+            m.restore(frame, path.read_bytes())
+            return "restored"
+        except LiftDataError:
+            pass  # not this version's state: start from the logged pose, as a method without one does
+    m.resume(frame, np.array(last["pose"]).reshape(4, 4),
+             None if last.get("rel") is None else np.array(last["rel"]).reshape(4, 4),
+             (last.get("info") or {}).get("state"))
+    return "restarted"
 
 
 def _finish(out: Path, seq, poses: np.ndarray, records: list, settings: dict, points=None) -> dict | None:

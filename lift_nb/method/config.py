@@ -6,8 +6,10 @@
     coarse      → FPFH + RANSAC + colored ICP, and the motion hypotheses ranked against each other
     refine      → photometric pose refinement in se(3)
     objective   → the joint objective that chooses between motions (and gates the refinement)
-    tracking    → what carries over between frames: the motion prior, keyframes, the object model,
-                  the pose graph and the recovery from failures
+    track       → pose-only refinement of a frame against the object model (tracking.mode "model")
+    mapping     → what a keyframe adds to the object model and how the model is optimised
+    tracking    → what carries over between frames: the reference a frame is tracked against, the
+                  motion prior, keyframes, the object model, the pose graph and the recovery
 
 The defaults of this tree are the ``fast`` preset; ``paper`` and the ablations are rows of overrides
 in :mod:`lift_nb.method.presets`. Every setting has a dotted path (``refine.views_per_step``), shown
@@ -28,14 +30,17 @@ from ..disparity import PointCloudConfig, StructureTensorConfig
 from ..errors import LiftDataError
 from ..fitting.config import GaussiansConfig, SHInitConfig, TrainConfig
 from ..refine import RefineConfig
+from ..refine.model_pose import TrackRefineConfig
 from ..register import RegistrationConfig
 from ..register.dense import DenseIcpConfig
 from ..segment.foundation import FoundationConfig
 from ..segment.lf_grabcut import LFGrabCutConfig
+from .mapping import MappingConfig
 from .objective import ObjectiveConfig
 
 HYPOTHESES = ("prediction", "centroid", "local", "global", "dense")  # coarse motion hypotheses (pipeline.coarse_motion)
 SEGMENTATIONS = ("auto", "gt", "lf-grabcut", "foundation")
+TRACKING_MODES = ("model", "frame")  # tracker.py: against the object model, or frame-to-frame splats
 POINT_SOURCES = ("lightfield", "sensor")
 
 
@@ -157,6 +162,11 @@ class TrackingConfig(ConfigNode):
     """What carries over from frame to frame (lift_nb/method/tracker.py, keyframes.py).
 
     Attributes:
+        mode: "model" (each frame's pose is tracked against the object model: registration of its
+            points and a pose-only render of the model's Gaussians into its views; Gaussians are
+            trained only at keyframes) or "frame" (every frame gets its own Gaussians, registered
+            and refined frame to frame, then checked against the model: the tracker of the paper,
+            with keyframes on top when ``keyframes``). Why: design.md#tracking-and-mapping.
         constant_velocity: predict each frame's motion from the previous ones (the start of the
             registrations and one of the hypotheses); False: predict no motion.
         velocity_frames: the prediction is the mean motion (in se(3)) of this many last frames.
@@ -184,6 +194,7 @@ class TrackingConfig(ConfigNode):
             rendered at the predicted pose (not the previous frame's masks).
     """
 
+    mode: str = "model"
     constant_velocity: bool = True
     velocity_frames: int = 1
     keyframes: bool = True
@@ -204,6 +215,9 @@ class TrackingConfig(ConfigNode):
     silhouette_prompt: bool = True
 
     def check(self) -> None:
+        one_of("tracking.mode", self.mode, TRACKING_MODES)
+        if self.mode == "model" and not self.keyframes:
+            raise LiftDataError("tracking.mode 'model' tracks against the keyframes' model: it needs tracking.keyframes")
         one_of("tracking.pose_graph", self.pose_graph, ("auto", "always", "never"))
         if self.velocity_frames < 1 or self.max_keyframes < 2 or self.recovery_seeds < 1:
             raise LiftDataError("tracking.velocity_frames and recovery_seeds must be >= 1, max_keyframes >= 2")
@@ -224,6 +238,8 @@ class LiftConfig(ConfigNode):
         coarse: :class:`CoarseConfig`.
         refine: :class:`lift_nb.refine.RefineConfig`.
         objective: :class:`lift_nb.method.objective.ObjectiveConfig`.
+        track: :class:`lift_nb.refine.model_pose.TrackRefineConfig`.
+        mapping: :class:`lift_nb.method.mapping.MappingConfig`.
         tracking: :class:`TrackingConfig`.
     """
 
@@ -234,6 +250,8 @@ class LiftConfig(ConfigNode):
     coarse: CoarseConfig = field(default_factory=CoarseConfig)
     refine: RefineConfig = field(default_factory=_fast_refine)
     objective: ObjectiveConfig = field(default_factory=ObjectiveConfig)
+    track: TrackRefineConfig = field(default_factory=TrackRefineConfig)
+    mapping: MappingConfig = field(default_factory=MappingConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     _resolved: bool = field(default=False, repr=False, compare=False)  # runtime state, not a setting
 
@@ -249,13 +267,6 @@ class LiftConfig(ConfigNode):
         out._resolved = True
         return out
 
-    @staticmethod
-    def from_overrides(overrides: dict | None = None, preset: str = "fast", ablation: str = "full") -> "LiftConfig":
-        """A preset, an ablation and dotted overrides (e.g. ``{"refine.views_per_step": 4}``)."""
-        from .presets import build_config
-
-        return build_config(preset, ablation, overrides)
-
 
 __all__ = ["LiftConfig", "SegmentConfig", "PointsConfig", "CoarseConfig", "TrackingConfig", "HYPOTHESES",
-           "SEGMENTATIONS", "POINT_SOURCES"]
+           "SEGMENTATIONS", "POINT_SOURCES", "TRACKING_MODES"]

@@ -52,16 +52,16 @@ def view_change_deg(pose_a: np.ndarray, pose_b: np.ndarray) -> float:
 
 @dataclass
 class Keyframe:
-    """One keyframe: frame index, pose (obj_to_cam, (4, 4)), its FrameModel (cloud, Gaussians and
-    crop views), the odometry (chained frame-to-frame motion) from the previous keyframe, and
-    whether the pose graph may move it."""
+    """One keyframe: frame index, pose (obj_to_cam, (4, 4)), its FrameModel (cloud and Gaussians),
+    the loop edges to older keyframes, and, while it is in the mapping window, a few of its subviews
+    (lift_nb.views.ViewSet, mapping.keyframe_views) the model is optimised on. The first keyframe's
+    pose is the given first pose: the pose graph holds it."""
 
     frame: int
     pose: np.ndarray
     model: object
-    odometry: np.ndarray | None = None
-    fixed: bool = False
-    loops: list = field(default_factory=list)  # [(older keyframe position, (4, 4) motion older → this)]
+    loops: list = field(default_factory=list)  # [(older keyframe frame index, (4, 4) motion older → this)]
+    views: object = None
 
 
 def frontal_confidence(points_cam: np.ndarray) -> np.ndarray:

@@ -99,10 +99,24 @@ class LiftMethod(Method):
     def set_velocity(self, rel: np.ndarray) -> None:
         self.tracker.last_rel = np.asarray(rel, dtype=np.float64)
 
+    def checkpoint(self) -> bytes:
+        from .state import dumps
+
+        return dumps(self.tracker.state)
+
+    def restore(self, frame: Frame, blob: bytes) -> None:
+        from .state import loads
+
+        self.tracker = LiftTracker(self.config, step_bar=self.step_bar)
+        self.tracker.state = loads(blob, frame.lightfield())
+
 
 for _ablation in ABLATIONS:
     if _ablation != "full":
         register_variant(f"lift-{_ablation}", "lift", {"ablation": _ablation}, ABLATION_HELP[_ablation])
+register_variant("lift-frame-to-frame", "lift", {"tracking.mode": "frame"},
+                 "LiFT with every frame's own Gaussians registered and refined frame to frame, then checked "
+                 "against the keyframes' model (the tracker before tracking against the model)")
 register_variant("lift+depth", "lift", {"points.source": "sensor"},
                  "LiFT on a depth sensor's points: the full method (Gaussians, refinement, keyframes) on the "
                  "depth maps of --depth-source (the RGB-D setting of the peers)")

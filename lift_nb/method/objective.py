@@ -92,10 +92,13 @@ class MotionObjective:
         ref_gaussians, curr_gaussians: the two frames' Gaussians, or None (no photometric term).
         selection: (reference views, current views) fixed selection views, or None.
         refine_config: the refinement settings (loss weights, supervision, backend).
+        photometric_fn: instead of the joint render of two Gaussian sets, any f(motion) -> loss
+            (e.g. the object model rendered into the frame's selection views,
+            lift_nb.refine.model_pose.model_loss), or None.
     """
 
     def __init__(self, ref_points: np.ndarray, curr_points: np.ndarray, config: ObjectiveConfig,
-                 ref_gaussians=None, curr_gaussians=None, selection=None, refine_config=None):
+                 ref_gaussians=None, curr_gaussians=None, selection=None, refine_config=None, photometric_fn=None):
         ref = np.asarray(ref_points, dtype=np.float64)
         if len(ref) < 10 or len(curr_points) < 10:
             raise LiftDataError(f"the objective needs at least 10 points per frame, got {len(ref)} and "
@@ -106,7 +109,9 @@ class MotionObjective:
         self.size = bounding_box_diagonal(ref, trim_percent=5)
         self.tau = config.truncation * self.size
         self.config = config
-        self.photometric = ref_gaussians is not None and curr_gaussians is not None and selection is not None
+        self.photometric = photometric_fn is not None or (ref_gaussians is not None and curr_gaussians is not None
+                                                          and selection is not None)
+        self.photometric_fn = photometric_fn
         self.gaussians = (ref_gaussians, curr_gaussians)
         self.selection = selection
         self.refine_config = refine_config
@@ -119,7 +124,9 @@ class MotionObjective:
         if key not in self._cache:
             geo = point_to_plane_residual(self.source, self.surface, rel, self.tau)
             photo = None
-            if self.photometric:
+            if self.photometric_fn is not None:
+                photo = float(self.photometric_fn(rel))
+            elif self.photometric:
                 photo = joint_loss(*self.gaussians, *self.selection, rel, self.refine_config)
             self._cache[key] = {"geometric": geo["rms"], "overlap": geo["overlap"], "photometric": photo}
         return self._cache[key]
@@ -183,6 +190,17 @@ class MotionObjective:
         else:
             best = min(terms, key=lambda n: terms[n]["geometric"])
         return best, terms
+
+    def rank_poses(self, poses: dict[str, np.ndarray], reference_pose: np.ndarray | None = None,
+                   photometric: bool = True) -> tuple[str, dict]:
+        """:meth:`rank` of candidate *poses* (obj_to_cam) of the current frame against a reference.
+
+        The motion scored is the one taking the current camera's points into the reference:
+        ``reference_pose · inv(P)``, with `reference_pose` the reference camera's obj_to_cam (a
+        keyframe's pose), or None for a reference in the object frame (the model).
+        """
+        into = np.eye(4) if reference_pose is None else np.asarray(reference_pose, dtype=np.float64)
+        return self.rank({name: into @ np.linalg.inv(P) for name, P in poses.items()}, photometric=photometric)
 
 
 __all__ = ["ObjectiveConfig", "MotionObjective", "split_selection", "spread_rows"]

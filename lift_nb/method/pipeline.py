@@ -33,8 +33,10 @@ from ..geometry import rotation_angle_deg
 from ..lightfield import LightField
 from ..refine import joint_loss, refine_relative_pose
 from ..register import RegistrationResult, register_point_clouds
+from ..timing import stage, timed
 from ..views import ViewSet, object_box
 from .config import LiftConfig
+from .objective import spread_rows
 
 
 # --- one frame ----------------------------------------------------------------------------------------
@@ -91,6 +93,7 @@ def _is_plain(v) -> bool:
     return isinstance(v, (list, tuple)) and len(v) <= 256 and all(_is_plain(x) for x in v)
 
 
+@timed("segment")
 def segment_frame(ctx: FrameContext, previous_masks: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
     """Masks in every subview (node ``segment``); ``ctx.lf`` then carries them.
 
@@ -137,6 +140,7 @@ def segment_frame(ctx: FrameContext, previous_masks: np.ndarray | None = None) -
     return masks, info
 
 
+@timed("points")
 def frame_points(ctx: FrameContext) -> tuple[PointCloud, dict]:
     """The object's coloured point cloud in the centre camera frame (node ``points``).
 
@@ -204,7 +208,8 @@ def frame_gaussians(ctx: FrameContext, cloud: PointCloud) -> tuple[GaussianFit, 
         raise LiftDataError("gaussians.enabled is false: this configuration builds no Gaussians")
     t0 = time.perf_counter()
     train_views, held = split_views(lf, cfg.train.n_heldout)
-    init = init_gaussians(lf, lf.masks[lf.centre_index], cloud, cfg.init, views=train_views if len(held) else None)
+    with stage("sh_init"):
+        init = init_gaussians(lf, lf.masks[lf.centre_index], cloud, cfg.init, views=train_views if len(held) else None)
     g = init.gaussians
     if not cfg.sh_init:  # colourless, also for registration on the initial centres (no SH-fit colour leaks)
         g = Gaussians(g.means, g.quats, g.log_scales, g.opacity_logits, torch.zeros_like(g.sh))
@@ -218,7 +223,8 @@ def frame_gaussians(ctx: FrameContext, cloud: PointCloud) -> tuple[GaussianFit, 
     if cfg.train.steps > 0:
         bar = ctx.step_bar("training", cfg.train.steps) if ctx.step_bar is not None else None
         try:
-            res = train_gaussians(lf, g, cfg.train, callback=None if bar is None else lambda *_: bar.update(1))
+            with stage("train"):
+                res = train_gaussians(lf, g, cfg.train, callback=None if bar is None else lambda *_: bar.update(1))
         finally:
             if bar is not None:
                 bar.close()
@@ -351,6 +357,7 @@ def build_frame_model(lf: LightField, config: LiftConfig, previous_masks: np.nda
 
 
 # --- one motion ------------------------------------------------------------------------------------------
+@timed("views")
 def motion_views(prev: FrameModel, curr: FrameModel, config: LiftConfig) -> tuple[ViewSet, ViewSet]:
     """Both frames' subviews cropped to the union of the two object boxes, at ``refine.max_side``."""
     box = object_box([prev.masks, curr.masks])
@@ -360,9 +367,7 @@ def motion_views(prev: FrameModel, curr: FrameModel, config: LiftConfig) -> tupl
 
 def _spread_subset(views: ViewSet, n: int | None) -> ViewSet:
     """n views evenly spread over the flat view order (all when n is None or ≥ the count)."""
-    if n is None or n >= len(views):
-        return views
-    return views.subset(np.unique(np.linspace(0, len(views) - 1, n).round().astype(np.int64)))
+    return views if n is None or n >= len(views) else views.subset(spread_rows(len(views), n))
 
 
 def _better(a: RegistrationResult, b: RegistrationResult) -> bool:
@@ -404,11 +409,31 @@ def motion_hypotheses(prev: FrameModel, curr: FrameModel, prediction: np.ndarray
 
 def dense_motion(ref: FrameModel, curr: FrameModel, init: np.ndarray, config: LiftConfig) -> np.ndarray:
     """Multi-scale point-to-plane ICP of ref's full cloud onto curr's, from `init` (4, 4)."""
+    return register_to_reference(curr, ref.cloud.points, init, config, ref.cache.setdefault("icp", {}), ref.size)[0]
+
+
+@timed("icp")
+def register_to_reference(curr: FrameModel, reference_points: np.ndarray, init: np.ndarray, config: LiftConfig,
+                          reference_cache: dict | None = None, size: float | None = None) -> tuple[np.ndarray, dict]:
+    """A reference's points registered onto the frame's full-density cloud from `init`: the one ICP of
+    the tracker (multi-scale point-to-plane, lift_nb.register.dense, node ``coarse.dense``).
+
+    Args:
+        curr: the frame.
+        reference_points: (N, 3) float64 points of the reference (the model in the object frame, a
+            keyframe's or the previous frame's cloud in its camera frame), metres.
+        init: (4, 4) reference → frame camera to start from: for the model, a pose (obj_to_cam).
+        config: the config tree.
+        reference_cache: the reference's dict for its downsampled clouds (kept between calls), or None.
+        size: the object's size (sets the voxels; default: the frame's).
+
+    Returns:
+        ((4, 4) reference → frame camera, info with "fitness", "inlier_rmse", "ok").
+    """
     from ..register.dense import multiscale_icp
 
-    T, _info = multiscale_icp(ref.cloud.points, curr.cloud.points, init, ref.size, config.coarse.dense,
-                              caches=(ref.cache.setdefault("icp", {}), curr.cache.setdefault("icp", {})))
-    return T
+    return multiscale_icp(reference_points, curr.cloud.points, init, curr.size if size is None else size,
+                          config.coarse.dense, caches=(reference_cache, curr.cache.setdefault("icp", {})))
 
 
 def motion_objective(ref: FrameModel, curr: FrameModel, config: LiftConfig,
@@ -429,6 +454,7 @@ def motion_objective(ref: FrameModel, curr: FrameModel, config: LiftConfig,
                            selection, config.refine)
 
 
+@timed("register")
 def coarse_motion(prev: FrameModel, curr: FrameModel, prediction: np.ndarray, config: LiftConfig,
                   views: tuple[ViewSet, ViewSet] | None = None, objective=None) -> tuple[np.ndarray, dict]:
     """Frame-t → t+1 motion from registering the two frames' points, checked photometrically (node ``coarse``).
@@ -487,6 +513,7 @@ def coarse_motion(prev: FrameModel, curr: FrameModel, prediction: np.ndarray, co
     return motion, info
 
 
+@timed("refine")
 def refine_motion(prev: FrameModel, curr: FrameModel, rel_coarse: np.ndarray, config: LiftConfig,
                   views: tuple[ViewSet, ViewSet] | None = None, step_bar=None,
                   objective=None) -> tuple[np.ndarray, dict]:
@@ -533,4 +560,4 @@ def refine_motion(prev: FrameModel, curr: FrameModel, rel_coarse: np.ndarray, co
 
 __all__ = ["FrameContext", "FrameModel", "GaussianFit", "segment_frame", "frame_points", "frame_gaussians",
            "build_frame_model", "motion_views", "motion_hypotheses", "coarse_motion", "refine_motion", "dense_motion",
-           "motion_objective"]
+           "motion_objective", "register_to_reference"]

@@ -15,6 +15,7 @@ Every command with ``--preset`` / ``--ablation`` (``lift track``, ``lift splat``
 from __future__ import annotations
 
 from ..errors import LiftDataError
+from ..refine import RefineConfig
 from .config import LiftConfig
 
 # The paper's compute budget: 1000 training steps on every subview at full resolution, 400 refinement
@@ -27,7 +28,7 @@ PAPER_BUDGET: dict = {
     "gaussians.train.max_side": None,
     "gaussians.train.eval_every": 100,
     "coarse.selection_views": None,
-    "refine.steps": 400,
+    "refine.steps": RefineConfig().steps,  # the stage's own default is the paper's 400
     "refine.views_per_step": None,
     "refine.max_side": None,
 }
@@ -43,7 +44,8 @@ DEPARTURES: dict[str, tuple[dict, dict]] = {
     "gated-refinement": ({"objective.selection_views": 0, "objective.gate_refinement": False},
                          {"objective.selection_views": 8, "objective.gate_refinement": True}),
     "depth-from-geometry": ({"refine.ray_translation_scale": 1.0}, {"refine.ray_translation_scale": 0.0}),
-    "keyframes": ({"tracking.keyframes": False}, {"tracking.keyframes": True}),
+    "keyframes": ({"tracking.keyframes": False, "tracking.mode": "frame"},
+                  {"tracking.keyframes": True, "tracking.mode": "model"}),
     "both-frame-supervision": ({"refine.supervision": "t"}, {"refine.supervision": "both"}),
     "translation-rate": ({"refine.translation_lr_scale": 0.1}, {"refine.translation_lr_scale": 0.3}),
     "unpenalised-dc-ridge": ({"gaussians.init.dc_ridge_weight": 1.0, "gaussians.init.ridge_lambda": 1e-4},

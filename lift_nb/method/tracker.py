@@ -1,34 +1,39 @@
 """The LiFT-6DoF tracker: the per-frame pipeline (lift_nb.method.pipeline) run over a sequence, from
 the given first pose (paper §3, Fig. 2), with what the paper leaves for future work on top.
 
-Per frame:
+Every frame goes through five named phases (:meth:`LiftTracker.step`):
 
 1. **predict** the motion from the last ``tracking.velocity_frames`` motions (constant velocity);
-2. **segment** with the model's silhouette at the predicted pose as the prior (silhouette.py); a
-   segmentation that fails falls back to that silhouette;
-3. **frame to frame**: coarse hypotheses (registrations, full-density ICP, the prediction) ranked by
-   the joint objective (objective.py), then photometric refinement, kept only when it lowers the
-   objective;
-4. **against the model** (``tracking.keyframes``): the fused object model is registered onto the
-   frame from that pose, and the joint objective against the model picks between the two poses;
-   back within ``tracking.revisit_deg`` of an older keyframe's view, that keyframe is registered
-   onto the frame too and the candidates are ranked against it instead (design.md#revisits);
-5. **suspect frames** (low fitness, a loss jump, a motion far from the prediction) are re-registered
-   globally (FPFH + RANSAC with several seeds) against the nearest keyframes and the model, the
-   candidates ranked by the same objective; a frame still not overlapping the model is **lost**:
-   its pose is the prediction, it is flagged ``lost`` and the next frame tries again against the
-   model;
-6. **keyframes**: a frame seen from a new view or showing new surface becomes one; a loop edge to
-   the older keyframe nearest in view feeds the pose graph, whose optimised poses rebuild the model.
+2. **observe**: segment (the model's silhouette at the predicted pose is the prior; a failed or
+   implausible segmentation falls back to it) and the object's points; in ``tracking.mode "frame"``
+   also the frame's own Gaussians;
+3. **track**: candidate poses against the references —
+   * ``"model"`` (the default): the object model registered onto the frame's points from the
+     prediction, the previous frame's cloud registered likewise, and the prediction itself;
+   * ``"frame"`` (the paper's route, with keyframes on top): coarse hypotheses ranked by the joint
+     objective, then the photometric refinement of the two frames' splats; then the model
+     registered onto the frame from that pose;
+   * suspect frames (low fitness, a loss jump, a motion far from the prediction) add a global
+     re-registration against the nearest keyframes;
+4. **decide**: one objective (objective.py) ranks the candidates against the reference — the
+   object model, or the older keyframe whose view the frame is back at (design.md#revisits); in
+   mode "model" the winner is refined by rendering the model's Gaussians into the frame's views
+   (pose only, lift_nb.refine.model_pose), kept only when the objective prefers it; the depth along
+   the viewing ray is re-fitted against the model; a frame that does not overlap the model is
+   **lost** (its pose is the prediction);
+5. **map**: a frame seen from a new view or showing new surface becomes a keyframe; in mode
+   "model" it is only then that it gets Gaussians (SH init + training), and the model is fused anew
+   and optimised on a window of keyframes' views (mapping.py). A loop edge to the older keyframe
+   nearest in view feeds the pose graph (sensor points).
 
-`LiftTracker` keeps the state; every computation is a function of pipeline.py, objective.py,
-keyframes.py or silhouette.py. Why each step and its thresholds: lift_nb/method/design.md#keyframes.
+The tracker's whole state is one :class:`TrackerState` (state.py saves and restores it, so that a
+resumed run continues exactly as an uninterrupted one). Stage times come from lift_nb.timing.
+Why each step and its thresholds: lift_nb/method/design.md#tracking-and-mapping and #keyframes.
 """
 
 from __future__ import annotations
 
-import time
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import torch
@@ -36,11 +41,14 @@ import torch
 from ..errors import LiftDataError
 from ..geometry import nearest_rigid, rotation_angle_deg
 from ..lightfield import LightField
+from ..timing import StageClock, stage
+from ..views import ViewSet, object_box
 from .config import LiftConfig
 from .keyframes import Keyframe, ObjectModel, information_matrix, nearest_keyframe, needs_keyframe, \
     optimise_pose_graph, view_change_deg
 from .objective import MotionObjective, split_selection
-from .pipeline import FrameModel, build_frame_model, coarse_motion, motion_objective, motion_views, refine_motion
+from .pipeline import FrameContext, FrameModel, build_frame_model, coarse_motion, frame_gaussians, motion_objective, \
+    motion_views, refine_motion, register_to_reference
 from .silhouette import project_silhouette
 
 LOSS_JUMP = 1.5  # refinement loss above this × the previous frame's is a failure sign (design.md#failure-flags)
@@ -66,6 +74,58 @@ def _centroid_pose(cloud_points: np.ndarray) -> np.ndarray:
     return P
 
 
+@dataclass
+class TrackerState:
+    """Everything the tracker carries from one frame to the next (state.py saves it).
+
+    Attributes:
+        frame: index of the last frame done.
+        pose: (4, 4) its obj_to_cam.
+        motions: the last motions (centre camera frame), newest last: the velocity.
+        last_loss: the previous frame's refinement loss (the loss-jump sign), or None.
+        lost: frames lost in a row.
+        prev: the last frame that was tracked (its model: cloud, masks, Gaussians in mode "frame").
+        keyframes: the keyframes, oldest first.
+        model: the object model fused from them, or None.
+    """
+
+    frame: int = 0
+    pose: np.ndarray | None = None
+    motions: list = field(default_factory=list)
+    last_loss: float | None = None
+    lost: int = 0
+    prev: FrameModel | None = None
+    keyframes: list = field(default_factory=list)
+    model: ObjectModel | None = None
+
+
+@dataclass
+class Guess:
+    """The prediction of a frame: motion (centre camera frame), the pose it gives, the pose before."""
+
+    motion: np.ndarray
+    pose: np.ndarray
+    start: np.ndarray
+
+
+@dataclass
+class FrameWork:
+    """One frame in flight between the phases: its model, candidates, log and flags."""
+
+    curr: FrameModel
+    guess: Guess
+    info: dict
+    flags: list = field(default_factory=list)
+    suspect: list = field(default_factory=list)
+    candidates: dict = field(default_factory=dict)
+    views: tuple | None = None  # mode "frame": (frame t, frame t+1) crops; mode "model": (pool, selection)
+
+
+def _state_attr(name: str) -> property:
+    """A tracker attribute that is the state's field of that name."""
+    return property(lambda self: getattr(self.state, name), lambda self, v: setattr(self.state, name, v))
+
+
 class LiftTracker:
     """LiFT tracking with keyframes. `init(lf0, pose0)`, then `step(lf)` for every later frame."""
 
@@ -76,336 +136,412 @@ class LiftTracker:
         refinement steps (see lift_nb.method.pipeline.FrameContext)."""
         self.config = (config or LiftConfig()).resolved()
         self.step_bar = step_bar
-        self.prev: FrameModel | None = None
-        self.pose: np.ndarray | None = None
-        self.motions: list[np.ndarray] = []
-        self.last_loss: float | None = None
-        self.keyframes: list[Keyframe] = []
-        self.model: ObjectModel | None = None
-        self.frame = 0
-        self.lost = 0  # frames lost in a row
+        self.state = TrackerState()
+        self._model_cache: dict = {}  # the model's downsampled clouds (rebuilt with the model)
         self._no_training: LiftConfig | None = None
 
-    # --- state ------------------------------------------------------------------------------------
+    # --- the state, by name --------------------------------------------------------------------------
+    pose, prev, keyframes, model = (_state_attr(n) for n in ("pose", "prev", "keyframes", "model"))
+    frame, lost, motions, last_loss = (_state_attr(n) for n in ("frame", "lost", "motions", "last_loss"))
+
+    @property
+    def by_model(self) -> bool:
+        return self.config.tracking.mode == "model"
+
     @property
     def last_rel(self) -> np.ndarray:
-        return self.motions[-1] if self.motions else np.eye(4)
+        return self.state.motions[-1] if self.state.motions else np.eye(4)
 
     @last_rel.setter
-    def last_rel(self, rel: np.ndarray) -> None:  # the harness restores the velocity on resume
-        self.motions = [np.asarray(rel, dtype=np.float64)]
+    def last_rel(self, rel: np.ndarray) -> None:  # a resume without a saved state restores the velocity
+        self.state.motions = [np.asarray(rel, dtype=np.float64)]
 
     def prediction(self) -> np.ndarray:
         """The predicted motion into the next frame (centre camera frame)."""
         if not self.config.tracking.constant_velocity:
             return np.eye(4)
-        return mean_motion(self.motions[-self.config.tracking.velocity_frames:])
+        return mean_motion(self.state.motions[-self.config.tracking.velocity_frames:])
 
     def init(self, lf: LightField, pose0: np.ndarray | None) -> dict:
         """Build frame 0. `pose0` (4, 4) obj_to_cam, or None: the first frame defines the object frame
         (origin at its centroid, camera axes; info["init_pose"] says which pose that is)."""
-        t0 = time.perf_counter()
-        self.prev = build_frame_model(lf, self.config, step_bar=self.step_bar)
-        self.pose = _centroid_pose(self.prev.cloud.points) if pose0 is None else np.asarray(pose0, dtype=np.float64)
-        self.motions, self.last_loss, self.frame, self.lost = [], None, 0, 0
-        self.keyframes, self.model = [], None
-        info = {**self.prev.info, "seconds": dict(self.prev.info["seconds"])}  # not the model's own dict
-        if self.config.tracking.keyframes:
-            self.keyframes = [Keyframe(0, self.pose.copy(), self.prev, fixed=True)]
-            self._rebuild_model()
-            info["keyframe"] = True
-        info["init_pose"] = self.pose.tolist()
-        info["seconds"]["total"] = time.perf_counter() - t0
+        with StageClock() as clock:
+            prev = build_frame_model(lf, self.config, step_bar=self.step_bar)
+            pose = _centroid_pose(prev.cloud.points) if pose0 is None else np.asarray(pose0, dtype=np.float64)
+            self.state = TrackerState(pose=pose, prev=prev)
+            info = {**prev.info}
+            if self.config.tracking.keyframes:
+                self._add_keyframe(prev, info)
+                info["keyframe"] = True
+        info.update(clock.report(), init_pose=self.state.pose.tolist())
         return info
 
     # --- one frame ----------------------------------------------------------------------------------
     def step(self, lf: LightField) -> tuple[np.ndarray, dict]:
-        if self.prev is None:
+        """Track into the next frame: (obj_to_cam (4, 4), info for frames.jsonl)."""
+        if self.state.prev is None:
             raise LiftDataError("LiftTracker.step called before init")
-        cfg, tr = self.config, self.config.tracking
-        t0 = time.perf_counter()
-        self.frame += 1
-        prediction = self.prediction()
-        start_pose = self.pose.copy()
-        predicted_pose = prediction @ start_pose
-        flags: list[str] = []
+        with StageClock() as clock:
+            self.state.frame += 1
+            guess = self._predict()
+            work = self._observe(lf, guess)
+            self._track(work)
+            pose, chosen = self._decide(work)
+            self._map(work, pose)
+        work.info.update(chosen=chosen, flags=work.flags, **clock.report(),
+                         rel=(self.state.pose @ np.linalg.inv(guess.start)).tolist())
+        return self.state.pose.copy(), work.info
 
-        prior = self._silhouette(lf, prediction, predicted_pose) if tr.silhouette_prompt else self.prev.masks
-        curr, seg_flag = self._build(lf, prior, self._depth_range(prediction, predicted_pose))
-        if seg_flag:
-            flags.append(seg_flag)
-        info = {**curr.info, "seconds": dict(curr.info["seconds"])}
-        flags += [f"points:{f}" for f in info.get("points", {}).get("flags", []) if f.startswith("fit_fallback")]
+    # --- 1. predict ----------------------------------------------------------------------------------
+    def _predict(self) -> Guess:
+        motion = self.prediction()
+        return Guess(motion, motion @ self.state.pose, self.state.pose.copy())
 
-        # frame to frame
+    # --- 2. observe ----------------------------------------------------------------------------------
+    def _observe(self, lf: LightField, guess: Guess) -> FrameWork:
+        """Segment and build the frame's points (and its Gaussians in mode "frame")."""
+        tr = self.config.tracking
+        prior = self._silhouette(lf, guess) if tr.silhouette_prompt else self.state.prev.masks
+        warm = not self.by_model and self._warm_start_applies()
+        config = self._without_gaussians() if self.by_model else (self._without_training() if warm else self.config)
+        curr = build_frame_model(lf, config, previous_masks=prior, step_bar=self.step_bar, fallback_masks=prior,
+                                 fallback_depth=self._depth_range(guess))
+        if warm and curr.gaussians is not None:
+            curr = self._warm_started(curr)
+        work = FrameWork(curr, guess, {**curr.info})
+        if curr.info["segment"].get("fallback"):
+            work.flags.append("segmentation_fallback")
+        work.flags += [f"points:{f}" for f in curr.info.get("points", {}).get("flags", []) if f.startswith("fit_fallback")]
+        return work
+
+    # --- 3. track --------------------------------------------------------------------------------------
+    def _track(self, w: FrameWork) -> None:
+        """Fill w.candidates (name → pose) and w.suspect."""
+        if self.by_model:
+            self._track_against_model(w)
+        else:
+            self._track_frame_to_frame(w)
+        if self.state.model is not None and self.config.tracking.recover and (w.suspect or self.state.lost):
+            w.candidates.update(self._reregister(w.curr, w.guess.pose))
+
+    def _track_against_model(self, w: FrameWork) -> None:
+        """Registrations from the prediction: the model's points, the previous frame's cloud."""
+        cfg, st = self.config, self.state
+        model_pose, reg = register_to_reference(w.curr, st.model.points, w.guess.pose, cfg, self._model_cache)
+        rel, _ = register_to_reference(w.curr, st.prev.cloud.points, w.guess.motion, cfg,
+                                       st.prev.cache.setdefault("icp", {}), st.prev.size)
+        w.candidates = {"prediction": w.guess.pose, "frame": rel @ st.pose, "model": model_pose}
+        w.info["registration"] = {"fitness": reg.get("fitness", 0.0), "inlier_rmse": reg.get("inlier_rmse")}
+        if w.info["registration"]["fitness"] < cfg.tracking.suspect_fitness:
+            w.suspect.append("low_registration_fitness")
+        if self._far_from(model_pose @ np.linalg.inv(st.pose), w.guess.motion, w.curr):
+            w.suspect.append("motion_far_from_prior")
+
+    def _track_frame_to_frame(self, w: FrameWork) -> None:
+        """The paper's route: coarse hypotheses, the joint-render refinement, the gate; then the model."""
+        cfg, st, curr = self.config, self.state, w.curr
         uses_views = cfg.gaussians.enabled and (cfg.refine.steps > 0 or cfg.coarse.selection != "global")
-        views = motion_views(self.prev, curr, cfg) if uses_views else None
-        objective = motion_objective(self.prev, curr, cfg, views) if cfg.coarse.selection == "objective" \
+        w.views = motion_views(st.prev, curr, cfg) if uses_views else None
+        objective = motion_objective(st.prev, curr, cfg, w.views) if cfg.coarse.selection == "objective" \
             or cfg.objective.gate_refinement else None
-        rel, info["registration"] = coarse_motion(self.prev, curr, prediction, cfg, views, objective)
-        info["seconds"]["register"] = info["registration"]["seconds"]
-        suspect = []
-        if info["registration"]["fitness"] < tr.suspect_fitness:
-            suspect.append("low_registration_fitness")
+        rel, w.info["registration"] = coarse_motion(st.prev, curr, w.guess.motion, cfg, w.views, objective)
+        if w.info["registration"]["fitness"] < cfg.tracking.suspect_fitness:
+            w.suspect.append("low_registration_fitness")
         if cfg.gaussians.enabled and cfg.refine.steps > 0:
-            rel, info["refine"] = refine_motion(self.prev, curr, rel, cfg, views, step_bar=self.step_bar,
-                                                objective=objective)
-            info["seconds"]["refine"] = info["refine"]["seconds"]
-            if self.last_loss is not None and info["refine"]["best_loss"] > LOSS_JUMP * self.last_loss:
-                suspect.append("refinement_loss_jump")
-            self.last_loss = info["refine"]["best_loss"]
+            rel, w.info["refine"] = refine_motion(st.prev, curr, rel, cfg, w.views, step_bar=self.step_bar,
+                                                  objective=objective)
+            self._loss_jump(w, w.info["refine"]["best_loss"])
         if cfg.refine.ray_translation_scale < 1 and objective is not None:
             # the depth the refinement left alone comes from the geometry (lift_nb/refine/design.md#depth-along-the-ray)
             rel, shift = objective.along_ray(rel)
-            info["depth_from_geometry_mm"] = 1000 * shift
-        if self._far_from(rel, prediction, curr):
-            suspect.append("motion_far_from_prior")
-        pose = rel @ self.pose
-        chosen = "frame"
+            w.info["depth_from_geometry_mm"] = 1000 * shift
+        if self._far_from(rel, w.guess.motion, curr):
+            w.suspect.append("motion_far_from_prior")
+        w.candidates = {"frame": rel @ st.pose}
+        if st.model is not None:
+            w.candidates["model"] = register_to_reference(curr, st.model.points, w.candidates["frame"], cfg,
+                                                          self._model_cache)[0]
 
-        # against the model, and recovery
-        if self.model is not None:
-            t1 = time.perf_counter()
-            model_obj = self._model_objective(curr, views)
-            candidates = {"frame": pose, "model": self._register_model(curr, pose)}
-            if tr.recover and (suspect or self.lost):
-                candidates.update(self._reregister(curr, predicted_pose))
-            photometric = self._photometric_ok(prediction)
+    def _loss_jump(self, w: FrameWork, loss: float) -> None:
+        if self.state.last_loss is not None and loss > LOSS_JUMP * self.state.last_loss:
+            w.suspect.append("refinement_loss_jump")
+        self.state.last_loss = loss
+
+    # --- 4. decide ------------------------------------------------------------------------------------
+    def _decide(self, w: FrameWork) -> tuple[np.ndarray, str]:
+        """The candidate the objective prefers against the reference, refined, checked for overlap."""
+        st, tr = self.state, self.config.tracking
+        if st.model is None:  # frame to frame only (the paper)
+            w.flags += w.suspect
+            return nearest_rigid(w.candidates["frame"]), "frame"
+        with stage("decide"):
+            objective = self._model_objective(w)
+            photometric = self._photometric_ok(w.guess.motion)
             # a suspect pose does not choose the reference: recovery is judged against the whole model
-            older = None if (suspect or self.lost) else self._revisited(pose)
+            older = None if (w.suspect or st.lost) else self._revisited(w.candidates.get("frame", w.guess.pose))
             if older is None:
-                inv = {name: np.linalg.inv(P) for name, P in candidates.items()}
-                chosen, terms = model_obj.rank(inv, photometric=photometric)
+                chosen, terms = objective.rank_poses(w.candidates, photometric=photometric)
             else:
-                # back at an older keyframe's view: that keyframe, seen the same way, is the reference
-                # and its own registration joins the candidates. Seen from (nearly) the same view its
-                # light-field depth errors are the frame's own, so geometry decides, as it does on exact
-                # depth (design.md#revisits)
-                kf = self.keyframes[older]
-                candidates[f"keyframe{kf.frame}"] = self._register_keyframe(curr, kf, pose)
-                ref_obj = self._objective_against(kf.model.cloud.points, None, curr, views)
-                into_kf = {name: kf.pose @ np.linalg.inv(P) for name, P in candidates.items()}
-                chosen, terms = ref_obj.rank(into_kf, photometric=False)
-            pose = candidates[chosen]
-            info["model"] = {"chosen": chosen, "candidates": terms,
-                             "against": "model" if older is None else f"keyframe{self.keyframes[older].frame}"}
-            if cfg.refine.ray_translation_scale < 1:
-                # depth against the model, not the previous frame: no frame-to-frame accumulation along z
-                centre = pose[:3, :3] @ self.model.points.mean(0) + pose[:3, 3]
-                ray_obj = pose[:3, :3].T @ (centre / np.linalg.norm(centre))
-                moved, shift = model_obj.along_ray(np.linalg.inv(pose), ray=ray_obj)
-                pose = np.linalg.inv(moved)
-                info["model"]["depth_from_model_mm"] = -1000 * shift
-            overlap = terms[chosen]["overlap"]
-            info["seconds"]["model"] = time.perf_counter() - t1
-            if tr.recover and overlap < tr.lost_overlap:
-                flags.append("lost")
-                info["model"]["overlap"] = overlap
-        flags += suspect
-        pose = nearest_rigid(pose)  # float32 refinements would otherwise drift the chain off SO(3)
-        if "lost" in flags:
-            self.lost += 1
-            pose = nearest_rigid(predicted_pose)
-            self.motions.append(prediction)
-            self.pose = pose
-            # the last good frame stays the reference; the next frame tries again against the model
-        else:
-            if self.lost:
-                flags.append("recovered")
-            self.lost = 0
-            rel = pose @ np.linalg.inv(self.pose)
-            self.motions = (self.motions + [rel])[-max(tr.velocity_frames, 1):]
-            self.pose = pose
-            self.prev = curr
-            if self.keyframes:
-                info["keyframe"] = self._maybe_keyframe(curr, info)
-                self.pose = self.keyframes[-1].pose.copy() if info["keyframe"] else self.pose
-        info["chosen"] = chosen
-        info["flags"] = flags
-        info["rel"] = (self.pose @ np.linalg.inv(start_pose)).tolist()
-        info["seconds"]["total"] = time.perf_counter() - t0
-        return self.pose.copy(), info
+                chosen, terms = self._rank_against_keyframe(w, st.keyframes[older])
+            pose = w.candidates[chosen]
+            w.info["model"] = {"chosen": chosen, "candidates": terms,
+                               "against": "model" if older is None else f"keyframe{st.keyframes[older].frame}"}
+        if self.by_model and st.model.gaussians is not None and w.views is not None:
+            pose = self._refine_against_model(w, objective, pose, photometric)
+        if self.config.refine.ray_translation_scale < 1:
+            pose = self._depth_from_model(w, objective, pose)
+        overlap = terms[chosen]["overlap"]
+        if tr.recover and overlap < tr.lost_overlap:
+            w.flags.append("lost")
+            w.info["model"]["overlap"] = overlap
+        w.flags += w.suspect
+        return nearest_rigid(pose), chosen  # float32 refinements would otherwise drift the chain off SO(3)
+
+    def _rank_against_keyframe(self, w: FrameWork, kf: Keyframe) -> tuple[str, dict]:
+        """Back at an older keyframe's view: that keyframe, seen the same way, is the reference and its
+        own registration joins the candidates. Seen from (nearly) the same view its light-field depth
+        errors are the frame's own, so geometry decides, as on exact depth (design.md#revisits)."""
+        start = w.candidates.get("frame", w.guess.pose)
+        T, _ = register_to_reference(w.curr, kf.model.cloud.points, start @ np.linalg.inv(kf.pose), self.config,
+                                     kf.model.cache.setdefault("icp", {}), w.curr.size)
+        w.candidates[f"keyframe{kf.frame}"] = T @ kf.pose
+        objective = MotionObjective(w.curr.cloud.points, kf.model.cloud.points, self.config.objective)
+        return objective.rank_poses(w.candidates, reference_pose=kf.pose, photometric=False)
+
+    def _refine_against_model(self, w: FrameWork, objective: MotionObjective, pose: np.ndarray,
+                              photometric: bool) -> np.ndarray:
+        """Pose-only refinement: the model rendered into the frame's views; kept when the objective agrees."""
+        from ..refine.model_pose import refine_pose_against_model
+
+        r = refine_pose_against_model(self.state.model.gaussians, w.views[0], pose, self.config.track)
+        best, terms = objective.rank_poses({"coarse": pose, "refined": r.pose}, photometric=photometric)
+        w.info["track"] = {"initial_loss": r.initial_loss, "best_loss": r.best_loss, "iterations": r.iterations,
+                           "stopped": r.stopped, "accepted": best == "refined", "gate": terms}
+        self._loss_jump(w, r.best_loss)
+        return r.pose if best == "refined" else pose
+
+    def _depth_from_model(self, w: FrameWork, objective: MotionObjective, pose: np.ndarray) -> np.ndarray:
+        """The depth along the viewing ray re-fitted against the model: no frame-to-frame accumulation in z."""
+        centre = pose[:3, :3] @ self.state.model.points.mean(0) + pose[:3, 3]
+        ray_obj = pose[:3, :3].T @ (centre / np.linalg.norm(centre))
+        moved, shift = objective.along_ray(np.linalg.inv(pose), ray=ray_obj)
+        w.info["model"]["depth_from_model_mm"] = -1000 * shift
+        return np.linalg.inv(moved)
+
+    def _model_objective(self, w: FrameWork) -> MotionObjective:
+        """The objective of motions from the frame's camera into the object frame (candidates inv(P)):
+        geometry on the model's surface; photometry on the frame's selection views — mode "model":
+        the model rendered into them; mode "frame": the joint render of the frame's and the model's
+        Gaussians (design.md#joint-objective)."""
+        cfg, model, curr = self.config, self.state.model, w.curr
+        if self.by_model:
+            return self._model_render_objective(w)
+        selection, with_g = None, cfg.gaussians.enabled and model.gaussians is not None \
+            and curr.gaussians is not None and w.views is not None and cfg.objective.selection_views > 0
+        if with_g:
+            sel = split_selection(w.views[1], cfg.objective.selection_views)[1]
+            selection = None if sel is None else (sel, None)
+        return MotionObjective(curr.cloud.points, model.points, cfg.objective,
+                               curr.gaussians if selection else None, model.gaussians if selection else None,
+                               selection, replace(cfg.refine, supervision="t"))
+
+    def _model_render_objective(self, w: FrameWork) -> MotionObjective:
+        from ..refine.model_pose import model_loss
+        from .objective import spread_rows
+
+        cfg, model, curr = self.config, self.state.model, w.curr
+        fn = None
+        if model.gaussians is not None:
+            views = ViewSet.from_lightfield(curr.lf, object_box([curr.masks]), cfg.track.max_side)
+            pool, sel = split_selection(views, cfg.objective.selection_views)
+            w.views = (pool.subset(spread_rows(len(pool), cfg.track.views)), sel)
+            if sel is not None:
+                fn = lambda rel: model_loss(model.gaussians, np.linalg.inv(rel), sel, cfg.track.mask_weight,  # noqa: E731
+                                            cfg.track.backend)
+        return MotionObjective(curr.cloud.points, model.points, cfg.objective, photometric_fn=fn)
+
+    # --- 5. map ---------------------------------------------------------------------------------------
+    def _map(self, w: FrameWork, pose: np.ndarray) -> None:
+        """Commit the frame to the state; a lost frame keeps the last good frame as the reference."""
+        st = self.state
+        if "lost" in w.flags:
+            st.lost += 1
+            st.pose = nearest_rigid(w.guess.pose)
+            st.motions.append(w.guess.motion)
+            return  # the next frame tries again against the model
+        if st.lost:
+            w.flags.append("recovered")
+        st.lost = 0
+        st.motions = (st.motions + [pose @ np.linalg.inv(st.pose)])[-max(self.config.tracking.velocity_frames, 1):]
+        st.pose, st.prev = pose, w.curr
+        if st.keyframes:
+            with stage("map"):
+                w.info["keyframe"] = self._maybe_keyframe(w)
+            if w.info["keyframe"]:
+                st.pose = st.keyframes[-1].pose.copy()
+
+    def _maybe_keyframe(self, w: FrameWork) -> bool:
+        """Add the frame (at the state's pose) as a keyframe when it is new enough."""
+        tr, st = self.config.tracking, self.state
+        add, why = needs_keyframe(st.pose, st.keyframes, w.curr.cloud.points, st.model, tr.keyframe_deg,
+                                  tr.keyframe_coverage, w.curr.size)
+        w.info["keyframe_test"] = why
+        if add:
+            if self.by_model and self.config.gaussians.enabled:
+                st.prev = w.curr = self._with_gaussians(w.curr, w.info)
+            self._add_keyframe(w.curr, w.info)
+        return bool(add)
+
+    def _add_keyframe(self, frame: FrameModel, info: dict) -> None:
+        """A keyframe at the state's pose: loop edge and pose graph (sensor points), the model fused
+        anew and, in mode "model", optimised on the window of keyframes' views."""
+        from .mapping import keyframe_views
+
+        st, tr, mp = self.state, self.config.tracking, self.config.mapping
+        views = keyframe_views(frame.lf, mp.views, mp.max_side) if self._maps and frame.gaussians is not None else None
+        kf = Keyframe(st.frame, st.pose.copy(), self._slim(frame), views=views)
+        older = self._nearest_older(kf.pose, 3 * tr.keyframe_deg) if self._loops and st.keyframes else None
+        if older is not None:
+            loop = self._loop_edge(st.keyframes[older], kf)
+            if loop is not None:
+                kf.loops.append((st.keyframes[older].frame, loop))
+        st.keyframes.append(kf)
+        if len(st.keyframes) > tr.max_keyframes:
+            del st.keyframes[1]  # the first keyframe holds the given pose; the oldest other one goes
+        for old in st.keyframes[:-mp.window]:
+            old.views = None  # out of the window: its views are not needed again
+        if self._loops and any(k.loops for k in st.keyframes):
+            info["pose_graph"] = self._optimise()
+        self._rebuild_model(info)
+
+    def _with_gaussians(self, frame: FrameModel, info: dict) -> FrameModel:
+        """A keyframe's own Gaussians (mode "model"): SH initialisation and training on its views."""
+        fit, g_info = frame_gaussians(FrameContext(frame.lf, self.config, step_bar=self.step_bar), frame.cloud)
+        info.update({k: v for k, v in g_info.items() if k != "seconds"})
+        return FrameModel(frame.lf, frame.cloud, fit.trained, {**frame.info, **g_info}, initial=fit.initial,
+                          cache=frame.cache)
+
+    @property
+    def _maps(self) -> bool:
+        """Whether the model is optimised at keyframes (mode "model" with mapping steps)."""
+        return self.by_model and self.config.mapping.steps > 0
+
+    def _rebuild_model(self, info: dict | None = None) -> None:
+        from .mapping import optimise_model
+
+        st, tr = self.state, self.config.tracking
+        st.model = ObjectModel.from_keyframes(st.keyframes, st.keyframes[0].model.size, tr.model_points,
+                                              tr.model_gaussians)
+        self._model_cache = {}
+        window = [(kf.pose, kf.views) for kf in st.keyframes if kf.views is not None]
+        if self._maps and st.model.gaussians is not None and window:
+            st.model.gaussians, report = optimise_model(st.model.gaussians, window, self.config.mapping)
+            if info is not None:
+                info["mapping"] = report
 
     # --- pieces ------------------------------------------------------------------------------------
-    def _build(self, lf: LightField, prior: np.ndarray | None,
-               depth_range: tuple[float, float] | None = None) -> tuple[FrameModel, str | None]:
-        """The frame's model; a failed or implausible segmentation falls back to the prior silhouette.
-        With ``gaussians.warm_start.enabled`` its Gaussians start from the previous frame's, moved by
-        the prediction, and get the short update instead of training from scratch."""
-        warm = self._warm_start_applies()
-        config = self._without_training() if warm else self.config
-        model = build_frame_model(lf, config, previous_masks=prior, step_bar=self.step_bar, fallback_masks=prior,
-                                  fallback_depth=depth_range)
-        if warm and model.gaussians is not None:
-            model = self._warm_started(model)
-        return model, ("segmentation_fallback" if model.info["segment"].get("fallback") else None)
-
     def _warm_start_applies(self) -> bool:
         """Not on frame 1 (no velocity yet, so no prediction to move the Gaussians by) nor after a
         lost frame (the previous model is not the last frame's)."""
-        return (self.config.gaussians.warm_start.enabled and self.config.gaussians.enabled and self.frame >= 2
-                and not self.lost and self.prev is not None and self.prev.gaussians is not None)
+        st = self.state
+        return (self.config.gaussians.warm_start.enabled and self.config.gaussians.enabled and st.frame >= 2
+                and not st.lost and st.prev is not None and st.prev.gaussians is not None)
 
     def _without_training(self) -> LiftConfig:
         """The config with no training steps (the warm start trains instead), built once."""
         if self._no_training is None:
             g = self.config.gaussians
-            cfg = replace(self.config, gaussians=replace(g, train=replace(g.train, steps=0)))
-            cfg._resolved = True  # a copy of a resolved tree with one count changed
-            self._no_training = cfg
+            self._no_training = _resolved_copy(self.config, gaussians=replace(g, train=replace(g.train, steps=0)))
         return self._no_training
+
+    def _without_gaussians(self) -> LiftConfig:
+        """The config that builds no Gaussians (mode "model": a frame gets them only as a keyframe)."""
+        if not hasattr(self, "_no_gaussians"):
+            self._no_gaussians = _resolved_copy(self.config, gaussians=replace(self.config.gaussians, enabled=False))
+        return self._no_gaussians
 
     def _warm_started(self, model: FrameModel) -> FrameModel:
         from ..fitting.train import train_gaussians
         from ..fitting.warm_start import warm_start_gaussians, warm_train_config
 
-        t0 = time.perf_counter()
-        g_cfg, lf = self.config.gaussians, model.lf
-        g0 = warm_start_gaussians(self.prev.gaussians, self.prediction(), lf, lf.masks[lf.centre_index], model.cloud,
-                                  g_cfg.warm_start, g_cfg.init)
-        short = warm_train_config(g_cfg.train, g_cfg.warm_start)
-        g = train_gaussians(lf, g0, short).gaussians.detach() if short.steps > 0 else g0
-        info = {**model.info, "seconds": {**model.info["seconds"], "train": time.perf_counter() - t0},
-                "warm_start": {"steps": short.steps, "n_gaussians": len(g)}, "n_gaussians": len(g)}
+        with stage("train"):
+            g_cfg, lf = self.config.gaussians, model.lf
+            g0 = warm_start_gaussians(self.state.prev.gaussians, self.prediction(), lf, lf.masks[lf.centre_index],
+                                      model.cloud, g_cfg.warm_start, g_cfg.init)
+            short = warm_train_config(g_cfg.train, g_cfg.warm_start)
+            g = train_gaussians(lf, g0, short).gaussians.detach() if short.steps > 0 else g0
+        info = {**model.info, "warm_start": {"steps": short.steps, "n_gaussians": len(g)}, "n_gaussians": len(g)}
         return FrameModel(lf, model.cloud, g, info, initial=model.initial, cache=model.cache)
 
-    def _expected_points(self, prediction: np.ndarray, predicted_pose: np.ndarray) -> np.ndarray:
+    def _expected_points(self, guess: Guess) -> np.ndarray:
         """(N, 3) the object's points where the prediction puts them, centre camera frame, metres."""
-        if self.model is not None:
-            return self.model.points @ predicted_pose[:3, :3].T + predicted_pose[:3, 3]
-        return self.prev.cloud.points.astype(np.float64) @ prediction[:3, :3].T + prediction[:3, 3]
+        st = self.state
+        if st.model is not None:
+            return st.model.points @ guess.pose[:3, :3].T + guess.pose[:3, 3]
+        return st.prev.cloud.points.astype(np.float64) @ guess.motion[:3, :3].T + guess.motion[:3, 3]
 
-    def _depth_range(self, prediction: np.ndarray, predicted_pose: np.ndarray) -> tuple[float, float]:
+    def _depth_range(self, guess: Guess) -> tuple[float, float]:
         """Camera z the object's points should span at the prediction, widened by a quarter of its
         size (the prediction's own error) — what a fallback silhouette's points are trimmed to.
         Percentiles 5–95 (as the size is trimmed), not the extremes: a mask's edge pixels can carry
         the background's depth."""
-        lo, hi = np.percentile(self._expected_points(prediction, predicted_pose)[:, 2], [5, 95])
-        margin = 0.25 * self.prev.size
+        lo, hi = np.percentile(self._expected_points(guess)[:, 2], [5, 95])
+        margin = 0.25 * self.state.prev.size
         return float(lo - margin), float(hi + margin)
 
-    def _silhouette(self, lf: LightField, prediction: np.ndarray, predicted_pose: np.ndarray) -> np.ndarray | None:
+    def _silhouette(self, lf: LightField, guess: Guess) -> np.ndarray | None:
         """The predicted footprint of the object in every view of `lf` (model, else previous cloud)."""
-        masks = project_silhouette(self._expected_points(prediction, predicted_pose), lf)
-        return masks if masks.any() else self.prev.masks
+        with stage("silhouette"):
+            masks = project_silhouette(self._expected_points(guess), lf)
+        return masks if masks.any() else self.state.prev.masks
 
     def _far_from(self, rel: np.ndarray, prediction: np.ndarray, curr: FrameModel) -> bool:
         tr = self.config.tracking
         d = rel @ np.linalg.inv(prediction)
-        centre = self.prev.cloud.points.astype(np.float64).mean(0)
+        centre = self.state.prev.cloud.points.astype(np.float64).mean(0)
         shift = np.linalg.norm(rel[:3, :3] @ centre + rel[:3, 3] - (prediction[:3, :3] @ centre + prediction[:3, 3]))
         return bool(rotation_angle_deg(d[:3, :3]) > tr.suspect_deg or shift > tr.suspect_translation * curr.size)
 
     def _photometric_ok(self, prediction: np.ndarray) -> bool:
         return bool(rotation_angle_deg(prediction[:3, :3]) < self.config.coarse.photometric_max_deg)
 
-    def _model_objective(self, curr: FrameModel, views) -> MotionObjective:
-        """Objective of motions curr-camera → object frame (candidates are inv(pose))."""
-        return self._objective_against(self.model.points, self.model.gaussians, curr, views)
-
-    def _objective_against(self, points: np.ndarray, gaussians, curr: FrameModel, views) -> MotionObjective:
-        """Objective of motions from the current camera into a reference (the model's object frame, or
-        a keyframe's camera) holding `points` and `gaussians`; the photometric term on the current
-        frame's selection views."""
-        cfg = self.config
-        selection = None
-        with_g = cfg.gaussians.enabled and gaussians is not None and curr.gaussians is not None \
-            and views is not None and cfg.objective.selection_views > 0
-        if with_g:
-            sel = split_selection(views[1], cfg.objective.selection_views)[1]
-            selection = None if sel is None else (sel, None)
-        return MotionObjective(curr.cloud.points, points, cfg.objective,
-                               curr.gaussians if selection else None, gaussians if selection else None,
-                               selection, replace(cfg.refine, supervision="t"))
-
-    def _register_model(self, curr: FrameModel, pose: np.ndarray) -> np.ndarray:
-        """The model (object frame) registered onto the frame's full cloud from `pose`: a pose."""
-        from ..register.dense import multiscale_icp
-
-        T, _ = multiscale_icp(self.model.points, curr.cloud.points, pose, curr.size, self.config.coarse.dense,
-                              caches=(self.model_cache, curr.cache.setdefault("icp", {})))
-        return T
-
     def _nearest_older(self, pose: np.ndarray, within_deg: float) -> int | None:
         """Position of the keyframe, other than the latest, nearest in view to `pose` when its view
         differs by less than `within_deg`; else None. The latest is left out: it is where frame to
         frame already registers from. An older one within the bound counts even when the latest is
         nearer."""
-        i = nearest_keyframe(pose, self.keyframes, exclude=(len(self.keyframes) - 1,))
-        return i if i is not None and view_change_deg(pose, self.keyframes[i].pose) < within_deg else None
+        kfs = self.state.keyframes
+        i = nearest_keyframe(pose, kfs, exclude=(len(kfs) - 1,))
+        return i if i is not None and view_change_deg(pose, kfs[i].pose) < within_deg else None
 
     def _revisited(self, pose: np.ndarray) -> int | None:
         """The older keyframe `pose` is back at (within ``tracking.revisit_deg``), or None."""
         deg = self.config.tracking.revisit_deg
-        return self._nearest_older(pose, deg) if deg > 0 and len(self.keyframes) >= 2 else None
-
-    def _icp(self, source: FrameModel, target: FrameModel, init: np.ndarray) -> tuple[np.ndarray, dict]:
-        """Full-density ICP of one frame's cloud onto another's from `init` (source → target camera)."""
-        from ..register.dense import multiscale_icp
-
-        return multiscale_icp(source.cloud.points, target.cloud.points, init, target.size, self.config.coarse.dense,
-                              caches=(source.cache.setdefault("icp", {}), target.cache.setdefault("icp", {})))
-
-    def _register_keyframe(self, curr: FrameModel, kf: Keyframe, pose: np.ndarray) -> np.ndarray:
-        """The keyframe's full cloud registered onto the frame's from `pose` (full-density ICP): a pose."""
-        T, _ = self._icp(kf.model, curr, pose @ np.linalg.inv(kf.pose))
-        return T @ kf.pose
+        return self._nearest_older(pose, deg) if deg > 0 and len(self.state.keyframes) >= 2 else None
 
     def _reregister(self, curr: FrameModel, predicted_pose: np.ndarray) -> dict:
         """Global re-registration of the nearest keyframes onto the frame, several RANSAC seeds each,
         every result refined by full-density ICP of the model: {name: pose}."""
         from ..register import register_point_clouds
 
-        cfg, tr = self.config, self.config.tracking
+        cfg, tr, st = self.config, self.config.tracking, self.state
         out = {}
-        order = sorted(range(len(self.keyframes)), key=lambda i: view_change_deg(predicted_pose, self.keyframes[i].pose))
+        order = sorted(range(len(st.keyframes)), key=lambda i: view_change_deg(predicted_pose, st.keyframes[i].pose))
         tgt, ct = curr.registration_points(cfg.coarse.register_on, cfg.coarse.colour)
-        for i in order[:2]:
-            kf = self.keyframes[i]
-            src, cs = kf.model.registration_points(cfg.coarse.register_on, cfg.coarse.colour)
-            init = predicted_pose @ np.linalg.inv(kf.pose)
-            for k in range(tr.recovery_seeds):
-                reg_cfg = replace(cfg.coarse.registration, seed=int(cfg.seed) + 1000 * (k + 1) + i)
-                try:
-                    r = register_point_clouds(src, tgt, cs, ct, reg_cfg, init=init, global_stage=True)
-                except LiftDataError:
-                    continue
-                out[f"keyframe{kf.frame}-seed{k}"] = self._register_model(curr, r.transform @ kf.pose)
+        with stage("recover"):
+            for i in order[:2]:
+                kf = st.keyframes[i]
+                src, cs = kf.model.registration_points(cfg.coarse.register_on, cfg.coarse.colour)
+                for k in range(tr.recovery_seeds):
+                    reg_cfg = replace(cfg.coarse.registration, seed=int(cfg.seed) + 1000 * (k + 1) + i)
+                    try:
+                        r = register_point_clouds(src, tgt, cs, ct, reg_cfg, init=predicted_pose @ np.linalg.inv(kf.pose),
+                                                  global_stage=True)
+                    except LiftDataError:
+                        continue
+                    out[f"keyframe{kf.frame}-seed{k}"] = register_to_reference(
+                        curr, st.model.points, r.transform @ kf.pose, cfg, self._model_cache)[0]
         return out
-
-    @property
-    def model_cache(self) -> dict:
-        if not hasattr(self, "_model_cache"):
-            self._model_cache = {}
-        return self._model_cache
-
-    def _rebuild_model(self) -> None:
-        tr = self.config.tracking
-        size = self.keyframes[0].model.size
-        self.model = ObjectModel.from_keyframes(self.keyframes, size, tr.model_points, tr.model_gaussians)
-        self._model_cache = {}
-
-    def _maybe_keyframe(self, curr: FrameModel, info: dict) -> bool:
-        """Add `curr` (at self.pose) as a keyframe when it is new enough; close loops; rebuild the model."""
-        tr = self.config.tracking
-        add, why = needs_keyframe(self.pose, self.keyframes, curr.cloud.points, self.model, tr.keyframe_deg,
-                                  tr.keyframe_coverage, curr.size)
-        info["keyframe_test"] = why
-        if not add:
-            return False
-        kf = Keyframe(self.frame, self.pose.copy(), self._slim(curr))
-        older = self._nearest_older(kf.pose, 3 * tr.keyframe_deg) if self._loops else None
-        if older is not None:
-            loop = self._loop_edge(self.keyframes[older], kf)
-            if loop is not None:
-                kf.loops.append((self.keyframes[older].frame, loop))
-        self.keyframes.append(kf)
-        if len(self.keyframes) > tr.max_keyframes:
-            del self.keyframes[1]  # the first keyframe holds the given pose; the oldest other one goes
-        if self._loops and any(k.loops for k in self.keyframes):
-            info["pose_graph"] = self._optimise()
-        self._rebuild_model()
-        return True
 
     @property
     def _loops(self) -> bool:
@@ -423,12 +559,13 @@ class LiftTracker:
     def _loop_edge(self, older: Keyframe, new: Keyframe) -> np.ndarray | None:
         """Direct registration older → new keyframe (full-density ICP from their current poses), kept
         when its fitness reaches tracking.loop_min_overlap."""
-        T, reg = self._icp(older.model, new.model, new.pose @ np.linalg.inv(older.pose))
+        T, reg = register_to_reference(new.model, older.model.cloud.points, new.pose @ np.linalg.inv(older.pose),
+                                       self.config, older.model.cache.setdefault("icp", {}), new.model.size)
         return T if reg.get("ok") and reg.get("fitness", 0.0) >= self.config.tracking.loop_min_overlap else None
 
     def _optimise(self) -> dict:
         """Pose graph over the keyframes: odometry between neighbours, the loop edges; poses updated."""
-        kfs = self.keyframes
+        kfs = self.state.keyframes
         position = {kf.frame: i for i, kf in enumerate(kfs)}
         size = kfs[0].model.size
         dist = size / 25
@@ -455,4 +592,11 @@ class LiftTracker:
         return {"edges": len(edges), "loops": sum(1 for e in edges if e[4]), "max_deg": max(moved), "max_mm": max(shift)}
 
 
-__all__ = ["LiftTracker", "mean_motion"]
+def _resolved_copy(config: LiftConfig, **nodes) -> LiftConfig:
+    """A copy of a resolved tree with whole nodes replaced (no re-validation: the values are the tree's)."""
+    cfg = replace(config, **nodes)
+    cfg._resolved = True
+    return cfg
+
+
+__all__ = ["LiftTracker", "TrackerState", "mean_motion"]

@@ -76,6 +76,16 @@ def _check_inputs(gaussians, cam_to_world, K, width, height, sh_degree, backgrou
             raise LiftDataError(f"background must be a (3,) or (C={C}, 3) tensor, got {got}")
 
 
+def _count_call(n_gaussians: int, n_views: int, width: int, height: int) -> None:
+    """Rasterizer counters of the active stage clock (lift_nb.timing; benchmarks/frame_cost.py)."""
+    from ..timing import count
+
+    count("render_calls")
+    count("render_views", n_views)
+    count("render_pixels", n_views * width * height)
+    count("render_gaussian_views", n_gaussians * n_views)
+
+
 def render(
     gaussians: Gaussians,
     cam_to_world: torch.Tensor,
@@ -123,6 +133,7 @@ def render(
     bg = torch.zeros(3, dtype=dtype, device=device) if background is None else background.to(dtype=dtype, device=device)
     bg = bg.expand(C, 3)
     name = resolve_backend(backend, device)
+    _count_call(len(gaussians), C, width, height)
 
     if name == "gsplat":
         from .raster_gsplat import render_gsplat

@@ -1,0 +1,245 @@
+"""Pose-only photometric tracking against a fixed model: render the object model's Gaussians at a
+candidate pose into the frame's subviews and compare with them (the tracking half of
+Gaussian-splatting SLAM — SplaTAM, MonoGS — on a light field's many views).
+
+    loss(P) = mean |render_rgb(P · G_model) − L·M| + w_mask · (1 − Dice(render_alpha, M))
+
+over object crops of the frame's subviews, ambient colour only (SH degree 0, as the paper's
+refinement). Nothing of the model changes: only the pose does, so a frame needs no Gaussians of its
+own. Parametrisation: P(ξ) = C · exp(ξ) · C⁻¹ · P₀, C the translation to the model's centre at P₀
+(rotation about the object's centre), ξ = (ρ, ω) as in lift_nb.refine.se3.
+
+Two solvers (``TrackRefineConfig.solver``), measured in benchmarks/frame_cost.py:
+
+* ``"lm"``: Levenberg–Marquardt on the residual vector (rgb − L·M per pixel, √w_mask · (alpha − M)),
+  its 6 Jacobian columns by forward differences of renders (a render is cheap: forward only, no
+  backward pass); a step is kept only when it lowers the cost, else the damping grows.
+* ``"adam"``: Adam on ξ through the rasterizer's backward pass, the lowest-loss step kept.
+
+Both stop once a step moves the pose less than ``converged_deg`` and ``converged_mm``.
+Frames: P maps object points into the centre camera frame (obj_to_cam, metres; docs/conventions.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from ..config import ConfigNode, one_of
+from ..errors import LiftDataError
+from ..gaussians import Gaussians, transform
+from ..geometry import rotation_angle_deg
+from ..render import render
+from ..timing import timed
+from ..views import ViewSet
+from .se3 import se3_exp
+
+SOLVERS = ("lm", "adam")
+
+
+@dataclass
+class TrackRefineConfig(ConfigNode):
+    """Pose refinement against the object model (node ``track``; see the module docstring).
+
+    Attributes:
+        solver: "lm" (Levenberg–Marquardt, forward-difference Jacobian) or "adam".
+        iterations: LM iterations, or Adam steps.
+        views: subviews of the frame used to refine (evenly spread over the grid, the objective's
+            selection views left out).
+        max_side: longest side of the object crops, pixels.
+        mask_weight: weight of the coverage term (1 − soft Dice; LM: √weight · (alpha − mask)).
+        lr: Adam's learning rate on the rotation (radians); translation at lr × translation_lr_scale.
+        translation_lr_scale: see lr.
+        damping: LM's starting damping λ (relative to the mean diagonal of JᵀJ).
+        step_deg: forward-difference step of the rotation columns, degrees.
+        step_mm: forward-difference step of the translation columns, millimetres.
+        converged_deg: stop once a kept step rotates the pose less than this ...
+        converged_mm: ... and moves it less than this (millimetres).
+        backend: rasterizer backend.
+    """
+
+    solver: str = "lm"
+    iterations: int = 6
+    views: int = 12
+    max_side: int = 96
+    mask_weight: float = 0.5
+    lr: float = 2e-3
+    translation_lr_scale: float = 0.3
+    damping: float = 1e-3
+    step_deg: float = 0.05
+    step_mm: float = 0.1
+    converged_deg: float = 0.005
+    converged_mm: float = 0.01
+    backend: str = "auto"
+
+    def check(self) -> None:
+        one_of("track.solver", self.solver, SOLVERS)
+        if self.iterations < 0 or self.views < 1:
+            raise LiftDataError("track.iterations must be >= 0 and track.views >= 1")
+        if self.max_side < 8:
+            raise LiftDataError(f"track.max_side must be >= 8, got {self.max_side}")
+        for name in ("lr", "damping", "step_deg", "step_mm", "translation_lr_scale"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise LiftDataError(f"track.{name} must be a finite number > 0, got {v}")
+        if not (np.isfinite(self.mask_weight) and self.mask_weight >= 0):
+            raise LiftDataError(f"track.mask_weight must be finite and >= 0, got {self.mask_weight}")
+
+
+@dataclass
+class TrackRefineResult:
+    """pose: (4, 4) refined obj_to_cam; losses: the loss (L1 + w·(1 − Dice)) of the iterates scored
+    (Adam: every step; LM: the start and the end), losses[0] the start's; iterations: solver steps
+    taken; stopped: "iterations" or "converged"."""
+
+    pose: np.ndarray
+    initial_loss: float
+    best_loss: float
+    losses: list = field(default_factory=list)
+    iterations: int = 0
+    stopped: str = "iterations"
+
+
+def _render(model: Gaussians, pose: torch.Tensor, views: ViewSet, backend: str):
+    return render(transform(model, pose), views.cam_to_centre, views.K, views.width, views.height, sh_degree=0,
+                  backend=backend)
+
+
+def _loss(out, views: ViewSet, mask_weight: float) -> torch.Tensor:
+    target = views.images * views.masks[..., None]
+    l1 = (out.rgb - target).abs().mean()
+    dice = 1 - 2 * (out.alpha * views.masks).sum() / (out.alpha.sum() + views.masks.sum() + 1e-6)
+    return l1 + mask_weight * dice
+
+
+def model_loss(model: Gaussians, pose: np.ndarray, views: ViewSet, mask_weight: float = 0.5,
+               backend: str = "auto") -> float:
+    """The loss of the module docstring at one pose, without gradients.
+
+    Args:
+        model: the model's Gaussians, object frame.
+        pose: (4, 4) obj_to_cam.
+        views: the frame's subviews (object crops; their masks are the frame's).
+        mask_weight: weight of the coverage term.
+        backend: rasterizer backend.
+    """
+    pose = _check_pose(pose)
+    with torch.no_grad():
+        out = _render(model.detach().to(dtype=torch.float32), torch.as_tensor(pose, dtype=torch.float32), views, backend)
+        return float(_loss(out, views, mask_weight))
+
+
+def _check_pose(pose) -> np.ndarray:
+    pose = np.asarray(pose, dtype=np.float64)
+    if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
+        raise LiftDataError(f"a pose must be a finite (4, 4) matrix, got shape {pose.shape}")
+    return pose
+
+
+def _centred(pose0: np.ndarray, centre_obj: np.ndarray):
+    """ξ ↦ P(ξ) = C · exp(ξ) · C⁻¹ · P₀ (float64 numpy in, float64 torch out), C at the model's centre."""
+    c = torch.as_tensor(pose0[:3, :3] @ centre_obj + pose0[:3, 3], dtype=torch.float64)
+    C, Ci = torch.eye(4, dtype=torch.float64), torch.eye(4, dtype=torch.float64)
+    C[:3, 3], Ci[:3, 3] = c, -c
+    P0 = torch.as_tensor(pose0, dtype=torch.float64)
+    return lambda xi: C @ se3_exp(xi) @ Ci @ P0
+
+
+def _residuals(model: Gaussians, pose: torch.Tensor, views: ViewSet, cfg: TrackRefineConfig) -> torch.Tensor:
+    out = _render(model, pose.to(torch.float32), views, cfg.backend)
+    rgb = (out.rgb - views.images * views.masks[..., None]).reshape(-1)
+    cover = (out.alpha - views.masks.to(out.alpha.dtype)).reshape(-1) * cfg.mask_weight ** 0.5
+    return torch.cat([rgb, cover]).double()
+
+
+def _moved_less(a: np.ndarray, b: np.ndarray, cfg: TrackRefineConfig) -> bool:
+    d = np.linalg.inv(a) @ b
+    return rotation_angle_deg(d[:3, :3]) < cfg.converged_deg and np.linalg.norm(d[:3, 3]) * 1000 < cfg.converged_mm
+
+
+def _solve_lm(model, views, pose0, cfg: TrackRefineConfig):
+    at = _centred(pose0, model.means.double().mean(0).numpy())
+    steps = np.r_[np.full(3, cfg.step_mm / 1000), np.full(3, np.radians(cfg.step_deg))]
+    xi = torch.zeros(6, dtype=torch.float64)
+    r = _residuals(model, at(xi), views, cfg)
+    cost, lam, poses, stopped = float(r @ r), None, [at(xi).numpy()], "iterations"
+    for _ in range(cfg.iterations):
+        J = torch.stack([(_residuals(model, at(xi + torch.as_tensor(np.eye(6)[j] * steps[j])), views, cfg) - r) / steps[j]
+                         for j in range(6)], 1)
+        H, g = J.T @ J, J.T @ r
+        lam = cfg.damping * float(H.diagonal().mean()) if lam is None else lam
+        while True:  # a step that does not lower the cost is not taken: more damping, try again
+            delta = -torch.linalg.solve(H + lam * torch.diag(H.diagonal().clamp_min(1e-12)), g)
+            r_new = _residuals(model, at(xi + delta), views, cfg)
+            if float(r_new @ r_new) < cost or lam > 1e6 * float(H.diagonal().mean()):
+                break
+            lam *= 10
+        if not float(r_new @ r_new) < cost:
+            stopped = "converged"
+            break
+        xi, r, cost, lam = xi + delta, r_new, float(r_new @ r_new), lam / 10
+        poses.append(at(xi).numpy())
+        if _moved_less(poses[-2], poses[-1], cfg):
+            stopped = "converged"
+            break
+    # the least-squares cost falls at every kept step, so the last iterate is the solver's answer
+    ends = [poses[0], poses[-1]]
+    return ends, [model_loss(model, P, views, cfg.mask_weight, cfg.backend) for P in ends], len(poses) - 1, stopped
+
+
+def _solve_adam(model, views, pose0, cfg: TrackRefineConfig):
+    at = _centred(pose0, model.means.double().mean(0).numpy())
+    rho = torch.zeros(3, dtype=torch.float64, requires_grad=True)
+    omega = torch.zeros(3, dtype=torch.float64, requires_grad=True)
+    opt = torch.optim.Adam([{"params": [omega], "lr": cfg.lr},
+                            {"params": [rho], "lr": cfg.lr * cfg.translation_lr_scale}], betas=(0.9, 0.99))
+    poses, losses, stopped = [], [], "iterations"
+    for step in range(cfg.iterations + 1):
+        P = at(torch.cat([rho, omega]))
+        loss = _loss(_render(model, P.to(torch.float32), views, cfg.backend), views, cfg.mask_weight)
+        poses.append(P.detach().numpy())
+        losses.append(float(loss.detach()))
+        if step == cfg.iterations or (step > 0 and _moved_less(poses[-2], poses[-1], cfg)):
+            stopped = "iterations" if step == cfg.iterations else "converged"
+            break
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+    return poses, losses, len(poses) - 1, stopped
+
+
+@timed("track_refine")
+def refine_pose_against_model(model: Gaussians, views: ViewSet, pose_init: np.ndarray,
+                              config: TrackRefineConfig | None = None) -> TrackRefineResult:
+    """Refine obj_to_cam so that the model rendered at it reproduces `views` (module docstring).
+
+    Args:
+        model: the object model's Gaussians (object frame), fixed.
+        views: the frame's subviews used to refine (object crops with the frame's masks).
+        pose_init: (4, 4) starting obj_to_cam (from the coarse registration).
+        config: settings.
+
+    Returns:
+        TrackRefineResult with the pose of the lowest loss among the solver's iterates (the start
+        included, so the result never scores worse than the start on these views).
+
+    Raises:
+        LiftDataError: an empty model or a non-finite / non-(4, 4) pose.
+    """
+    cfg = config or TrackRefineConfig()
+    pose0 = _check_pose(pose_init)
+    if len(model) == 0:
+        raise LiftDataError("pose refinement against the model needs a non-empty model")
+    g = model.detach().to(dtype=torch.float32)
+    from ..fitting.threads import torch_threads
+
+    with torch_threads(1):
+        poses, losses, iterations, stopped = (_solve_lm if cfg.solver == "lm" else _solve_adam)(g, views, pose0, cfg)
+    best = int(np.argmin(losses))
+    return TrackRefineResult(pose=poses[best], initial_loss=losses[0], best_loss=losses[best], losses=losses,
+                             iterations=iterations, stopped=stopped)
+
+
+__all__ = ["SOLVERS", "TrackRefineConfig", "TrackRefineResult", "model_loss", "refine_pose_against_model"]
