@@ -61,14 +61,15 @@ def test_stages_with_held_out_views(tiny_seq):
 @pytest.mark.parametrize("depth", ["sensor", "lightfield"])
 def test_lift_splat_builds_the_trackers_frame_model(tiny_seq, tmp_path, depth):
     """`lift splat --frame k` writes exactly the Gaussians the tracker builds for frame k with the
-    same settings (the PLY holds float32, as the model does)."""
+    same settings (the PLY holds float32, as the model does): the frame-to-frame tracker, which builds
+    Gaussians on every frame (against the model, only keyframes get them)."""
     sets = [f"{k}={v}" for k, v in {**SMALL, "points.source": depth}.items()]
     out = tmp_path / "frame1.ply"
     rc = main(["splat", str(tiny_seq), "--frame", "1", "--out", str(out), "--depth-source", "gt",
                *sum((["--set", s] for s in sets), [])])
     assert rc == 0
     seq = LiftSequence(tiny_seq, depth_source="gt")
-    tracker = LiftTracker(build_config(overrides={**SMALL, "points.source": depth}))
+    tracker = LiftTracker(build_config(overrides={**SMALL, "points.source": depth, "tracking.mode": "frame"}))
     tracker.init(Frame.from_sequence(seq, 0, "gt").lightfield(), seq.obj_to_cam[0])
     tracker.step(Frame.from_sequence(seq, 1, "gt").lightfield())
     model = tracker.prev  # frame 1's model

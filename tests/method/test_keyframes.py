@@ -160,7 +160,7 @@ def test_a_forced_flip_is_recovered_by_reregistration(sequence, monkeypatch):
     from lift_nb.method import tracker as tracker_module
 
     _, poses, lfs = sequence
-    cfg = build_config("fast", "full", {**TINY, "refine.steps": 0})
+    cfg = build_config("fast", "full", {**TINY, "refine.steps": 0, "tracking.mode": "frame"})
     real = tracker_module.coarse_motion
     calls = {"n": 0}
 
@@ -257,7 +257,7 @@ def test_warm_started_gaussians_track_like_trained_ones(sequence):
     errors = {}
     for warm in (False, True):
         cfg = build_config("fast", "full", {**TINY, "gaussians.warm_start.enabled": warm,
-                                            "gaussians.warm_start.steps": 12})
+                                            "gaussians.warm_start.steps": 12, "tracking.mode": "frame"})
         tr = LiftTracker(cfg)
         tr.init(lfs[0], poses[0])
         errors[warm] = []
@@ -267,13 +267,14 @@ def test_warm_started_gaussians_track_like_trained_ones(sequence):
             errors[warm].append(_err(pose, poses[i]))
     # Measured over frames 1–4: scratch 0.01–0.47 mm / 0.05–0.26°, warm 0.01–0.56 mm / 0.06–0.56°
     # (the refinement on warm Gaussians ends 0.2 mm / 0.3° farther off on frame 2 here; on the suite
-    # the mean ADD did not change, reports/frame_cost.md). Both stay well inside 1 mm / 1°.
+    # the mean ADD did not change, reports/training_variants.md). Both stay well inside 1 mm / 1°.
     for warm in (False, True):
         assert all(mm < 1 and deg < 1 for mm, deg in errors[warm]), errors
 
 
-def test_back_at_a_keyframes_view_the_frame_is_registered_to_that_keyframe():
-    """The box turns away (frame 2 becomes a keyframe) and comes back to frame 0's view. Before the
+@pytest.mark.parametrize("mode", ["model", "frame"])
+def test_back_at_a_keyframes_view_the_frame_is_registered_to_that_keyframe(mode):
+    """The box turns away (a later frame becomes a keyframe) and comes back to frame 0's view. Before the
     last step a drift of 2° (about the object's origin) and 3 mm is planted in the tracker's pose:
     frame 4 is within tracking.revisit_deg of keyframe 0, is ranked against it, takes keyframe 0's
     registration, and ends nearer the truth than the same track ranked against the model alone
@@ -284,10 +285,14 @@ def test_back_at_a_keyframes_view_the_frame_is_registered_to_that_keyframe():
     lfs = [scene.render(P) for P in poses]
     ends = {}
     for revisit_deg in (5.0, 0.0):
-        tr = LiftTracker(build_config("fast", "full", {**TINY, "refine.steps": 0, "tracking.revisit_deg": revisit_deg}))
+        tr = LiftTracker(build_config("fast", "full", {**TINY, "refine.steps": 0, "tracking.revisit_deg": revisit_deg,
+                                                       "tracking.mode": mode}))
         tr.init(lfs[0], poses[0])
         against = [tr.step(lfs[i])[1]["model"]["against"] for i in (1, 2, 3)]
-        assert [kf.frame for kf in tr.keyframes] == [0, 2] and against == ["model"] * 3
+        # frame to frame, frame 2 (the farthest view) becomes the second keyframe; against the model,
+        # frame 1 already does (its new surface), and frame 3 is then back at that keyframe's view
+        assert [kf.frame for kf in tr.keyframes] == {"frame": [0, 2], "model": [0, 1]}[mode]
+        assert against == {"frame": ["model"] * 3, "model": ["model"] * 3}[mode]
         tr.pose = tr.pose @ _motion([0, np.radians(2), 0], [0.003, 0, 0])
         planted = _err(tr.pose, poses[3])
         assert planted[0] > 2.5 and planted[1] > 1.5  # the plant took
@@ -298,8 +303,9 @@ def test_back_at_a_keyframes_view_the_frame_is_registered_to_that_keyframe():
     assert ends[0.0][1]["against"] == "model"
     assert mm < planted[0] / 3 and deg < planted[1] / 3, (mm, deg, planted)
     (mm_off, deg_off), _ = ends[0.0]
-    # Measured over seeds 0-2, OMP_NUM_THREADS 1 and 2 (identical): with the revisit 0.003-0.012 mm /
-    # <2e-5°, against the model alone 0.031-0.079 mm / 0.033-0.29°.
+    # Measured over seeds 0-2, OMP_NUM_THREADS 1 and 2 (identical): frame to frame, with the revisit
+    # 0.003-0.012 mm / <2e-5°, against the model alone 0.031-0.079 mm / 0.033-0.29°; against the model,
+    # with the revisit 0.0096 mm / < 8e-5°, without 0.104 mm / 0.081° (seeds 0-2, 2 threads).
     assert deg < deg_off / 3 and mm < mm_off, (mm, deg, mm_off, deg_off)
 
 
@@ -319,7 +325,8 @@ def test_the_tracked_pose_stays_rigid_when_a_stage_returns_a_near_rigid_motion(s
         return rel, info
 
     monkeypatch.setattr(tracker_module, "coarse_motion", sloppy)
-    tr = LiftTracker(build_config("fast", "full", {**TINY, "refine.steps": 0, "tracking.keyframes": False}))
+    tr = LiftTracker(build_config("fast", "full", {**TINY, "refine.steps": 0, "tracking.keyframes": False,
+                                                   "tracking.mode": "frame"}))
     tr.init(lfs[0], poses[0])
     for i in (1, 2):
         pose, _ = tr.step(lfs[i])

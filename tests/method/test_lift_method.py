@@ -93,8 +93,10 @@ def test_cli_set_reaches_any_setting_and_run_json_records_the_resolved_tree(seq,
 def test_verbose_track_shows_the_training_and_refinement_steps(seq, tmp_path, capsys):
     from lift_nb.cli import main
 
+    # the frame-to-frame tracker trains and refines on every frame (against the model, only keyframes train)
     rc = main(["track", str(seq), "--out", str(tmp_path / "v"), "--max-frames", "2", "--verbose",
-               "--set", "points.source=sensor", "--set", "gaussians.train.steps=3", "--set", "refine.steps=2"])
+               "--set", "points.source=sensor", "--set", "gaussians.train.steps=3", "--set", "refine.steps=2",
+               "--set", "tracking.mode=frame"])
     err = capsys.readouterr().err
     assert rc == 0 and "training" in err and "refinement" in err and "step" in err
     quiet = main(["track", str(seq), "--out", str(tmp_path / "q"), "--max-frames", "2", "--verbose", "--quiet",

@@ -34,10 +34,11 @@ def _track(tracker, poses, lfs):
     return np.stack(est), infos
 
 
+@pytest.mark.parametrize("tracking", ["model", "frame"])  # against the model, or frame to frame
 @pytest.mark.parametrize("mode", ["icp-only", "full", "no-sh-init", "no-online-training"])  # the ablations
-def test_every_mode_tracks_the_procedural_box(sequence, mode):
+def test_every_mode_tracks_the_procedural_box(sequence, mode, tracking):
     scene, poses, lfs = sequence
-    est, infos = _track(LiftTracker(_tiny(mode)), poses, lfs)
+    est, infos = _track(LiftTracker(_tiny(mode, **{"tracking.mode": tracking})), poses, lfs)
     V, _ = scene.box_mesh()
     add = add_errors(est, poses, V)
     # Standing still would cost the object's whole motion: ~4 mm translation plus 2.3° per frame.
@@ -46,10 +47,13 @@ def test_every_mode_tracks_the_procedural_box(sequence, mode):
     # Bound 0.4: 1.45x headroom.
     still = add_errors(np.repeat(poses[:1], 3, 0), poses, V)
     assert add[0] == 0 and np.all(add[1:] < 0.4 * still[1:]), (mode, add, still)
+    refined = "track" if tracking == "model" else "refine"  # the photometric refinement's log
     for info in infos:
         assert info["registration"]["fitness"] > 0.8
-        assert ("refine" in info) == (mode != "icp-only")
-        assert set(info["seconds"]) >= {"segment", "points", "register", "total"}
+        assert (refined in info) == (mode != "icp-only")
+        assert set(info["seconds"]) >= {"segment", "points", "icp" if tracking == "model" else "register", "total"}
+        assert set(info["cpu_seconds"]) == set(info["seconds"])
+        assert info["seconds"]["total"] == pytest.approx(sum(v for k, v in info["seconds"].items() if k != "total"))
 
 
 @pytest.mark.parametrize("ablation", ["full", "icp-only"])
