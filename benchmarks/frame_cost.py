@@ -29,8 +29,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 VARIANTS = {
-    "model": ("against the model (fast: LM, mapping)", {}),
-    "model-adam": ("against the model, Adam solver", {"track.solver": "adam", "track.iterations": 20}),
+    "model": ("against the model (fast: Adam, mapping)", {}),
+    "model-lm": ("against the model, Levenberg–Marquardt solver", {"track.solver": "lm", "track.iterations": 6}),
     "model-no-refine": ("against the model, no photometric refinement", {"track.iterations": 0}),
     "model-no-mapping": ("against the model, no model optimisation at keyframes", {"mapping.steps": 0}),
     "frame": ("frame to frame (tracking.mode=frame: the tracker before)", {"tracking.mode": "frame"}),
@@ -63,18 +63,15 @@ def track(seq_path: Path, overrides: dict, frames: int) -> dict:
 def speed_of_light(n_pairs: int = 4_000_000) -> float:
     """Gaussian–pixel evaluations per second on one core: exp of the 2-D quadratic form and the
     alpha blend, vectorised numpy in float32 (what any rasterizer must do per pair)."""
-    import threadpoolctl
-
     rng = np.random.default_rng(0)
     d = rng.normal(size=(n_pairs, 2)).astype(np.float32)
     conic = np.array([0.5, 0.1, 0.4], dtype=np.float32)
     colour = rng.random((n_pairs, 3), dtype=np.float32)
-    with threadpoolctl.threadpool_limits(1):
-        t0 = time.perf_counter()
-        power = -0.5 * (conic[0] * d[:, 0] ** 2 + conic[2] * d[:, 1] ** 2) - conic[1] * d[:, 0] * d[:, 1]
-        alpha = np.minimum(0.99, 0.8 * np.exp(power))
-        acc = (colour * alpha[:, None]).sum(0)
-        dt = time.perf_counter() - t0
+    t0 = time.perf_counter()  # numpy's elementwise ufuncs run on one core
+    power = -0.5 * (conic[0] * d[:, 0] ** 2 + conic[2] * d[:, 1] ** 2) - conic[1] * d[:, 0] * d[:, 1]
+    alpha = np.minimum(0.99, 0.8 * np.exp(power))
+    acc = (colour * alpha[:, None]).sum(0)
+    dt = time.perf_counter() - t0
     assert np.isfinite(acc).all()
     return n_pairs / dt
 
@@ -150,19 +147,33 @@ def report(runs: list[dict], meta: dict) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("sequences", nargs="+", type=Path)
+    ap.add_argument("sequences", nargs="*", type=Path)
+    ap.add_argument("--merge", default=None, help="comma-separated .json of earlier runs of this script: one report of them")
     ap.add_argument("--frames", type=int, default=8)
     ap.add_argument("--variants", default="model,frame")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "frame_cost.md")
     args = ap.parse_args(argv)
     variants = args.variants.split(",")
+    if args.merge:
+        parts = [json.loads(Path(p).read_text()) for p in args.merge.split(",")]
+        runs = [r for p in parts for r in p["runs"]]
+        meta = {**parts[0]["meta"], "variants": [v for v in VARIANTS if any(r["variant"] == v for r in runs)],
+                "load_before": max(p["meta"]["load_before"] for p in parts),
+                "load_after": max(p["meta"]["load_after"] for p in parts),
+                "wall_min": max(p["meta"]["wall_min"] for p in parts)}
+        meta["date"] += f" ({len(parts)} processes side by side, one per core)"
+        args.out.write_text(report(runs, meta))
+        print(f"wrote {args.out}")
+        return 0
     load_before, t0 = os.getloadavg()[0], time.time()
     runs = []
+    partial = args.out.with_suffix(".partial.json")
     for seq in args.sequences:
         for v in variants:
             r = track(seq, VARIANTS[v][1], args.frames)
             r["variant"] = v
             runs.append(r)
+            partial.write_text(json.dumps(runs, default=float))  # nothing lost if a later run fails
             print(f"{seq.name} {v}: ADD AUC {r['ADD_AUC']:.3f}, CPU s / tracked frame "
                   f"{summarise(r)['stages'].get('total', 0):.2f}", flush=True)
     sol = speed_of_light()
@@ -182,6 +193,7 @@ def main(argv=None) -> int:
             "variants": variants, "sol": sol, "render_rate_note": note}
     args.out.write_text(report(runs, meta))
     args.out.with_suffix(".json").write_text(json.dumps({"meta": meta, "runs": runs}, indent=1, default=float))
+    partial.unlink(missing_ok=True)
     print(f"wrote {args.out}")
     return 0
 

@@ -5,7 +5,6 @@ file is written atomically (a temporary file in the same folder, then os.replace
 from __future__ import annotations
 
 import os
-import struct
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
@@ -53,28 +52,6 @@ def list_dir(folder: str | Path, what: str = "folder") -> list[Path]:
         raise LiftDataError(f"{what} is a file, expected a folder", folder) from None
     except OSError as exc:
         raise LiftDataError(f"cannot list {what} ({os_problem(exc)})", folder) from None
-
-
-_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-
-
-def png_size(path: str | Path, what: str = "image") -> tuple[int, int]:
-    """(width, height) of an image from its PNG header (24 bytes read); other formats are decoded."""
-    path = Path(path)
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(24)
-    except FileNotFoundError:
-        raise LiftDataError(f"{what} file is missing", path) from None
-    except OSError as exc:
-        raise LiftDataError(f"cannot read {what} ({os_problem(exc)})", path) from None
-    if len(head) == 24 and head[:8] == _PNG_SIGNATURE and head[12:16] == b"IHDR":
-        w, h = struct.unpack(">II", head[16:24])
-        if w > 0 and h > 0:
-            return int(w), int(h)
-    from .images import image_size  # not a PNG header: let the decoder decide (and name the problem)
-
-    return image_size(path)
 
 
 @contextmanager

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import struct
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import LiftDataError
+from .files import os_problem, read_bytes
 
 
 def _quiet_imdecode(data: np.ndarray):
@@ -27,8 +29,6 @@ def _quiet_imdecode(data: np.ndarray):
 
 
 def _imread_raw(path: Path) -> np.ndarray:
-    from .files import read_bytes
-
     data = np.frombuffer(read_bytes(path, "image file"), dtype=np.uint8)
     if data.size == 0:
         raise LiftDataError("image file is empty", path)
@@ -130,3 +130,23 @@ def write_depth_mm(path: str | Path, depth_m: np.ndarray) -> None:
     d = np.asarray(depth_m, dtype=np.float64)
     d = np.where(np.isfinite(d) & (d > 0), d, 0.0)
     _imwrite(Path(path), np.clip(np.rint(d * 1000.0), 0, 65535).astype(np.uint16))
+
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def png_size(path: str | Path, what: str = "image") -> tuple[int, int]:
+    """(width, height) of an image from its PNG header (24 bytes read); other formats are decoded."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(24)
+    except FileNotFoundError:
+        raise LiftDataError(f"{what} file is missing", path) from None
+    except OSError as exc:
+        raise LiftDataError(f"cannot read {what} ({os_problem(exc)})", path) from None
+    if len(head) == 24 and head[:8] == _PNG_SIGNATURE and head[12:16] == b"IHDR":
+        w, h = struct.unpack(">II", head[16:24])
+        if w > 0 and h > 0:
+            return int(w), int(h)
+    return image_size(path)  # not a PNG header: let the decoder decide (and name the problem)

@@ -49,8 +49,8 @@ import numpy as np
 from ..errors import LiftDataError
 from ..geometry import check_rigid, invert_rigid
 from ..lightfield import LightField
-from .files import list_dir, png_size, read_text
-from .images import read_depth_mm, read_mask, read_rgb, write_depth_mm, write_mask, write_rgb
+from .files import list_dir, read_text
+from .images import png_size, read_depth_mm, read_mask, read_rgb, write_depth_mm, write_mask, write_rgb
 
 # A mask covering more than this share of the image border is refused as inverted (an object mask
 # touches the border along one side at most, ~1/4 of it; an inverted one covers nearly all of it).

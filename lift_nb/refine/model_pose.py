@@ -44,15 +44,16 @@ class TrackRefineConfig(ConfigNode):
     """Pose refinement against the object model (node ``track``; see the module docstring).
 
     Attributes:
-        solver: "lm" (Levenberg–Marquardt, forward-difference Jacobian) or "adam".
-        iterations: LM iterations, or Adam steps.
+        solver: "adam" or "lm" (Levenberg–Marquardt, forward-difference Jacobian); Adam is the
+            default because it was the one that paid (reports/frame_cost.md, design.md#tracking-and-mapping).
+        iterations: Adam steps, or LM iterations.
         views: subviews of the frame used to refine (evenly spread over the grid, the objective's
             selection views left out).
         max_side: longest side of the object crops, pixels.
         mask_weight: weight of the coverage term (1 − soft Dice; LM: √weight · (alpha − mask)).
         lr: Adam's learning rate on the rotation (radians); translation at lr × translation_lr_scale.
         translation_lr_scale: see lr.
-        damping: LM's starting damping λ (relative to the mean diagonal of JᵀJ).
+        damping: LM's starting damping λ (the step solves (JᵀJ + λ·diag(JᵀJ)) δ = −Jᵀr).
         step_deg: forward-difference step of the rotation columns, degrees.
         step_mm: forward-difference step of the translation columns, millimetres.
         converged_deg: stop once a kept step rotates the pose less than this ...
@@ -60,8 +61,8 @@ class TrackRefineConfig(ConfigNode):
         backend: rasterizer backend.
     """
 
-    solver: str = "lm"
-    iterations: int = 6
+    solver: str = "adam"
+    iterations: int = 20
     views: int = 12
     max_side: int = 96
     mask_weight: float = 0.5
@@ -169,11 +170,11 @@ def _solve_lm(model, views, pose0, cfg: TrackRefineConfig):
         J = torch.stack([(_residuals(model, at(xi + torch.as_tensor(np.eye(6)[j] * steps[j])), views, cfg) - r) / steps[j]
                          for j in range(6)], 1)
         H, g = J.T @ J, J.T @ r
-        lam = cfg.damping * float(H.diagonal().mean()) if lam is None else lam
+        lam = cfg.damping if lam is None else lam  # Marquardt's scaling: λ · diag(JᵀJ)
         while True:  # a step that does not lower the cost is not taken: more damping, try again
             delta = -torch.linalg.solve(H + lam * torch.diag(H.diagonal().clamp_min(1e-12)), g)
             r_new = _residuals(model, at(xi + delta), views, cfg)
-            if float(r_new @ r_new) < cost or lam > 1e6 * float(H.diagonal().mean()):
+            if float(r_new @ r_new) < cost or lam > 1e6:
                 break
             lam *= 10
         if not float(r_new @ r_new) < cost:

@@ -1,0 +1,88 @@
+"""Pose-only refinement against a fixed model (lift_nb.refine.model_pose): a known pose recovered from
+a perturbed start by both solvers, the loss an independent computation agrees with, bad input."""
+
+import numpy as np
+import pytest
+import torch
+
+from lift_nb.errors import LiftDataError
+from lift_nb.gaussians import transform
+from lift_nb.geometry import rotation_angle_deg, rotvec_to_matrix
+from lift_nb.refine.model_pose import TrackRefineConfig, model_loss, refine_pose_against_model
+from lift_nb.render import render
+from lift_nb.testing import object_gaussians, pinhole, rig_poses
+from lift_nb.views import ViewSet
+
+
+def _pose(rotvec, t) -> np.ndarray:
+    P = np.eye(4)
+    P[:3, :3] = rotvec_to_matrix(np.asarray(rotvec, dtype=np.float64))
+    P[:3, 3] = t
+    return P
+
+
+@pytest.fixture(scope="module")
+def scene():
+    """A textured blob (object frame, centred) seen by a 3×3 rig at a known pose, 64×48 views."""
+    g_cam = object_gaussians(600, sh_degree=0, distance=0.0, seed=1)  # centred at the origin: the object frame
+    truth = _pose([0.1, -0.2, 0.05], [0.01, -0.005, 0.45])
+    poses, K = rig_poses(3, 3, baseline=0.01), pinhole(70.0, 64, 48)
+    with torch.no_grad():
+        out = render(transform(g_cam, torch.as_tensor(truth, dtype=torch.float32)), poses, K, 64, 48, sh_degree=0)
+    masks = out.alpha > 0.5
+    views = ViewSet(out.rgb * masks[..., None], masks, poses, K, np.arange(9))
+    return g_cam, truth, views
+
+
+def _err(P, T):
+    d = np.linalg.inv(T) @ P
+    return rotation_angle_deg(d[:3, :3]), 1000 * float(np.linalg.norm(d[:3, 3]))
+
+
+@pytest.mark.parametrize("solver", ["adam", "lm"])
+def test_a_perturbed_pose_is_pulled_back_to_the_truth(scene, solver):
+    g, truth, views = scene
+    start = truth @ _pose([0, 0.012, 0.004], [0.0015, -0.001, 0.0])  # 0.7° about the object's centre, 1.8 mm
+    cfg = TrackRefineConfig(solver=solver, iterations=40 if solver == "adam" else 8)
+    r = refine_pose_against_model(g, views, start, cfg)
+    deg0, mm0 = _err(start, truth)
+    deg, mm = _err(r.pose, truth)
+    assert r.best_loss < r.initial_loss
+    assert deg < deg0 / 2, (solver, deg0, mm0, deg, mm, r.losses)
+    if solver == "adam":  # the default
+        assert mm < mm0 / 2, (deg0, mm0, deg, mm, r.losses)
+    # LM lowers its least-squares cost and the rotation error, but slides along the depth, where the
+    # small rig's parallax barely constrains it: measured 1.8 -> 3.9-4.1 mm over 4-20 iterations and
+    # forward-difference steps 0.05-0.2° (one reason Adam is the default; design.md#tracking-and-mapping)
+
+
+def test_the_truth_is_a_minimum_of_the_loss(scene):
+    g, truth, views = scene
+    at_truth = model_loss(g, truth, views)
+    for d in ([0.01, 0, 0], [0, 0.01, 0], [0, 0, 0.01]):
+        assert model_loss(g, _pose(d, [0, 0, 0]) @ truth, views) > at_truth
+        assert model_loss(g, _pose([0, 0, 0], np.asarray(d) / 5) @ truth, views) > at_truth
+
+
+def test_the_loss_is_l1_plus_the_weighted_dice_of_an_independent_render(scene):
+    g, truth, views = scene
+    P = _pose([0, 0.02, 0], [0.002, 0, 0]) @ truth
+    with torch.no_grad():
+        out = render(transform(g, torch.as_tensor(P, dtype=torch.float32)), views.cam_to_centre, views.K, 64, 48,
+                     sh_degree=0)
+    rgb, alpha = out.rgb.double().numpy(), out.alpha.double().numpy()
+    m = views.masks.numpy()
+    l1 = np.abs(rgb - views.images.double().numpy() * m[..., None]).mean()
+    dice = 1 - 2 * (alpha * m).sum() / (alpha.sum() + m.sum() + 1e-6)
+    assert model_loss(g, P, views, mask_weight=0.3) == pytest.approx(l1 + 0.3 * dice, rel=1e-5)
+
+
+def test_bad_input_is_refused(scene):
+    g, truth, views = scene
+    with pytest.raises(LiftDataError, match="finite"):
+        refine_pose_against_model(g, views, np.full((4, 4), np.nan))
+    with pytest.raises(LiftDataError, match="non-empty"):
+        refine_pose_against_model(g[torch.zeros(0, dtype=torch.long)], views, truth)
+    for bad in ({"solver": "newton"}, {"lr": float("nan")}, {"iterations": -1}, {"step_mm": 0.0}):
+        with pytest.raises(LiftDataError):
+            TrackRefineConfig(**bad).check()
