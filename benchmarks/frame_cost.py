@@ -150,13 +150,15 @@ def main(argv=None) -> int:
     ap.add_argument("sequences", nargs="*", type=Path)
     ap.add_argument("--merge", default=None, help="comma-separated .json of earlier runs of this script: one report of them")
     ap.add_argument("--frames", type=int, default=8)
-    ap.add_argument("--variants", default="model,frame")
+    ap.add_argument("--variants", default="model,frame", help="comma-separated keys of VARIANTS (with --merge: "
+                    "the ones reported)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "frame_cost.md")
     args = ap.parse_args(argv)
     variants = args.variants.split(",")
     if args.merge:
         parts = [json.loads(Path(p).read_text()) for p in args.merge.split(",")]
-        runs = [r for p in parts for r in p["runs"]]
+        runs = [r for p in parts for r in p["runs"] if r["variant"] in variants]
+        parts = [p for p in parts if "meta" in p]  # a .partial.json (runs only) has no meta
         meta = {**parts[0]["meta"], "variants": [v for v in VARIANTS if any(r["variant"] == v for r in runs)],
                 "load_before": max(p["meta"]["load_before"] for p in parts),
                 "load_after": max(p["meta"]["load_after"] for p in parts),

@@ -45,7 +45,7 @@ class TrackRefineConfig(ConfigNode):
 
     Attributes:
         solver: "adam" or "lm" (Levenberg–Marquardt, forward-difference Jacobian); Adam is the
-            default because it was the one that paid (reports/frame_cost.md, design.md#tracking-and-mapping).
+            default because it was the one that paid (reports/frame_cost.md, lift_nb/method/design.md#tracking-and-mapping).
         iterations: Adam steps, or LM iterations.
         views: subviews of the frame used to refine (evenly spread over the grid, the objective's
             selection views left out).

@@ -53,7 +53,7 @@ def test_a_perturbed_pose_is_pulled_back_to_the_truth(scene, solver):
         assert mm < mm0 / 2, (deg0, mm0, deg, mm, r.losses)
     # LM lowers its least-squares cost and the rotation error, but slides along the depth, where the
     # small rig's parallax barely constrains it: measured 1.8 -> 3.9-4.1 mm over 4-20 iterations and
-    # forward-difference steps 0.05-0.2° (one reason Adam is the default; design.md#tracking-and-mapping)
+    # forward-difference steps 0.05-0.2° (one reason Adam is the default; lift_nb/method/design.md#tracking-and-mapping)
 
 
 def test_the_truth_is_a_minimum_of_the_loss(scene):
