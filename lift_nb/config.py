@@ -350,6 +350,22 @@ def seed_of(value: int | None) -> int:
     return 0 if value is None else int(value)
 
 
+def check_range_pair(name: str, pair) -> None:
+    """The shared check of a (min, max) setting such as a disparity range: finite, min <= max (None passes)."""
+    if pair is None:
+        return
+    lo, hi = pair
+    if not (_finite(lo) and _finite(hi) and lo <= hi):
+        raise LiftDataError(f"{name} must be finite (min, max) with min <= max, got {pair}")
+
+
+def _finite(v) -> bool:
+    try:
+        return abs(float(v)) != float("inf") and float(v) == float(v)
+    except (TypeError, ValueError):
+        return False
+
+
 def one_of(name: str, value, allowed) -> None:
     """The shared check: `value` must be one of `allowed`."""
     if value not in allowed:

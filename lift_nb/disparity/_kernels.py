@@ -39,13 +39,9 @@ _POOL_LOCK = threading.Lock()
 
 def num_threads() -> int:
     """Worker threads: $LIFT_DISPARITY_THREADS, else the usable cores."""
-    env = os.environ.get("LIFT_DISPARITY_THREADS")
-    if env:
-        return max(1, int(env))
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
+    from ..threads import usable_cores
+
+    return usable_cores("LIFT_DISPARITY_THREADS")
 
 
 def parallel(kernel, n_items: int, *args) -> None:

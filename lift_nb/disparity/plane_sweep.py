@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import ConfigNode
+from ..config import ConfigNode, check_range_pair
 from ..errors import LiftDataError
 from ..lightfield import LightField
 from .result import DisparityResult
@@ -90,11 +90,7 @@ class PlaneSweepConfig(ConfigNode):
         if self.subpixel not in ("equiangular", "parabola", "none"):
             raise LiftDataError("PlaneSweepConfig.subpixel must be 'equiangular', 'parabola' or 'none', "
                                 f"got {self.subpixel!r}")
-        if self.disparity_range is not None:
-            lo, hi = self.disparity_range
-            if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
-                raise LiftDataError("disparity_range must be finite (min, max) with min <= max, "
-                                    f"got {self.disparity_range}")
+        check_range_pair("disparity_range", self.disparity_range)
         return self
 
 

@@ -51,7 +51,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import ConfigNode
+from ..config import ConfigNode, check_range_pair
 from ..errors import LiftDataError
 from ..lightfield import LightField
 from .result import DisparityResult
@@ -104,11 +104,7 @@ class StructureTensorConfig(ConfigNode):
             raise LiftDataError("StructureTensorConfig sigmas must be positive")
         if not (self.shear_step > 0 and self.validity > 0):
             raise LiftDataError("StructureTensorConfig.shear_step and .validity must be positive")
-        if self.disparity_range is not None:
-            lo, hi = self.disparity_range
-            if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
-                raise LiftDataError("disparity_range must be finite (min, max) with min <= max, "
-                                    f"got {self.disparity_range}")
+        check_range_pair("disparity_range", self.disparity_range)
         return self
 
 

@@ -246,9 +246,10 @@ def _settled(step: int, cfg: RefineConfig, n_views: int) -> bool:
 
 def _pose_change(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     """(degrees, mm) between two motions."""
+    from ..geometry import rotation_angle_deg
+
     d = np.linalg.inv(a) @ b
-    cos = np.clip((np.trace(d[:3, :3]) - 1) / 2, -1.0, 1.0)
-    return float(np.degrees(np.arccos(cos))), float(np.linalg.norm(d[:3, 3]) * 1000)
+    return float(rotation_angle_deg(d[:3, :3])), float(np.linalg.norm(d[:3, 3]) * 1000)
 
 
 def _refine(prev, curr, views_prev, views_curr, rel_init, cfg: RefineConfig, callback, selection=None) -> RefineResult:

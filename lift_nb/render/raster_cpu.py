@@ -45,15 +45,9 @@ def kernels():
 
 def num_threads() -> int:
     """Worker threads of the cpu backend: set_num_threads(), else $LIFT_RENDER_THREADS, else the usable cores."""
-    if _NUM_THREADS is not None:
-        return _NUM_THREADS
-    env = os.environ.get("LIFT_RENDER_THREADS")
-    if env:
-        return max(1, int(env))
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
+    from ..threads import usable_cores
+
+    return _NUM_THREADS if _NUM_THREADS is not None else usable_cores("LIFT_RENDER_THREADS")
 
 
 def set_num_threads(n: int | None) -> None:
