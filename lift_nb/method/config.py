@@ -174,7 +174,9 @@ class TrackingConfig(ConfigNode):
             optimise the keyframe poses in a pose graph; False: frame to frame only (the paper).
         keyframe_deg: a frame whose view differs from every keyframe's by more than this (degrees)
             becomes a keyframe ...
-        keyframe_coverage: ... or one with more than this share of its points on new surface.
+        keyframe_coverage: ... or one with more than this share of its points on new surface ...
+        keyframe_loss_ratio: ... or, in mode "model", one on which the model's render loss is more
+            than this × its loss on the first frame after the latest keyframe (0: not used).
         max_keyframes: most keyframes kept (the first is always kept; then the oldest goes).
         model_points: most points of the fused object model.
         model_gaussians: most Gaussians of the fused object model.
@@ -200,6 +202,7 @@ class TrackingConfig(ConfigNode):
     keyframes: bool = True
     keyframe_deg: float = 10.0
     keyframe_coverage: float = 0.2
+    keyframe_loss_ratio: float = 1.3
     max_keyframes: int = 12
     model_points: int = 20000
     model_gaussians: int = 8192
@@ -221,6 +224,8 @@ class TrackingConfig(ConfigNode):
         one_of("tracking.pose_graph", self.pose_graph, ("auto", "always", "never"))
         if self.velocity_frames < 1 or self.max_keyframes < 2 or self.recovery_seeds < 1:
             raise LiftDataError("tracking.velocity_frames and recovery_seeds must be >= 1, max_keyframes >= 2")
+        if not (self.keyframe_loss_ratio >= 0 and self.keyframe_loss_ratio < float("inf")):
+            raise LiftDataError(f"tracking.keyframe_loss_ratio must be finite and >= 0, got {self.keyframe_loss_ratio}")
         if not 0 <= self.keyframe_coverage <= 1 or not 0 <= self.lost_overlap <= 1:
             raise LiftDataError("tracking.keyframe_coverage and lost_overlap must be in [0, 1]")
 

@@ -87,6 +87,8 @@ class TrackerState:
         prev: the last frame that was tracked (its model: cloud, masks, Gaussians in mode "frame").
         keyframes: the keyframes, oldest first.
         model: the object model fused from them, or None.
+        keyframe_loss: mode "model": the model's render loss on the first frame tracked after the
+            latest keyframe (the reference of tracking.keyframe_loss_ratio), or None.
     """
 
     frame: int = 0
@@ -97,6 +99,7 @@ class TrackerState:
     prev: FrameModel | None = None
     keyframes: list = field(default_factory=list)
     model: ObjectModel | None = None
+    keyframe_loss: float | None = None
 
 
 @dataclass
@@ -231,11 +234,28 @@ class LiftTracker:
         rel, _ = register_to_reference(w.curr, st.prev.cloud.points, w.guess.motion, cfg,
                                        st.prev.cache.setdefault("icp", {}), st.prev.size)
         w.candidates = {"prediction": w.guess.pose, "frame": rel @ st.pose, "model": model_pose}
+        if "local" in cfg.coarse.hypotheses:  # colored ICP frame to frame: texture pins what geometry lets slide
+            w.candidates["local"] = self._colored_icp(w) @ st.pose
         w.info["registration"] = {"fitness": reg.get("fitness", 0.0), "inlier_rmse": reg.get("inlier_rmse")}
         if w.info["registration"]["fitness"] < cfg.tracking.suspect_fitness:
             w.suspect.append("low_registration_fitness")
         if self._far_from(model_pose @ np.linalg.inv(st.pose), w.guess.motion, w.curr):
             w.suspect.append("motion_far_from_prior")
+
+    def _colored_icp(self, w: FrameWork) -> np.ndarray:
+        """The previous frame's coloured points registered onto the frame's by colored ICP from the
+        prediction (pipeline.motion_hypotheses' "local"): a motion."""
+        from ..register import register_point_clouds
+
+        cfg = self.config.coarse
+        src, cs = self.state.prev.registration_points(cfg.register_on, cfg.colour)
+        tgt, ct = w.curr.registration_points(cfg.register_on, cfg.colour)
+        try:
+            with stage("register"):
+                return register_point_clouds(src, tgt, cs, ct, cfg.registration, init=w.guess.motion,
+                                             global_stage=False).transform
+        except LiftDataError:
+            return w.guess.motion
 
     def _track_frame_to_frame(self, w: FrameWork) -> None:
         """The paper's route: coarse hypotheses, the joint-render refinement, the gate; then the model."""
@@ -385,6 +405,13 @@ class LiftTracker:
         tr, st = self.config.tracking, self.state
         add, why = needs_keyframe(st.pose, st.keyframes, w.curr.cloud.points, st.model, tr.keyframe_deg,
                                   tr.keyframe_coverage, w.curr.size)
+        loss = (w.info.get("track") or {}).get("best_loss")
+        if loss is not None and tr.keyframe_loss_ratio > 0:
+            # the model no longer explains the frame (appearance changed, e.g. reflections moved): map
+            # again; measured against the loss the model had on the first frame after the last keyframe
+            st.keyframe_loss = loss if st.keyframe_loss is None else st.keyframe_loss
+            why["loss_ratio"] = loss / st.keyframe_loss
+            add = add or why["loss_ratio"] > tr.keyframe_loss_ratio
         w.info["keyframe_test"] = why
         if add:
             if self.by_model and self.config.gaussians.enabled:
@@ -406,6 +433,7 @@ class LiftTracker:
             if loop is not None:
                 kf.loops.append((st.keyframes[older].frame, loop))
         st.keyframes.append(kf)
+        st.keyframe_loss = None  # the next tracked frame sets the new keyframe's reference loss
         if len(st.keyframes) > tr.max_keyframes:
             del st.keyframes[1]  # the first keyframe holds the given pose; the oldest other one goes
         for old in st.keyframes[:-mp.window]:

@@ -333,3 +333,19 @@ def test_the_tracked_pose_stays_rigid_when_a_stage_returns_a_near_rigid_motion(s
         assert rigid_error(pose) < 1e-12 and rigid_error(tr.pose) < 1e-12
         mm, deg = _err(pose, poses[i])
         assert mm < 2 and deg < 1, (mm, deg)
+
+
+def test_a_frame_the_model_no_longer_explains_becomes_a_keyframe(sequence):
+    """Against the model, a frame whose render loss exceeds tracking.keyframe_loss_ratio × the loss of
+    the first frame after the latest keyframe becomes a keyframe (the view and new-surface rules
+    switched off here): a ratio below 1 makes every frame one, 0 none."""
+    _, poses, lfs = sequence
+    off = {**TINY, "refine.steps": 0, "tracking.keyframe_deg": 180.0, "tracking.keyframe_coverage": 1.0}
+    made = {}
+    for ratio in (0.5, 0.0):
+        tr = LiftTracker(build_config("fast", "full", {**off, "tracking.keyframe_loss_ratio": ratio}))
+        tr.init(lfs[0], poses[0])
+        infos = [tr.step(lf)[1] for lf in lfs[1:]]
+        made[ratio] = [kf.frame for kf in tr.keyframes]
+        assert all(("loss_ratio" in i["keyframe_test"]) == (ratio > 0) for i in infos)
+    assert made == {0.5: [0, 1, 2, 3, 4], 0.0: [0]}, made
