@@ -47,7 +47,7 @@ for name in box_diffuse_revisit box_shiny_revisit teabox_diffuse_long; do  # two
 import sys
 from lift_nb.harness.run import track_sequence
 seq, folder, setting = sys.argv[1:]
-extra = {"tracking.keyframes": False} if setting == "f2f" else {}  # as notebook 09
+extra = {"tracking.keyframes": False, "tracking.mode": "frame"} if setting == "f2f" else {}  # as notebook 09
 track_sequence(seq, folder, "lift", {"preset": "fast", "points.source": "lightfield", "seed": 0, **extra},
                restart_on_change=True)
 EOF

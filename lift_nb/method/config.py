@@ -220,7 +220,8 @@ class TrackingConfig(ConfigNode):
     def check(self) -> None:
         one_of("tracking.mode", self.mode, TRACKING_MODES)
         if self.mode == "model" and not self.keyframes:
-            raise LiftDataError("tracking.mode 'model' tracks against the keyframes' model: it needs tracking.keyframes")
+            raise LiftDataError("tracking.mode 'model' tracks against the keyframes' model and needs tracking.keyframes; "
+                                "for frame to frame without keyframes set tracking.mode=frame as well")
         one_of("tracking.pose_graph", self.pose_graph, ("auto", "always", "never"))
         if self.velocity_frames < 1 or self.max_keyframes < 2 or self.recovery_seeds < 1:
             raise LiftDataError("tracking.velocity_frames and recovery_seeds must be >= 1, max_keyframes >= 2")

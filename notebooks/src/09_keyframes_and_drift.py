@@ -9,7 +9,9 @@
 # $$ T_t = \mathrm{rel}_{t-1} \cdots \mathrm{rel}_0 \, T_0, $$
 #
 # so each frame's error stays in every later pose. With keyframes (`tracking.keyframes`, the
-# default) each frame is also registered to the object model fused from the keyframes, and the
+# default) each frame is tracked against the object model fused from the keyframes
+# (`tracking.mode = "model"`: its points registered to the model's, the model's Gaussians rendered
+# into its views), and the
 # keyframe poses are optimised in a pose graph when a new keyframe closes a loop to an older one
 # (`lift_nb/method/design.md#keyframes`). On a **revisit** sequence, where the object turns away
 # and comes back along the same path, the error at the return should fall back instead of staying
@@ -60,10 +62,11 @@ print("\n".join(f"{Path(s).name}: {len(LiftSequence(s))} frames" for s in sequen
 
 # %% [markdown]
 # ## Track each sequence twice: frame to frame, and with keyframes
-# One `track_sequence` call per setting; `tracking.keyframes=False` is the paper's frame-to-frame chain.
+# One `track_sequence` call per setting; `tracking.keyframes=False` with `tracking.mode="frame"` is the
+# paper's frame-to-frame chain.
 
 # %%
-settings = {"frame to frame": {"tracking.keyframes": False}, "keyframes + model": {}}
+settings = {"frame to frame": {"tracking.keyframes": False, "tracking.mode": "frame"}, "keyframes + model": {}}
 results = {}
 for s in sequences:
     for label, extra in settings.items():
