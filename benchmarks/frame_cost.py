@@ -90,6 +90,19 @@ def summarise(run: dict) -> dict:
     return {"stages": stages, "counters": counters, "keyframes": keyframes, "tracked": len(tracked)}
 
 
+def render_note(runs: list[dict]) -> str:
+    """What the pose refinement against the model cost per frame, in pixels and Gaussian·views."""
+    model_runs = [summarise(r) for r in runs if r["variant"] == "model"]
+    if not model_runs:
+        return "n/a"
+    pairs = np.mean([s["counters"].get("render_gaussian_views@track_refine", 0.0) for s in model_runs])
+    pixels = np.mean([s["counters"].get("render_pixels@track_refine", 0.0) for s in model_runs])
+    cpu = np.mean([s["stages"].get("track_refine", 0.0) for s in model_runs])
+    return (f"{cpu:.2f} CPU s per frame in the pose refinement for {pixels / 1e6:.2f} M pixels and "
+            f"{pairs / 1e3:.0f} k Gaussian·views (forward and backward): {pixels / max(cpu, 1e-9) / 1e6:.1f} M "
+            f"pixels and {pairs / max(cpu, 1e-9) / 1e6:.2f} M Gaussian·views per CPU second")
+
+
 def report(runs: list[dict], meta: dict) -> str:
     lines = ["# Cost of a tracked frame", "",
              f"`benchmarks/frame_cost.py`, {meta['date']}, commit {meta['commit']}, on {meta['cores']} cores; load "
@@ -141,7 +154,9 @@ def report(runs: list[dict], meta: dict) -> str:
                      f"{c['render_gaussian_views']:,.0f} | {cpu:.2f} |")
     lines += ["", f"Speed of light: one core evaluates {meta['sol'] / 1e6:.0f} M Gaussian–pixel pairs per second in "
               "vectorised float32 numpy (falloff, alpha and the blend of one colour; `speed_of_light()` here). "
-              f"The model renders of `model` cost {meta['render_rate_note']}.", ""]
+              f"The tracker against the model spent {render_note(runs)}. The pairs a render evaluates (the "
+              "pixels each Gaussian covers) are not counted, so these rates and the line above are not a "
+              "utilisation: they bound how far a faster rasterizer could take this stage.", ""]
     return "\n".join(lines) + "\n"
 
 
@@ -179,20 +194,12 @@ def main(argv=None) -> int:
             print(f"{seq.name} {v}: ADD AUC {r['ADD_AUC']:.3f}, CPU s / tracked frame "
                   f"{summarise(r)['stages'].get('total', 0):.2f}", flush=True)
     sol = speed_of_light()
-    model_runs = [summarise(r) for r in runs if r["variant"] == "model"]
-    note = "n/a"
-    if model_runs:
-        pairs = np.mean([s["counters"].get("render_gaussian_views", 0.0) for s in model_runs])
-        cpu = np.mean([s["stages"].get("track_refine", 0.0) + s["stages"].get("decide", 0.0) for s in model_runs])
-        note = (f"{cpu:.2f} CPU s per frame for {pairs / 1e3:.0f} k Gaussian·views (each Gaussian touches tens of "
-                "pixels of a 96-px crop), i.e. the rasterizer is bound by its per-Gaussian set-up (projection, "
-                "sorting, tiles), not by the per-pixel arithmetic the line above bounds")
     import subprocess
 
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
     meta = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "commit": commit, "cores": os.cpu_count(),
             "load_before": load_before, "load_after": os.getloadavg()[0], "wall_min": (time.time() - t0) / 60,
-            "variants": variants, "sol": sol, "render_rate_note": note}
+            "variants": variants, "sol": sol}
     args.out.write_text(report(runs, meta))
     args.out.with_suffix(".json").write_text(json.dumps({"meta": meta, "runs": runs}, indent=1, default=float))
     partial.unlink(missing_ok=True)

@@ -44,8 +44,9 @@ from .registry import make_method
 RUN_VERSION = 1
 
 
-# Flags of a method's per-frame info that mean the frame was not registered (the pose is the prediction).
-UNTRACKED_FLAGS = ("fallback_to_prediction", "too_few_points", "registration_error")
+# Flags of a method's per-frame info that mean the frame was not registered (the pose is the prediction):
+# the peers' and, "lost", the LiFT tracker's (lift_nb.method.tracker: the object did not overlap the model).
+UNTRACKED_FLAGS = ("fallback_to_prediction", "too_few_points", "registration_error", "lost")
 
 
 @dataclass
