@@ -231,10 +231,15 @@ class LiftTracker:
         """Registrations from the prediction: the model's points, the previous frame's cloud."""
         cfg, st = self.config, self.state
         model_pose, reg = register_to_reference(w.curr, st.model.points, w.guess.pose, cfg, self._model_cache)
-        rel, _ = register_to_reference(w.curr, st.prev.cloud.points, w.guess.motion, cfg,
-                                       st.prev.cache.setdefault("icp", {}), st.prev.size)
-        w.candidates = {"prediction": w.guess.pose, "frame": rel @ st.pose, "model": model_pose}
-        if "local" in cfg.coarse.hypotheses:  # colored ICP frame to frame: texture pins what geometry lets slide
+        w.candidates = {"model": model_pose}
+        wanted = cfg.track.candidates
+        if "prediction" in wanted:
+            w.candidates["prediction"] = w.guess.pose
+        if "frame" in wanted:  # full-density ICP frame to frame
+            rel, _ = register_to_reference(w.curr, st.prev.cloud.points, w.guess.motion, cfg,
+                                           st.prev.cache.setdefault("icp", {}), st.prev.size)
+            w.candidates["frame"] = rel @ st.pose
+        if "local" in wanted:  # colored ICP frame to frame: texture pins what geometry lets slide
             w.candidates["local"] = self._colored_icp(w) @ st.pose
         w.info["registration"] = {"fitness": reg.get("fitness", 0.0), "inlier_rmse": reg.get("inlier_rmse")}
         if w.info["registration"]["fitness"] < cfg.tracking.suspect_fitness:

@@ -37,6 +37,7 @@ from ..views import ViewSet
 from .se3 import se3_exp
 
 SOLVERS = ("lm", "adam")
+CANDIDATES = ("model", "frame", "local", "prediction")  # the tracker's candidate poses against the model
 
 
 @dataclass
@@ -44,6 +45,10 @@ class TrackRefineConfig(ConfigNode):
     """Pose refinement against the object model (node ``track``; see the module docstring).
 
     Attributes:
+        candidates: the coarse poses ranked before the refinement (lift_nb.method.tracker): "model"
+            (the model's points registered onto the frame's from the prediction), "frame" (the
+            previous frame's cloud, full-density ICP), "local" (colored ICP of the previous frame's
+            coloured points), "prediction" (the constant-velocity pose itself).
         solver: "adam" or "lm" (Levenberg–Marquardt, forward-difference Jacobian); Adam is the
             default because it was the one that paid (reports/frame_cost.md, lift_nb/method/design.md#tracking-and-mapping).
         iterations: Adam steps, or LM iterations.
@@ -58,9 +63,14 @@ class TrackRefineConfig(ConfigNode):
         step_mm: forward-difference step of the translation columns, millimetres.
         converged_deg: stop once a kept step rotates the pose less than this ...
         converged_mm: ... and moves it less than this (millimetres).
+        along_ray: Adam may translate along the centre camera's viewing ray through the object
+            (False: only across it, as ``refine.ray_translation_scale = 0`` does frame to frame; the
+            tracker re-fits the depth on the model's surface either way). On box_diffuse_revisit
+            False scored ADD AUC 0.971 / ΔR_abs 1.44° against 0.973 / 0.70° (one run each).
         backend: rasterizer backend.
     """
 
+    candidates: tuple[str, ...] = ("model", "frame", "local")
     solver: str = "adam"
     iterations: int = 20
     views: int = 12
@@ -73,10 +83,15 @@ class TrackRefineConfig(ConfigNode):
     step_mm: float = 0.1
     converged_deg: float = 0.005
     converged_mm: float = 0.01
+    along_ray: bool = True
     backend: str = "auto"
 
     def check(self) -> None:
         one_of("track.solver", self.solver, SOLVERS)
+        bad = [c for c in self.candidates if c not in CANDIDATES]
+        if bad or "model" not in self.candidates:
+            raise LiftDataError(f"track.candidates must include 'model' and be a subset of {CANDIDATES}, "
+                                f"got {self.candidates!r}")
         if self.iterations < 0 or self.views < 1:
             raise LiftDataError("track.iterations must be >= 0 and track.views >= 1")
         if self.max_side < 8:
@@ -191,14 +206,20 @@ def _solve_lm(model, views, pose0, cfg: TrackRefineConfig):
 
 
 def _solve_adam(model, views, pose0, cfg: TrackRefineConfig):
-    at = _centred(pose0, model.means.double().mean(0).numpy())
+    centre = model.means.double().mean(0).numpy()
+    at = _centred(pose0, centre)
+    ray = torch.as_tensor(pose0[:3, :3] @ centre + pose0[:3, 3], dtype=torch.float64)
+    ray = ray / ray.norm().clamp_min(1e-12)  # the centre camera's viewing ray through the object
     rho = torch.zeros(3, dtype=torch.float64, requires_grad=True)
     omega = torch.zeros(3, dtype=torch.float64, requires_grad=True)
     opt = torch.optim.Adam([{"params": [omega], "lr": cfg.lr},
                             {"params": [rho], "lr": cfg.lr * cfg.translation_lr_scale}], betas=(0.9, 0.99))
     poses, losses, stopped = [], [], "iterations"
     for step in range(cfg.iterations + 1):
-        P = at(torch.cat([rho, omega]))
+        # the rig resolves depth along the viewing ray far worse than across it: without along_ray the
+        # depth is left to the geometry (lift_nb/refine/design.md#depth-along-the-ray)
+        rho_used = rho if cfg.along_ray else rho - (rho @ ray) * ray
+        P = at(torch.cat([rho_used, omega]))
         loss = _loss(_render(model, P.to(torch.float32), views, cfg.backend), views, cfg.mask_weight)
         poses.append(P.detach().numpy())
         losses.append(float(loss.detach()))
@@ -243,4 +264,4 @@ def refine_pose_against_model(model: Gaussians, views: ViewSet, pose_init: np.nd
                              iterations=iterations, stopped=stopped)
 
 
-__all__ = ["SOLVERS", "TrackRefineConfig", "TrackRefineResult", "model_loss", "refine_pose_against_model"]
+__all__ = ["CANDIDATES", "SOLVERS", "TrackRefineConfig", "TrackRefineResult", "model_loss", "refine_pose_against_model"]

@@ -43,7 +43,7 @@ def _err(P, T):
 def test_a_perturbed_pose_is_pulled_back_to_the_truth(scene, solver):
     g, truth, views = scene
     start = truth @ _pose([0, 0.012, 0.004], [0.0015, -0.001, 0.0])  # 0.7° about the object's centre, 1.8 mm
-    cfg = TrackRefineConfig(solver=solver, iterations=40 if solver == "adam" else 8)
+    cfg = TrackRefineConfig(solver=solver, iterations=40 if solver == "adam" else 8, along_ray=True)
     r = refine_pose_against_model(g, views, start, cfg)
     deg0, mm0 = _err(start, truth)
     deg, mm = _err(r.pose, truth)
@@ -54,6 +54,22 @@ def test_a_perturbed_pose_is_pulled_back_to_the_truth(scene, solver):
     # LM lowers its least-squares cost and the rotation error, but slides along the depth, where the
     # small rig's parallax barely constrains it: measured 1.8 -> 3.9-4.1 mm over 4-20 iterations and
     # forward-difference steps 0.05-0.2° (one reason Adam is the default; lift_nb/method/design.md#tracking-and-mapping)
+
+
+def test_without_along_ray_the_depth_is_left_alone(scene):
+    """Adam with along_ray False moves the pose only across the viewing ray through the object: the
+    object's centre keeps its distance along that ray, and the lateral error still falls."""
+    g, truth, views = scene
+    start = truth @ _pose([0, 0.012, 0.004], [0.0015, -0.001, 0.0])
+    r = refine_pose_against_model(g, views, start, TrackRefineConfig(iterations=40, along_ray=False))
+    centre = g.means.double().mean(0).numpy()
+    c0, c1 = (P[:3, :3] @ centre + P[:3, 3] for P in (start, r.pose))
+    ray = c0 / np.linalg.norm(c0)
+    # ρ is kept across the ray; exp(ξ) couples it with the rotation (V(ω)ρ), so the centre moves along
+    # the ray only to second order: measured 0.01 mm against a lateral correction of ~1.8 mm
+    assert abs((c1 - c0) @ ray) < np.linalg.norm(c1 - c0) / 50
+    lateral = lambda P: np.linalg.norm(np.cross(P[:3, :3] @ centre + P[:3, 3] - (truth[:3, :3] @ centre + truth[:3, 3]), ray))  # noqa: E731
+    assert lateral(r.pose) < lateral(start) / 2 and _err(r.pose, truth)[0] < _err(start, truth)[0] / 2
 
 
 def test_the_truth_is_a_minimum_of_the_loss(scene):
