@@ -151,14 +151,40 @@ def check(bench: Path, drift: Path | None = None) -> str:
                              f"{_mark(e100 <= 2 * max(e20, 1e-9))} |")
         lines.append("")
 
-    # 5. cost
+    # 5. cost, and tracking against the model against the frame-to-frame tracker in the same bench
     cpu = _mean(t, "lift", "cpu_s_per_frame", seqs)
     lines += ["## Cost", "", "| target | measured | |", "|---|---|---|"]
     if cpu is not None:
         lines.append(f"| ≤ 15 CPU-s per frame on average (fast, light field) | {cpu:.1f} | {_mark(cpu <= 15)} |")
+        lines.append(f"| ≤ 2.0 CPU-s per tracked frame on average at 320×240 (issue 23) | {cpu:.2f} | {_mark(cpu <= 2.0)} |")
     lines.append("")
+    lines += _model_against_frame(t, seqs)
     lines += _capture_targets(bench, t, seqs)
     return "\n".join(lines)
+
+
+def _model_against_frame(t: dict, seqs: list[str]) -> list[str]:
+    """`lift` (tracking against the model) against `lift-frame-to-frame` (the tracker before it) in the
+    same bench: cost ratio and accuracy kept."""
+    common = [s for s in seqs if (s, "lift-frame-to-frame") in t]
+    lines = ["## Tracking against the model against frame to frame (same bench)", ""]
+    if not common:
+        return lines + ["No `lift-frame-to-frame` rows: **missed** (not run).", ""]
+    m_model = sum(t[(s, "lift")]["add_auc"] for s in common) / len(common)
+    m_frame = sum(t[(s, "lift-frame-to-frame")]["add_auc"] for s in common) / len(common)
+    diffs = {s: t[(s, "lift")]["add_auc"] - t[(s, "lift-frame-to-frame")]["add_auc"] for s in common}
+    worst = min(diffs, key=diffs.get)
+    c_model = _mean(t, "lift", "cpu_s_per_frame", common)
+    c_frame = _mean(t, "lift-frame-to-frame", "cpu_s_per_frame", common)
+    lines += ["| target | measured | |", "|---|---|---|",
+              f"| mean ADD AUC not below frame to frame | {m_model:.3f} vs {m_frame:.3f} over {len(common)} | "
+              f"{_mark(m_model >= m_frame)} |",
+              f"| no sequence more than 0.01 below frame to frame | worst {worst} {diffs[worst]:+.3f} | "
+              f"{_mark(diffs[worst] >= -0.01)} |"]
+    if c_model and c_frame:
+        lines.append(f"| CPU s per frame against frame to frame | {c_model:.2f} vs {c_frame:.2f} "
+                     f"({c_frame / c_model:.1f}× less) | |")
+    return lines + [""]
 
 
 def _capture_targets(bench: Path, t: dict, seqs: list[str]) -> list[str]:
