@@ -9,7 +9,8 @@ core does on the same arithmetic: Gaussian–pixel evaluations per second of the
 tracker made, against a vectorised numpy evaluation of the same Gaussian falloff.
 
     .venv/bin/python benchmarks/frame_cost.py data/suite/box_diffuse_slide data/suite/jug_glossy_tilt --frames 8
-    .venv/bin/python benchmarks/frame_cost.py SEQ ... --variants model,frame,model-adam
+    .venv/bin/python benchmarks/frame_cost.py SEQ ... --variants model,frame,model-10
+    .venv/bin/python benchmarks/frame_cost.py --merge reports/frame_cost.json --variants ...   # the report again
 
 CPU seconds are process time (all threads); the load average before and after is recorded.
 """
@@ -112,7 +113,8 @@ def report(runs: list[dict], meta: dict) -> str:
              f"average {meta['load_before']:.1f} before, {meta['load_after']:.1f} after; {meta['wall_min']:.0f} min wall. "
              "CPU s = process time, all threads, per tracked frame (frame 0, the first keyframe, left out); "
              "every variant ran in this one run, so compare them here.", "",
-             "Variants: " + "; ".join(f"`{k}` — {VARIANTS[k][0]}" for k in meta["variants"]) + ".", ""]
+             "Variants: " + "; ".join(f"`{k}` — {VARIANTS[k][0]}" for k in meta["variants"]) + ".", "",
+             "What paid and what did not, read from these tables: lift_nb/method/design.md#tracking-and-mapping.", ""]
     seqs = sorted({r["sequence"] for r in runs}, key=[r["sequence"] for r in runs].index)
     lines += ["## Per sequence", "", "| sequence | size | frames | variant | CPU s / tracked frame | ratio to `frame` | "
               "keyframes | ADD AUC | ΔR_abs (°) | Δt_abs (mm) |", "|---|---|---|---|---|---|---|---|---|---|"]
@@ -143,7 +145,7 @@ def report(runs: list[dict], meta: dict) -> str:
             row.append(f"{np.mean(vals):.3f}" if vals else "")
         lines.append(f"| {'**total**' if k == 'total' else k} | " + " | ".join(row) + " |")
     lines += ["", "## The rasterizer (mean per tracked frame)", "",
-              "| variant | render calls | views | pixels | Gaussian·views | render CPU s (track_refine + decide + map + train + refine + register) |",
+              "| variant | render calls | views | pixels | Gaussian·views | CPU s of the stages that render (track_refine, decide, map_optimise, train, refine, register) |",
               "|---|---|---|---|---|---|"]
     for v in meta["variants"]:
         rows = [s for (_, vv), (_, s) in per.items() if vv == v]
@@ -175,6 +177,7 @@ def main(argv=None) -> int:
     variants = args.variants.split(",")
     if args.merge:
         parts = [json.loads(Path(p).read_text()) for p in args.merge.split(",")]
+        parts = [q for p in parts for q in p.get("parts", [p])]  # reports/frame_cost.json holds its inputs
         runs = [r for p in parts for r in p["runs"] if r["variant"] in variants]
         parts = [p for p in parts if "meta" in p]  # a .partial.json (runs only) has no meta
         meta = {**parts[0]["meta"], "variants": [v for v in VARIANTS if any(r["variant"] == v for r in runs)],
