@@ -34,7 +34,7 @@ VARIANTS = {
     "model-lm": ("against the model, Levenberg–Marquardt solver", {"track.solver": "lm", "track.iterations": 6}),
     "model-no-refine": ("against the model, no photometric refinement", {"track.iterations": 0}),
     "model-with-prediction": ("against the model, the prediction a candidate too",
-                              {"track.candidates": "model,frame,local,prediction"}),
+                              {"track.candidates": "model,prediction,centroid,local,global,dense"}),
     "model-10": ("against the model, 10 Adam steps on 8 views", {"track.iterations": 10, "track.views": 8}),
     "model-no-mapping": ("against the model, no model optimisation at keyframes", {"mapping.steps": 0}),
     "frame": ("frame to frame (tracking.mode=frame: the tracker before)", {"tracking.mode": "frame"}),

@@ -47,8 +47,8 @@ from .config import LiftConfig
 from .keyframes import Keyframe, ObjectModel, information_matrix, nearest_keyframe, needs_keyframe, \
     optimise_pose_graph, view_change_deg
 from .objective import MotionObjective, split_selection
-from .pipeline import FrameContext, FrameModel, build_frame_model, coarse_motion, frame_gaussians, motion_objective, \
-    motion_views, refine_motion, register_to_reference
+from .pipeline import FrameContext, FrameModel, build_frame_model, coarse_motion, frame_gaussians, motion_hypotheses, \
+    motion_objective, motion_views, refine_motion, register_to_reference
 from .silhouette import project_silhouette
 
 LOSS_JUMP = 1.5  # refinement loss above this × the previous frame's is a failure sign (design.md#failure-flags)
@@ -82,7 +82,7 @@ class TrackerState:
         frame: index of the last frame done.
         pose: (4, 4) its obj_to_cam.
         motions: the last motions (centre camera frame), newest last: the velocity.
-        last_loss: the previous frame's refinement loss (the loss-jump sign), or None.
+        last_loss: (route, loss) of the previous frame's refinement (the loss-jump sign), or None.
         lost: frames lost in a row.
         prev: the last frame that was tracked (its model: cloud, masks, Gaussians in mode "frame").
         keyframes: the keyframes, oldest first.
@@ -94,7 +94,7 @@ class TrackerState:
     frame: int = 0
     pose: np.ndarray | None = None
     motions: list = field(default_factory=list)
-    last_loss: float | None = None
+    last_loss: tuple | None = None
     lost: int = 0
     prev: FrameModel | None = None
     keyframes: list = field(default_factory=list)
@@ -121,7 +121,8 @@ class FrameWork:
     flags: list = field(default_factory=list)
     suspect: list = field(default_factory=list)
     candidates: dict = field(default_factory=dict)
-    views: tuple | None = None  # mode "frame": (frame t, frame t+1) crops; mode "model": (pool, selection)
+    views: tuple | None = None  # route "frame": (frame t, frame t+1) crops; route "model": (pool, selection)
+    route: str = "model"  # "model" (against the model) or "frame" (the frame's own splat, frame to frame)
 
 
 def _state_attr(name: str) -> property:
@@ -191,7 +192,7 @@ class LiftTracker:
             self._track(work)
             pose, chosen = self._decide(work)
             self._map(work, pose)
-        work.info.update(chosen=chosen, flags=work.flags, **clock.report(),
+        work.info.update(chosen=chosen, flags=work.flags, route=work.route, **clock.report(),
                          rel=(self.state.pose @ np.linalg.inv(guess.start)).tolist())
         return self.state.pose.copy(), work.info
 
@@ -205,22 +206,33 @@ class LiftTracker:
         """Segment and build the frame's points (and its Gaussians in mode "frame")."""
         tr = self.config.tracking
         prior = self._silhouette(lf, guess) if tr.silhouette_prompt else self.state.prev.masks
-        warm = not self.by_model and self._warm_start_applies()
-        config = self._without_gaussians() if self.by_model else (self._without_training() if warm else self.config)
+        route = self._route(guess)
+        warm = route == "frame" and self._warm_start_applies()
+        config = self._without_gaussians() if route == "model" else (self._without_training() if warm else self.config)
         curr = build_frame_model(lf, config, previous_masks=prior, step_bar=self.step_bar, fallback_masks=prior,
                                  fallback_depth=self._depth_range(guess))
         if warm and curr.gaussians is not None:
             curr = self._warm_started(curr)
-        work = FrameWork(curr, guess, {**curr.info})
+        work = FrameWork(curr, guess, {**curr.info}, route=route)
         if curr.info["segment"].get("fallback"):
             work.flags.append("segmentation_fallback")
         work.flags += [f"points:{f}" for f in curr.info.get("points", {}).get("flags", []) if f.startswith("fit_fallback")]
         return work
 
+    def _route(self, guess: Guess) -> str:
+        """How this frame is tracked. Against the model in mode "model", except when the prediction
+        alone turns the view by more than tracking.keyframe_deg: such a frame becomes a keyframe and
+        gets its Gaussians anyway, and the model has not seen the surface it turns towards, so it is
+        tracked frame to frame on its own splat (the paper's route; design.md#tracking-and-mapping)."""
+        if not self.by_model:
+            return "frame"
+        fast = view_change_deg(guess.pose, self.state.pose) > self.config.tracking.keyframe_deg
+        return "frame" if fast and self.state.prev.gaussians is not None and self.config.gaussians.enabled else "model"
+
     # --- 3. track --------------------------------------------------------------------------------------
     def _track(self, w: FrameWork) -> None:
         """Fill w.candidates (name → pose) and w.suspect."""
-        if self.by_model:
+        if w.route == "model":
             self._track_against_model(w)
         else:
             self._track_frame_to_frame(w)
@@ -232,35 +244,20 @@ class LiftTracker:
         cfg, st = self.config, self.state
         model_pose, reg = register_to_reference(w.curr, st.model.points, w.guess.pose, cfg, self._model_cache)
         w.candidates = {"model": model_pose}
-        wanted = cfg.track.candidates
-        if "prediction" in wanted:
-            w.candidates["prediction"] = w.guess.pose
-        if "frame" in wanted:  # full-density ICP frame to frame
-            rel, _ = register_to_reference(w.curr, st.prev.cloud.points, w.guess.motion, cfg,
-                                           st.prev.cache.setdefault("icp", {}), st.prev.size)
-            w.candidates["frame"] = rel @ st.pose
-        if "local" in wanted:  # colored ICP frame to frame: texture pins what geometry lets slide
-            w.candidates["local"] = self._colored_icp(w) @ st.pose
-        w.info["registration"] = {"fitness": reg.get("fitness", 0.0), "inlier_rmse": reg.get("inlier_rmse")}
+        # the model holds sides this frame does not show, so its registration's fitness is no failure
+        # sign; the frame-to-frame registrations' is, as on the paper's route
+        w.info["registration"] = {"model_fitness": reg.get("fitness", 0.0), "fitness": reg.get("fitness", 0.0)}
+        frame_to_frame = tuple(c for c in cfg.track.candidates if c != "model")
+        if frame_to_frame:  # the coarse hypotheses of the paper's route, from the previous frame's points
+            hyp_cfg = _resolved_copy(cfg, coarse=replace(cfg.coarse, hypotheses=frame_to_frame))
+            with stage("register"):
+                motions, local, glob = motion_hypotheses(st.prev, w.curr, w.guess.motion, hyp_cfg)
+            w.candidates.update({name: rel @ st.pose for name, rel in motions.items()})
+            w.info["registration"]["fitness"] = max(r.fitness for r in (local, glob) if r is not None)
         if w.info["registration"]["fitness"] < cfg.tracking.suspect_fitness:
             w.suspect.append("low_registration_fitness")
         if self._far_from(model_pose @ np.linalg.inv(st.pose), w.guess.motion, w.curr):
             w.suspect.append("motion_far_from_prior")
-
-    def _colored_icp(self, w: FrameWork) -> np.ndarray:
-        """The previous frame's coloured points registered onto the frame's by colored ICP from the
-        prediction (pipeline.motion_hypotheses' "local"): a motion."""
-        from ..register import register_point_clouds
-
-        cfg = self.config.coarse
-        src, cs = self.state.prev.registration_points(cfg.register_on, cfg.colour)
-        tgt, ct = w.curr.registration_points(cfg.register_on, cfg.colour)
-        try:
-            with stage("register"):
-                return register_point_clouds(src, tgt, cs, ct, cfg.registration, init=w.guess.motion,
-                                             global_stage=False).transform
-        except LiftDataError:
-            return w.guess.motion
 
     def _track_frame_to_frame(self, w: FrameWork) -> None:
         """The paper's route: coarse hypotheses, the joint-render refinement, the gate; then the model."""
@@ -287,10 +284,17 @@ class LiftTracker:
             w.candidates["model"] = register_to_reference(curr, st.model.points, w.candidates["frame"], cfg,
                                                           self._model_cache)[0]
 
+    @staticmethod
+    def _frame_pose(w: FrameWork) -> np.ndarray:
+        """The frame-to-frame pose (full-density ICP from the previous frame), else the prediction."""
+        return w.candidates.get("frame", w.candidates.get("dense", w.guess.pose))
+
     def _loss_jump(self, w: FrameWork, loss: float) -> None:
-        if self.state.last_loss is not None and loss > LOSS_JUMP * self.state.last_loss:
+        """Flag a refinement loss far above the previous frame's (the same route's: the two losses differ)."""
+        last = self.state.last_loss
+        if last is not None and last[0] == w.route and loss > LOSS_JUMP * last[1]:
             w.suspect.append("refinement_loss_jump")
-        self.state.last_loss = loss
+        self.state.last_loss = (w.route, float(loss))
 
     # --- 4. decide ------------------------------------------------------------------------------------
     def _decide(self, w: FrameWork) -> tuple[np.ndarray, str]:
@@ -303,7 +307,7 @@ class LiftTracker:
             objective = self._model_objective(w)
             photometric = self._photometric_ok(w.guess.motion)
             # a suspect pose does not choose the reference: recovery is judged against the whole model
-            older = None if (w.suspect or st.lost) else self._revisited(w.candidates.get("frame", w.guess.pose))
+            older = None if (w.suspect or st.lost) else self._revisited(self._frame_pose(w))
             if older is None:
                 chosen, terms = objective.rank_poses(w.candidates, photometric=photometric)
             else:
@@ -311,7 +315,7 @@ class LiftTracker:
             pose = w.candidates[chosen]
             w.info["model"] = {"chosen": chosen, "candidates": terms,
                                "against": "model" if older is None else f"keyframe{st.keyframes[older].frame}"}
-        if self.by_model and st.model.gaussians is not None and w.views is not None:
+        if w.route == "model" and st.model.gaussians is not None and w.views is not None:
             pose = self._refine_against_model(w, objective, pose, photometric)
         if self.config.refine.ray_translation_scale < 1:
             pose = self._depth_from_model(w, objective, pose)
@@ -326,7 +330,7 @@ class LiftTracker:
         """Back at an older keyframe's view: that keyframe, seen the same way, is the reference and its
         own registration joins the candidates. Seen from (nearly) the same view its light-field depth
         errors are the frame's own, so geometry decides, as on exact depth (design.md#revisits)."""
-        start = w.candidates.get("frame", w.guess.pose)
+        start = self._frame_pose(w)
         T, _ = register_to_reference(w.curr, kf.model.cloud.points, start @ np.linalg.inv(kf.pose), self.config,
                                      kf.model.cache.setdefault("icp", {}), w.curr.size)
         w.candidates[f"keyframe{kf.frame}"] = T @ kf.pose
@@ -359,7 +363,7 @@ class LiftTracker:
         the model rendered into them; mode "frame": the joint render of the frame's and the model's
         Gaussians (design.md#joint-objective)."""
         cfg, model, curr = self.config, self.state.model, w.curr
-        if self.by_model:
+        if w.route == "model":
             return self._model_render_objective(w)
         selection, with_g = None, cfg.gaussians.enabled and model.gaussians is not None \
             and curr.gaussians is not None and w.views is not None and cfg.objective.selection_views > 0
@@ -419,7 +423,7 @@ class LiftTracker:
             add = add or why["loss_ratio"] > tr.keyframe_loss_ratio
         w.info["keyframe_test"] = why
         if add:
-            if self.by_model and self.config.gaussians.enabled:
+            if w.curr.gaussians is None and self.by_model and self.config.gaussians.enabled:
                 st.prev = w.curr = self._with_gaussians(w.curr, w.info)
             self._add_keyframe(w.curr, w.info)
         return bool(add)

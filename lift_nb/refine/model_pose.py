@@ -37,7 +37,7 @@ from ..views import ViewSet
 from .se3 import se3_exp
 
 SOLVERS = ("lm", "adam")
-CANDIDATES = ("model", "frame", "local", "prediction")  # the tracker's candidate poses against the model
+CANDIDATES = ("model", "prediction", "centroid", "local", "global", "dense")  # the tracker's candidates against the model
 
 
 @dataclass
@@ -46,9 +46,11 @@ class TrackRefineConfig(ConfigNode):
 
     Attributes:
         candidates: the coarse poses ranked before the refinement (lift_nb.method.tracker): "model"
-            (the model's points registered onto the frame's from the prediction), "frame" (the
-            previous frame's cloud, full-density ICP), "local" (colored ICP of the previous frame's
-            coloured points), "prediction" (the constant-velocity pose itself).
+            (the model's points registered onto the frame's from the prediction) and any of the
+            frame-to-frame hypotheses of lift_nb.method.pipeline.motion_hypotheses, from the
+            previous frame's points: "dense" (full-density ICP), "local" (colored ICP), "global"
+            (FPFH + RANSAC + colored ICP: the large rotations of a throw), "centroid", "prediction"
+            (the constant-velocity pose itself; left out by default, reports/frame_cost.md).
         solver: "adam" or "lm" (Levenberg–Marquardt, forward-difference Jacobian); Adam is the
             default because it was the one that paid (reports/frame_cost.md, lift_nb/method/design.md#tracking-and-mapping).
         iterations: Adam steps, or LM iterations.
@@ -70,7 +72,7 @@ class TrackRefineConfig(ConfigNode):
         backend: rasterizer backend.
     """
 
-    candidates: tuple[str, ...] = ("model", "frame", "local")
+    candidates: tuple[str, ...] = ("model", "centroid", "local", "global", "dense")
     solver: str = "adam"
     iterations: int = 20
     views: int = 12
