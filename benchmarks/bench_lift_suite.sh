@@ -24,7 +24,7 @@ export OMP_NUM_THREADS=1 LIFT_RENDER_THREADS=1 NUMBA_NUM_THREADS=1
 b() { "$LIFT" bench "$@" --quiet --workers "$WORKERS" --threads-per-task 1; }
 start=$(date +%s)
 
-b "$SUITE" --methods "lift,$ABLATIONS,lift+depth,$PEERS" --only "$TRACKING" --out "$OUT" --depth-source sensor
+b "$SUITE" --methods "lift,lift-frame-to-frame,$ABLATIONS,lift+depth,$PEERS" --only "$TRACKING" --out "$OUT" --depth-source sensor
 b "$SUITE" --methods "lift+depth,$PEERS" --only "$TRACKING" --out "$OUT" --depth-source gt
 
 "$PY" - "$SUITE" "$OUT/no_masks/data" "$TRACKING" <<'EOF'
