@@ -50,14 +50,15 @@ def track(seq_path: Path, overrides: dict, frames: int) -> dict:
     n = min(frames, len(seq))
     tracker = LiftTracker(build_config("fast", overrides=overrides))
     c0 = time.process_time()
-    infos = [tracker.init(seq.load(0), seq.obj_to_cam[0])]
+    lf0 = seq.load(0)
+    infos = [tracker.init(lf0, seq.obj_to_cam[0])]
     poses = [seq.obj_to_cam[0]]
     for i in range(1, n):
         pose, info = tracker.step(seq.load(i))
         poses.append(pose)
         infos.append(info)
     metrics = evaluate(np.stack(poses), seq.obj_to_cam[:n], seq.mesh_points())
-    return {"sequence": seq_path.name, "frames": n, "size": list(seq.load(0).images.shape[2:4][::-1]),
+    return {"sequence": seq_path.name, "frames": n, "size": [lf0.W, lf0.H],
             "ADD_AUC": metrics["ADD_AUC"], "R_abs_deg": metrics["R_abs_deg"], "t_abs_mm": 1000 * metrics["t_abs_m"],
             "cpu_total": time.process_time() - c0,
             "frames_info": [{k: info.get(k) for k in ("cpu_seconds", "seconds", "counters", "keyframe", "chosen", "flags")}

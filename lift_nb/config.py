@@ -359,6 +359,13 @@ def check_range_pair(name: str, pair) -> None:
         raise LiftDataError(f"{name} must be finite (min, max) with min <= max, got {pair}")
 
 
+def check_number(name: str, value, positive: bool = True) -> None:
+    """The shared check of a rate, weight or ratio: finite and > 0 (positive) or >= 0."""
+    ok = _finite(value) and (value > 0 if positive else value >= 0)
+    if not ok:
+        raise LiftDataError(f"{name} must be a finite number {'>' if positive else '>='} 0, got {value}")
+
+
 def _finite(v) -> bool:
     try:
         return abs(float(v)) != float("inf") and float(v) == float(v)

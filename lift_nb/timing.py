@@ -30,8 +30,7 @@ class StageClock:
         self.cpu_seconds: dict[str, float] = {}
         self.calls: dict[str, int] = {}
         self.counters: dict[str, float] = {}  # e.g. the rasterizer's calls, pixels, Gaussians (count())
-        self._stack: list[list[float]] = []  # per open stage: [child wall, child cpu]
-        self._names: list[str] = []
+        self._stack: list[list] = []  # per open stage: [name, its children's wall, their cpu]
         self._outer = None
 
     def __enter__(self) -> "StageClock":
@@ -61,8 +60,8 @@ def count(name: str, value: float = 1.0) -> None:
     clock = active_clock()
     if clock is not None:
         clock.counters[name] = clock.counters.get(name, 0.0) + value
-        if clock._names:
-            key = f"{name}@{clock._names[-1]}"
+        if clock._stack:
+            key = f"{name}@{clock._stack[-1][0]}"
             clock.counters[key] = clock.counters.get(key, 0.0) + value
 
 
@@ -79,18 +78,16 @@ def stage(name: str):
         yield
         return
     t0, c0 = time.perf_counter(), time.process_time()
-    clock._stack.append([0.0, 0.0])
-    clock._names.append(name)
+    clock._stack.append([name, 0.0, 0.0])
     try:
         yield
     finally:
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-        child_wall, child_cpu = clock._stack.pop()
-        clock._names.pop()
+        _, child_wall, child_cpu = clock._stack.pop()
         clock.add(name, wall - child_wall, cpu - child_cpu)
         if clock._stack:  # the parent does not count this stage's time again
-            clock._stack[-1][0] += wall
-            clock._stack[-1][1] += cpu
+            clock._stack[-1][1] += wall
+            clock._stack[-1][2] += cpu
 
 
 def timed(name: str):

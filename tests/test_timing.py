@@ -1,45 +1,57 @@
-"""Stage timing (lift_nb.timing): exclusive times add up, nesting, counters, nothing without a clock."""
+"""Stage timing (lift_nb.timing): exclusive times add up, nesting, counters, nothing without a clock.
 
-import time
+The clock reads time through the module's `time`; the tests give it a fake one that advances only when
+told to, so every number is exact (no wall-clock bound)."""
+
+import types
 
 import pytest
 
+import lift_nb.timing as timing
 from lift_nb.timing import StageClock, count, stage, timed
 
 
-def _spin(seconds: float) -> None:
-    end = time.perf_counter() + seconds
-    while time.perf_counter() < end:
-        pass
+@pytest.fixture
+def fake_time(monkeypatch):
+    now = {"wall": 100.0, "cpu": 10.0}
+
+    def spend(wall: float, cpu: float | None = None) -> None:
+        now["wall"] += wall
+        now["cpu"] += wall if cpu is None else cpu
+
+    monkeypatch.setattr(timing, "time", types.SimpleNamespace(perf_counter=lambda: now["wall"],
+                                                              process_time=lambda: now["cpu"]))
+    return spend
 
 
-def test_nested_stages_are_exclusive_and_add_up_to_the_total():
+def test_nested_stages_are_exclusive_and_add_up_to_the_total(fake_time):
     with StageClock() as clock:
         with stage("outer"):
-            _spin(0.02)
+            fake_time(0.02)
             with stage("inner"):
-                _spin(0.03)
+                fake_time(0.03, cpu=0.06)  # two threads busy
         with stage("inner"):
-            _spin(0.01)
+            fake_time(0.01)
     rep = clock.report()
     assert clock.calls == {"outer": 1, "inner": 2}
-    assert rep["seconds"]["inner"] == pytest.approx(0.04, abs=0.015)
-    assert rep["seconds"]["outer"] == pytest.approx(0.02, abs=0.015)  # not the inner 0.03 again
-    assert rep["seconds"]["total"] == pytest.approx(rep["seconds"]["inner"] + rep["seconds"]["outer"])
-    assert set(rep["cpu_seconds"]) == set(rep["seconds"])
+    assert rep["seconds"]["inner"] == pytest.approx(0.04) and rep["cpu_seconds"]["inner"] == pytest.approx(0.07)
+    assert rep["seconds"]["outer"] == pytest.approx(0.02)  # not the inner 0.03 again
+    assert rep["cpu_seconds"]["outer"] == pytest.approx(0.02)
+    assert rep["seconds"]["total"] == pytest.approx(0.06) and rep["cpu_seconds"]["total"] == pytest.approx(0.09)
 
 
-def test_the_decorator_and_counters_record_on_the_active_clock_only():
+def test_the_decorator_and_counters_record_on_the_active_clock_only(fake_time):
     @timed("work")
     def work():
         count("items", 3)
+        fake_time(0.5)
         return 7
 
     assert work() == 7  # no clock: runs, records nothing
     with StageClock() as clock:
         assert work() == 7
         count("items", 2)
-    assert clock.calls == {"work": 1}
+    assert clock.calls == {"work": 1} and clock.seconds == {"work": pytest.approx(0.5)}
     assert clock.counters == {"items": 5.0, "items@work": 3.0}
     with StageClock() as outer:
         with StageClock() as inner:

@@ -25,7 +25,7 @@ from __future__ import annotations
 import copy
 from dataclasses import dataclass, field
 
-from ..config import ConfigNode, one_of, resolve_seeds
+from ..config import ConfigNode, check_number, one_of, resolve_seeds
 from ..disparity import PointCloudConfig, StructureTensorConfig
 from ..errors import LiftDataError
 from ..fitting.config import GaussiansConfig, SHInitConfig, TrainConfig
@@ -225,8 +225,7 @@ class TrackingConfig(ConfigNode):
         one_of("tracking.pose_graph", self.pose_graph, ("auto", "always", "never"))
         if self.velocity_frames < 1 or self.max_keyframes < 2 or self.recovery_seeds < 1:
             raise LiftDataError("tracking.velocity_frames and recovery_seeds must be >= 1, max_keyframes >= 2")
-        if not (self.keyframe_loss_ratio >= 0 and self.keyframe_loss_ratio < float("inf")):
-            raise LiftDataError(f"tracking.keyframe_loss_ratio must be finite and >= 0, got {self.keyframe_loss_ratio}")
+        check_number("tracking.keyframe_loss_ratio", self.keyframe_loss_ratio, positive=False)
         if not 0 <= self.keyframe_coverage <= 1 or not 0 <= self.lost_overlap <= 1:
             raise LiftDataError("tracking.keyframe_coverage and lost_overlap must be in [0, 1]")
 

@@ -16,10 +16,10 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from ..config import ConfigNode, seed_of
+from ..config import ConfigNode, check_number, seed_of
 from ..errors import LiftDataError
-from ..gaussians import Gaussians, transform
-from ..render import render
+from ..gaussians import Gaussians
+from ..refine.model_pose import render_loss
 from ..timing import timed
 from ..views import ViewSet, object_box
 from .objective import spread_rows
@@ -50,20 +50,13 @@ class MappingConfig(ConfigNode):
     def check(self) -> None:
         if self.window < 1 or self.steps < 0 or self.views < 1 or self.max_side < 8:
             raise LiftDataError("mapping.window and views must be >= 1, steps >= 0, max_side >= 8")
-        if not (np.isfinite(self.lr) and self.lr > 0) or not (np.isfinite(self.mask_weight) and self.mask_weight >= 0):
-            raise LiftDataError("mapping.lr must be finite and > 0, mapping.mask_weight finite and >= 0")
+        check_number("mapping.lr", self.lr)
+        check_number("mapping.mask_weight", self.mask_weight, positive=False)
 
 
 def keyframe_views(lf, n: int, max_side: int) -> ViewSet:
     """`n` evenly spread subviews of a frame, cropped to its object's box and shrunk to `max_side`."""
     return ViewSet.from_lightfield(lf, object_box([lf.masks]), max_side, views=spread_rows(lf.n_views, n))
-
-
-def _loss(model: Gaussians, pose: torch.Tensor, views: ViewSet, mask_weight: float) -> torch.Tensor:
-    out = render(transform(model, pose), views.cam_to_centre, views.K, views.width, views.height, sh_degree=0)
-    target = views.images * views.masks[..., None]
-    dice = 1 - 2 * (out.alpha * views.masks).sum() / (out.alpha.sum() + views.masks.sum() + 1e-6)
-    return (out.rgb - target).abs().mean() + mask_weight * dice
 
 
 @timed("map_optimise")
@@ -99,12 +92,12 @@ def optimise_model(model: Gaussians, window: list[tuple[np.ndarray, ViewSet]], c
 
     def window_loss() -> float:
         with torch.no_grad():
-            return float(np.mean([float(_loss(current(), P, v, config.mask_weight)) for P, (_, v) in zip(poses, window)]))
+            return float(np.mean([float(render_loss(current(), P, v, config.mask_weight)) for P, (_, v) in zip(poses, window)]))
 
     with torch_threads(1):
         before = window_loss()
         for k in order.tolist():
-            loss = _loss(current(), poses[k], window[k][1], config.mask_weight)
+            loss = render_loss(current(), poses[k], window[k][1], config.mask_weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()

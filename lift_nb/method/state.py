@@ -24,24 +24,18 @@ from .pipeline import FrameModel
 STATE_VERSION = 1
 
 
-def _portable(model: FrameModel, keep_masks: bool) -> FrameModel:
-    """The frame model without its images and without Open3D caches (masks packed when kept)."""
-    cache = {k: v for k, v in model.cache.items() if k != "icp"}
-    masks = None
-    if keep_masks and model.lf is not None and model.lf.masks is not None:
-        masks = (model.lf.masks.shape, np.packbits(model.lf.masks.astype(bool).reshape(-1)))
-    out = replace(model, lf=None, cache=cache)
-    out.info = {"_packed_masks": masks} if keep_masks else {}
-    return out
+def _without_open3d(model: FrameModel) -> FrameModel:
+    """The frame model without the Open3D objects of its ICP cache (they do not pickle)."""
+    return replace(model, cache={k: v for k, v in model.cache.items() if k != "icp"})
 
 
 def dumps(state) -> bytes:
     """The TrackerState (lift_nb.method.tracker) as bytes."""
-    kfs = [replace(kf, model=_portable(kf.model, keep_masks=False)) for kf in state.keyframes]
-    keyframe_lfs = [kf.model.lf for kf in state.keyframes]  # each keyframe's one-view stub (K, rig, meta)
-    payload = {"version": STATE_VERSION, "state": replace(state, keyframes=kfs,
-                                                          prev=_portable(state.prev, keep_masks=True)),
-               "keyframe_lfs": [(lf.images, lf.K, lf.baseline, lf.poses, lf.meta) for lf in keyframe_lfs]}
+    prev, masks = _without_open3d(state.prev), state.prev.lf.masks
+    prev.lf = None  # the subview images come back from the sequence (loads); the masks the tracker used do not
+    packed = None if masks is None else (masks.shape, np.packbits(masks.astype(bool).reshape(-1)))
+    kfs = [replace(kf, model=_without_open3d(kf.model)) for kf in state.keyframes]  # their lf is a one-view stub
+    payload = {"version": STATE_VERSION, "state": replace(state, keyframes=kfs, prev=prev), "prev_masks": packed}
     buf = io.BytesIO()
     pickle.dump(payload, buf, protocol=pickle.HIGHEST_PROTOCOL)
     return buf.getvalue()
@@ -64,18 +58,13 @@ def loads(blob: bytes, last_frame: LightField):
         raise LiftDataError(f"the saved tracker state cannot be read ({type(exc).__name__}: {exc})") from None
     if not isinstance(payload, dict) or payload.get("version") != STATE_VERSION:
         raise LiftDataError(f"the saved tracker state is not version {STATE_VERSION} of lift_nb's format")
-    state = payload["state"]
-    for kf, (images, K, baseline, poses, meta) in zip(state.keyframes, payload["keyframe_lfs"]):
-        kf.model.lf = LightField(images, K, baseline, poses, meta=meta)
-    packed = state.prev.info.pop("_packed_masks", None)
-    masks = last_frame.masks
-    if packed is not None:
-        shape, bits = packed
-        if tuple(shape) != tuple(last_frame.images.shape[:4]):
+    state, lf, masks = payload["state"], last_frame, last_frame.masks
+    if payload["prev_masks"] is not None:
+        shape, bits = payload["prev_masks"]
+        if tuple(shape) != tuple(lf.images.shape[:4]):
             raise LiftDataError(f"the saved tracker state is of frames {tuple(shape)}, the sequence's are "
-                                f"{tuple(last_frame.images.shape[:4])}")
+                                f"{tuple(lf.images.shape[:4])}")
         masks = np.unpackbits(bits, count=int(np.prod(shape))).astype(bool).reshape(shape)
-    lf = last_frame
     state.prev.lf = LightField(lf.images, lf.K, lf.baseline, lf.poses, masks=masks, depth=lf.depth, meta=lf.meta)
     return state
 

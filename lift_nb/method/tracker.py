@@ -142,7 +142,11 @@ class LiftTracker:
         self.step_bar = step_bar
         self.state = TrackerState()
         self._model_cache: dict = {}  # the model's downsampled clouds (rebuilt with the model)
-        self._no_training: LiftConfig | None = None
+        g = self.config.gaussians
+        # the tree without training (the warm start trains instead) and without Gaussians (mode "model":
+        # a frame gets them only as a keyframe)
+        self._no_training = _resolved_copy(self.config, gaussians=replace(g, train=replace(g.train, steps=0)))
+        self._no_gaussians = _resolved_copy(self.config, gaussians=replace(g, enabled=False))
 
     # --- the state, by name --------------------------------------------------------------------------
     pose, prev, keyframes, model = (_state_attr(n) for n in ("pose", "prev", "keyframes", "model"))
@@ -208,7 +212,7 @@ class LiftTracker:
         prior = self._silhouette(lf, guess) if tr.silhouette_prompt else self.state.prev.masks
         route = self._route(guess)
         warm = route == "frame" and self._warm_start_applies()
-        config = self._without_gaussians() if route == "model" else (self._without_training() if warm else self.config)
+        config = self._no_gaussians if route == "model" else (self._no_training if warm else self.config)
         curr = build_frame_model(lf, config, previous_masks=prior, step_bar=self.step_bar, fallback_masks=prior,
                                  fallback_depth=self._depth_range(guess))
         if warm and curr.gaussians is not None:
@@ -258,6 +262,18 @@ class LiftTracker:
             w.suspect.append("low_registration_fitness")
         if self._far_from(model_pose @ np.linalg.inv(st.pose), w.guess.motion, w.curr):
             w.suspect.append("motion_far_from_prior")
+        if st.model.gaussians is not None:
+            w.views = self._model_views(w.curr)
+
+    def _model_views(self, curr: FrameModel) -> tuple:
+        """(the views the pose is refined on, the objective's selection views or None): object crops of
+        the frame's subviews, disjoint."""
+        from .objective import spread_rows
+
+        cfg = self.config
+        views = ViewSet.from_lightfield(curr.lf, object_box([curr.masks]), cfg.track.max_side)
+        pool, sel = split_selection(views, cfg.objective.selection_views)
+        return pool.subset(spread_rows(len(pool), cfg.track.views)), sel
 
     def _track_frame_to_frame(self, w: FrameWork) -> None:
         """The paper's route: coarse hypotheses, the joint-render refinement, the gate; then the model."""
@@ -376,18 +392,11 @@ class LiftTracker:
 
     def _model_render_objective(self, w: FrameWork) -> MotionObjective:
         from ..refine.model_pose import model_loss
-        from .objective import spread_rows
 
-        cfg, model, curr = self.config, self.state.model, w.curr
-        fn = None
-        if model.gaussians is not None:
-            views = ViewSet.from_lightfield(curr.lf, object_box([curr.masks]), cfg.track.max_side)
-            pool, sel = split_selection(views, cfg.objective.selection_views)
-            w.views = (pool.subset(spread_rows(len(pool), cfg.track.views)), sel)
-            if sel is not None:
-                fn = lambda rel: model_loss(model.gaussians, np.linalg.inv(rel), sel, cfg.track.mask_weight,  # noqa: E731
-                                            cfg.track.backend)
-        return MotionObjective(curr.cloud.points, model.points, cfg.objective, photometric_fn=fn)
+        cfg, model, sel = self.config, self.state.model, (w.views or (None, None))[1]
+        fn = None if sel is None else (
+            lambda rel: model_loss(model.gaussians, np.linalg.inv(rel), sel, cfg.track.mask_weight, cfg.track.backend))
+        return MotionObjective(w.curr.cloud.points, model.points, cfg.objective, photometric_fn=fn)
 
     # --- 5. map ---------------------------------------------------------------------------------------
     def _map(self, w: FrameWork, pose: np.ndarray) -> None:
@@ -483,19 +492,6 @@ class LiftTracker:
         st = self.state
         return (self.config.gaussians.warm_start.enabled and self.config.gaussians.enabled and st.frame >= 2
                 and not st.lost and st.prev is not None and st.prev.gaussians is not None)
-
-    def _without_training(self) -> LiftConfig:
-        """The config with no training steps (the warm start trains instead), built once."""
-        if self._no_training is None:
-            g = self.config.gaussians
-            self._no_training = _resolved_copy(self.config, gaussians=replace(g, train=replace(g.train, steps=0)))
-        return self._no_training
-
-    def _without_gaussians(self) -> LiftConfig:
-        """The config that builds no Gaussians (mode "model": a frame gets them only as a keyframe)."""
-        if not hasattr(self, "_no_gaussians"):
-            self._no_gaussians = _resolved_copy(self.config, gaussians=replace(self.config.gaussians, enabled=False))
-        return self._no_gaussians
 
     def _warm_started(self, model: FrameModel) -> FrameModel:
         from ..fitting.train import train_gaussians

@@ -27,13 +27,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from ..config import ConfigNode, one_of
+from ..config import ConfigNode, check_number, one_of
 from ..errors import LiftDataError
 from ..gaussians import Gaussians, transform
 from ..geometry import rotation_angle_deg
 from ..render import render
 from ..timing import timed
 from ..views import ViewSet
+from .pose import masked_l1_dice
 from .se3 import se3_exp
 
 SOLVERS = ("lm", "adam")
@@ -99,11 +100,8 @@ class TrackRefineConfig(ConfigNode):
         if self.max_side < 8:
             raise LiftDataError(f"track.max_side must be >= 8, got {self.max_side}")
         for name in ("lr", "damping", "step_deg", "step_mm", "translation_lr_scale"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise LiftDataError(f"track.{name} must be a finite number > 0, got {v}")
-        if not (np.isfinite(self.mask_weight) and self.mask_weight >= 0):
-            raise LiftDataError(f"track.mask_weight must be finite and >= 0, got {self.mask_weight}")
+            check_number(f"track.{name}", getattr(self, name))
+        check_number("track.mask_weight", self.mask_weight, positive=False)
 
 
 @dataclass
@@ -125,11 +123,18 @@ def _render(model: Gaussians, pose: torch.Tensor, views: ViewSet, backend: str):
                   backend=backend)
 
 
-def _loss(out, views: ViewSet, mask_weight: float) -> torch.Tensor:
-    target = views.images * views.masks[..., None]
-    l1 = (out.rgb - target).abs().mean()
-    dice = 1 - 2 * (out.alpha * views.masks).sum() / (out.alpha.sum() + views.masks.sum() + 1e-6)
-    return l1 + mask_weight * dice
+def render_loss(model: Gaussians, pose: torch.Tensor, views: ViewSet, mask_weight: float = 0.5,
+                backend: str = "auto") -> torch.Tensor:
+    """The loss of the module docstring, differentiable in the model and the pose.
+
+    Args:
+        model: Gaussians, object frame.
+        pose: (4, 4) obj_to_cam tensor.
+        views: the subviews to compare with (object crops with their masks).
+        mask_weight: weight of the coverage term.
+        backend: rasterizer backend.
+    """
+    return masked_l1_dice(_render(model, pose, views, backend), views, mask_weight)
 
 
 def model_loss(model: Gaussians, pose: np.ndarray, views: ViewSet, mask_weight: float = 0.5,
@@ -145,8 +150,8 @@ def model_loss(model: Gaussians, pose: np.ndarray, views: ViewSet, mask_weight: 
     """
     pose = _check_pose(pose)
     with torch.no_grad():
-        out = _render(model.detach().to(dtype=torch.float32), torch.as_tensor(pose, dtype=torch.float32), views, backend)
-        return float(_loss(out, views, mask_weight))
+        return float(render_loss(model.detach().to(dtype=torch.float32), torch.as_tensor(pose, dtype=torch.float32),
+                                 views, mask_weight, backend))
 
 
 def _check_pose(pose) -> np.ndarray:
@@ -222,7 +227,7 @@ def _solve_adam(model, views, pose0, cfg: TrackRefineConfig):
         # depth is left to the geometry (lift_nb/refine/design.md#depth-along-the-ray)
         rho_used = rho if cfg.along_ray else rho - (rho @ ray) * ray
         P = at(torch.cat([rho_used, omega]))
-        loss = _loss(_render(model, P.to(torch.float32), views, cfg.backend), views, cfg.mask_weight)
+        loss = render_loss(model, P.to(torch.float32), views, cfg.mask_weight, cfg.backend)
         poses.append(P.detach().numpy())
         losses.append(float(loss.detach()))
         if step == cfg.iterations or (step > 0 and _moved_less(poses[-2], poses[-1], cfg)):
@@ -266,4 +271,5 @@ def refine_pose_against_model(model: Gaussians, views: ViewSet, pose_init: np.nd
                              iterations=iterations, stopped=stopped)
 
 
-__all__ = ["CANDIDATES", "SOLVERS", "TrackRefineConfig", "TrackRefineResult", "model_loss", "refine_pose_against_model"]
+__all__ = ["CANDIDATES", "SOLVERS", "TrackRefineConfig", "TrackRefineResult", "model_loss", "refine_pose_against_model",
+           "render_loss"]

@@ -120,14 +120,20 @@ def _translation(c: torch.Tensor) -> torch.Tensor:
     return T
 
 
-def _joint_loss(fixed: Gaussians, moving: Gaussians, A: torch.Tensor, views: ViewSet, cfg: RefineConfig) -> torch.Tensor:
-    union = Gaussians.cat([fixed, transform(moving, A)])
-    out = render(union, views.cam_to_centre, views.K, views.width, views.height, sh_degree=0, backend=cfg.backend)
+def masked_l1_dice(out, views: ViewSet, mask_weight: float) -> torch.Tensor:
+    """mean |rgb − L·M| + w_mask · (1 − soft Dice(alpha, M)) of a render against the views (the
+    refinement's loss; also the pose against the model's and the model's at keyframes)."""
     target = views.images * views.masks[..., None]
     l1 = (out.rgb - target).abs().mean()
     inter = (out.alpha * views.masks).sum()
     dice = 1 - 2 * inter / (out.alpha.sum() + views.masks.sum() + 1e-6)
-    return l1 + cfg.mask_weight * dice
+    return l1 + mask_weight * dice
+
+
+def _joint_loss(fixed: Gaussians, moving: Gaussians, A: torch.Tensor, views: ViewSet, cfg: RefineConfig) -> torch.Tensor:
+    union = Gaussians.cat([fixed, transform(moving, A)])
+    out = render(union, views.cam_to_centre, views.K, views.width, views.height, sh_degree=0, backend=cfg.backend)
+    return masked_l1_dice(out, views, cfg.mask_weight)
 
 
 def joint_loss(prev: Gaussians, curr: Gaussians, views_prev: ViewSet | None, views_curr: ViewSet | None,
