@@ -194,6 +194,12 @@ class TrackingConfig(ConfigNode):
         lost_overlap: a frame whose best pose overlaps the model less than this is lost.
         silhouette_prompt: from frame 1 on, the segmentation's prior is the model's silhouette
             rendered at the predicted pose (not the previous frame's masks).
+        disparity_window: from frame 1 on, the light-field disparity is searched only where the
+            prediction puts the object: its depth span at the predicted pose, widened on each side by
+            this share of the object's size plus the predicted motion's translation; a frame whose
+            confident disparities pile up at the window's edges is searched again over the whole
+            light field's range (0: always the whole range, estimated per frame).
+            Why: design.md#disparity-window.
     """
 
     mode: str = "model"
@@ -216,9 +222,11 @@ class TrackingConfig(ConfigNode):
     suspect_fitness: float = 0.5
     lost_overlap: float = 0.3
     silhouette_prompt: bool = True
+    disparity_window: float = 0.25
 
     def check(self) -> None:
         one_of("tracking.mode", self.mode, TRACKING_MODES)
+        check_number("tracking.disparity_window", self.disparity_window, positive=False)
         if self.mode == "model" and not self.keyframes:
             raise LiftDataError("tracking.mode 'model' tracks against the keyframes' model and needs tracking.keyframes; "
                                 "for frame to frame without keyframes set tracking.mode=frame as well")

@@ -168,15 +168,59 @@ def frame_points(ctx: FrameContext) -> tuple[PointCloud, dict]:
 
         pc = cfg.lightfield
         dense = ctx.cache.get("dense_disparity") if pc.prior == "plane-sweep" else None
-        if "disparity_range" in ctx.cache and pc.sparse.disparity_range is None:  # estimated for segmentation
-            pc = replace(pc, sparse=replace(pc.sparse, disparity_range=ctx.cache["disparity_range"]))
-        res = object_point_cloud(lf, mask, pc, dense=dense)
+        window = ctx.cache.get("disparity_window") if pc.sparse.disparity_range is None else None
+        res, window_report = None, None
+        if window is not None:  # where the tracker expects the object (design.md#disparity-window)
+            res = object_point_cloud(lf, mask, _with_range(pc, window, keep_prior=dense is not None))
+            window_report = {"range": [round(float(v), 4) for v in window], "edge_share": _edge_share(res, window)}
+            if window_report["edge_share"] > WINDOW_EDGE_SHARE:
+                window_report["missed"], res = True, None
+        if res is None:
+            if "disparity_range" in ctx.cache and pc.sparse.disparity_range is None:  # estimated for segmentation
+                pc = replace(pc, sparse=replace(pc.sparse, disparity_range=ctx.cache["disparity_range"]))
+            res = object_point_cloud(lf, mask, pc, dense=dense)
         cloud = res.cloud
         info = {"source": "lightfield", "alpha": res.alpha, "beta": res.beta, "fit_residual": res.residual,
                 "fit_inlier_share": res.inlier_share, "flags": list(res.flags)}
+        if window_report is not None:
+            info["window"] = window_report
     info["n"] = len(cloud)
     info["seconds"] = time.perf_counter() - t0
     return cloud, info
+
+
+# a disparity window is missed when more than this share of the object's confident sparse estimates sit
+# on its edges (the search clips there): the object is not where the prediction put it
+WINDOW_EDGE_SHARE = 0.1
+
+
+def disparity_window(lf: LightField, depth: tuple[float, float]) -> tuple[float, float] | None:
+    """The disparity range (px per view step) of camera depths `depth` (z_min, z_max, metres), padded
+    by a quarter pixel as the whole-field estimate is; None when the depths are not usable."""
+    from ..disparity.prior import disparity_offset
+
+    lo, hi = depth
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
+        return None
+    fb, off = lf.focal * lf.baseline, disparity_offset(lf)
+    return fb / hi - off - 0.25, fb / lo - off + 0.25
+
+
+def _with_range(pc, window: tuple[float, float], keep_prior: bool):
+    """The point-cloud config searching `window`; the plane sweep too unless its map is reused."""
+    pc = replace(pc, sparse=replace(pc.sparse, disparity_range=tuple(window)))
+    return pc if keep_prior else replace(pc, plane_sweep=replace(pc.plane_sweep, disparity_range=tuple(window)))
+
+
+def _edge_share(res, window: tuple[float, float]) -> float:
+    """Share of the mask's confident sparse disparities within 0.05 px of the window's edges."""
+    sparse, mask = res.info.get("sparse"), res.info.get("mask")
+    if sparse is None or mask is None:
+        return 0.0
+    d = sparse.disparity[mask & (sparse.confidence >= 0.5) & np.isfinite(sparse.disparity)]
+    if d.size == 0:
+        return 1.0
+    return float(np.mean((d <= window[0] + 0.05) | (d >= window[1] - 0.05)))
 
 
 @dataclass
@@ -306,7 +350,8 @@ def _plausibility(ctx: FrameContext, masks: np.ndarray, prior: np.ndarray) -> di
 def build_frame_model(lf: LightField, config: LiftConfig, previous_masks: np.ndarray | None = None,
                       context: FrameContext | None = None, step_bar=None,
                       fallback_masks: np.ndarray | None = None,
-                      fallback_depth: tuple[float, float] | None = None) -> FrameModel:
+                      fallback_depth: tuple[float, float] | None = None,
+                      expected_depth: tuple[float, float] | None = None) -> FrameModel:
     """segment → points → Gaussians for one frame.
 
     Args:
@@ -322,8 +367,15 @@ def build_frame_model(lf: LightField, config: LiftConfig, previous_masks: np.nda
         fallback_depth: (z_min, z_max) metres, centre camera: where the object is expected. A
             silhouette is not a segmentation: with fallback masks, the points outside this range
             (the background its closed footprint takes in) are dropped.
+        expected_depth: (z_min, z_max) metres, centre camera: the depths the light-field disparity is
+            searched in (``tracking.disparity_window``; searched again over the whole range when
+            missed), or None (the whole light field's range).
     """
     ctx = context or FrameContext(lf, config.resolved(), step_bar=step_bar)
+    if expected_depth is not None:
+        window = disparity_window(lf, expected_depth)
+        if window is not None:
+            ctx.cache["disparity_window"] = window
     info: dict = {"seconds": {}}
     has_fallback = fallback_masks is not None and bool(np.any(fallback_masks))
     try:

@@ -147,6 +147,9 @@ class LiftTracker:
         # a frame gets them only as a keyframe)
         self._no_training = _resolved_copy(self.config, gaussians=replace(g, train=replace(g.train, steps=0)))
         self._no_gaussians = _resolved_copy(self.config, gaussians=replace(g, enabled=False))
+        steps = self.config.mapping.train_steps
+        self._keyframe_training = self.config if steps is None else \
+            _resolved_copy(self.config, gaussians=replace(g, train=replace(g.train, steps=steps)))
 
     # --- the state, by name --------------------------------------------------------------------------
     pose, prev, keyframes, model = (_state_attr(n) for n in ("pose", "prev", "keyframes", "model"))
@@ -214,7 +217,7 @@ class LiftTracker:
         warm = route == "frame" and self._warm_start_applies()
         config = self._no_gaussians if route == "model" else (self._no_training if warm else self.config)
         curr = build_frame_model(lf, config, previous_masks=prior, step_bar=self.step_bar, fallback_masks=prior,
-                                 fallback_depth=self._depth_range(guess))
+                                 fallback_depth=self._depth_range(guess), expected_depth=self._search_depth(guess))
         if warm and curr.gaussians is not None:
             curr = self._warm_started(curr)
         work = FrameWork(curr, guess, {**curr.info}, route=route)
@@ -462,7 +465,7 @@ class LiftTracker:
 
     def _with_gaussians(self, frame: FrameModel, info: dict) -> FrameModel:
         """A keyframe's own Gaussians (mode "model"): SH initialisation and training on its views."""
-        fit, g_info = frame_gaussians(FrameContext(frame.lf, self.config, step_bar=self.step_bar), frame.cloud)
+        fit, g_info = frame_gaussians(FrameContext(frame.lf, self._keyframe_training, step_bar=self.step_bar), frame.cloud)
         info.update({k: v for k, v in g_info.items() if k != "seconds"})
         return FrameModel(frame.lf, frame.cloud, fit.trained, {**frame.info, **g_info}, initial=fit.initial,
                           cache=frame.cache)
@@ -520,6 +523,17 @@ class LiftTracker:
         the background's depth."""
         lo, hi = np.percentile(self._expected_points(guess)[:, 2], [5, 95])
         margin = 0.25 * self.state.prev.size
+        return float(lo - margin), float(hi + margin)
+
+    def _search_depth(self, guess: Guess) -> tuple[float, float] | None:
+        """Camera z the disparity is searched in (``tracking.disparity_window``): the object's span at
+        the prediction, widened by that share of its size plus the predicted translation (how far a
+        prediction is off is of the order of the motion it predicts); None: the whole range."""
+        share = self.config.tracking.disparity_window
+        if share <= 0 or self.config.points.source != "lightfield":
+            return None
+        lo, hi = np.percentile(self._expected_points(guess)[:, 2], [1, 99])
+        margin = share * self.state.prev.size + float(np.linalg.norm(guess.motion[:3, 3]))
         return float(lo - margin), float(hi + margin)
 
     def _silhouette(self, lf: LightField, guess: Guess) -> np.ndarray | None:
