@@ -33,6 +33,14 @@ def main(argv: list[str] | None = None) -> int:
     except LiftDataError as exc:
         print(f"lift {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as exc:  # Ctrl-C: one line, never a traceback (a run resumes where it stopped)
+        where = f" {exc}" if str(exc) else ""
+        print(f"lift {args.command}: interrupted{where}; rerun the same command to resume", file=sys.stderr)
+        return 130
+    except MemoryError as exc:
+        print(f"lift {args.command}: error: out of memory{f' ({exc})' if str(exc) else ''}: ask for less "
+              "(fewer or smaller views, fewer frames)", file=sys.stderr)
+        return 2
     except OSError as exc:  # a file the readers did not wrap: still one line with the path, never a traceback
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"lift {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)

@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import LiftDataError
+from ..errors import Interrupted, LiftDataError
 from ..geometry import check_rigid
 from .base import Frame, Method
 from .registry import make_method
@@ -172,7 +172,12 @@ def track_sequence(seq_path, out, method: str | Method = "icp", options: dict | 
 
     if depth_source not in ("sensor", "gt"):
         raise LiftDataError(f"--depth-source must be 'sensor' or 'gt', got {depth_source!r}")
+    if max_frames is not None and (isinstance(max_frames, bool) or int(max_frames) != max_frames or max_frames < 1):
+        raise LiftDataError(f"--max-frames must be a whole number >= 1, got {max_frames}")
     seq = LiftSequence(seq_path, depth_source=depth_source)
+    if _inside(Path(out), seq.root):
+        raise LiftDataError(f"--out {out} is inside the sequence folder {seq.root}: run files would mix with the "
+                            "data; choose a folder outside it", out)
     m = method if isinstance(method, Method) else make_method(method, options)
     out = prepare_run_folder(out)
     with RunLock(out):
@@ -219,7 +224,10 @@ def _track_locked(seq, out: Path, m: Method, depth_source: str, init_pose, max_f
         raise LiftDataError(f"the sequence has no object_poses/ to start from and method {m.name!r} cannot define "
                             "the object frame itself; give an initial pose (--init-pose)", seq.root)
     if init_pose is not None:
-        init_pose = check_rigid(init_pose, "initial pose")
+        from ..io.lift_sequence import check_object_pose
+
+        init_pose = check_object_pose(check_rigid(init_pose, "initial pose"), "initial pose", K=seq.K,
+                                      size=seq.image_size())
     points = seq.mesh_points() if seq.obj_to_cam is not None else None  # a broken mesh fails now, not at the end
     missing = [w for w in m.needs if w in ("depth", "mask")]
     with_depth = m.reads_depth()
@@ -235,7 +243,7 @@ def _track_locked(seq, out: Path, m: Method, depth_source: str, init_pose, max_f
     resumes = list((old or {}).get("resumes") or []) if k else []
     write_json(run_json, {**settings, "settings_hash": digest, "state": "running" if k < n else "complete",
                           "updated": time.time(), "resumes": resumes}, "run.json")
-    stop = n if max_frames is None else min(n, max(int(max_frames), 1))
+    stop = n if max_frames is None else min(n, int(max_frames))
     computed = 0
 
     def load(i: int) -> tuple[Frame, float]:
@@ -248,50 +256,54 @@ def _track_locked(seq, out: Path, m: Method, depth_source: str, init_pose, max_f
                 raise LiftDataError(f"method {m.name!r} needs the {w} of every frame; {what} is missing", seq.root)
         return fr, time.perf_counter() - t0
 
-    if k < stop:
-        if k == 0:
-            fr, t_load = load(0)
-            t0, c0 = time.perf_counter(), time.process_time()
-            info = m.init(fr, init_pose) or {}
-            dt, dc = time.perf_counter() - t0, time.process_time() - c0
-            _save_state(out, m, 0)
-            if init_pose is None:  # the method defined the object frame on frame 0 (Method.defines_object_frame)
-                init_pose = check_rigid(np.array(info["init_pose"]), "initial pose defined by the method")
-                say("frame 0 defines the object frame (no initial pose and no object_poses/): origin at the "
-                    "object's centroid, axes of the centre camera")
-            rec = {"frame": 0, "pose": _pose16(init_pose), "rel": None, "step_s": dt, "step_cpu_s": dc,
-                   "load_s": t_load, "time": time.time(), "settings_hash": digest, "info": info}
-            flog.append(rec)
-            _drop_states(out, 0)
-            records.append(rec)
-            computed += 1
-            k = 1
-            say(f"frame 0/{n}: init in {dt:.2f} s")
-        else:
-            how = _resume(out, m, load(k - 1)[0], records[-1])
-            resumes.append({"after_frame": k - 1, "how": how, "time": time.time()})
-            write_json(run_json, {**settings, "settings_hash": digest, "state": "running", "updated": time.time(),
-                                  "resumes": resumes}, "run.json")
-            say(f"resuming after frame {k - 1} ({how})")
-        for i in range(k, stop):
-            fr, t_load = load(i)
-            t0, c0 = time.perf_counter(), time.process_time()
-            pose, info = m.step(fr)
-            dt, dc = time.perf_counter() - t0, time.process_time() - c0
-            pose = check_rigid(pose, f"pose returned by {m.name} for frame {i}", tol=1e-3)
-            _save_state(out, m, i)
-            prev = np.array(records[-1]["pose"]).reshape(4, 4)
-            rel = pose @ np.linalg.inv(prev)
-            rec = {"frame": i, "pose": _pose16(pose), "rel": _pose16(rel), "step_s": dt, "step_cpu_s": dc,
-                   "load_s": t_load, "time": time.time(), "settings_hash": digest, "info": info or {}}
-            flog.append(rec)
-            _drop_states(out, i)
-            records.append(rec)
-            computed += 1
-            why = untracked_reasons(info)
-            flags = [f for f in (info or {}).get("flags") or [] if f not in why]
-            say(f"frame {i}/{n}: {dt:.2f} s" + (f"  NOT TRACKED ({', '.join(why)}): kept the prediction" if why else "")
-                + (f"  flags: {', '.join(map(str, flags))}" if flags else ""))
+    try:  # Ctrl-C ends with one line saying where (the CLI prints it); the state on disk resumes
+        if k < stop:
+            if k == 0:
+                fr, t_load = load(0)
+                t0, c0 = time.perf_counter(), time.process_time()
+                info = m.init(fr, init_pose) or {}
+                dt, dc = time.perf_counter() - t0, time.process_time() - c0
+                _save_state(out, m, 0)
+                if init_pose is None:  # the method defined the object frame on frame 0 (Method.defines_object_frame)
+                    init_pose = check_rigid(np.array(info["init_pose"]), "initial pose defined by the method")
+                    say("frame 0 defines the object frame (no initial pose and no object_poses/): origin at the "
+                        "object's centroid, axes of the centre camera")
+                rec = {"frame": 0, "pose": _pose16(init_pose), "rel": None, "step_s": dt, "step_cpu_s": dc,
+                       "load_s": t_load, "time": time.time(), "settings_hash": digest, "info": info}
+                flog.append(rec)
+                _drop_states(out, 0)
+                records.append(rec)
+                computed += 1
+                k = 1
+                say(f"frame 0/{n}: init in {dt:.2f} s")
+            else:
+                how = _resume(out, m, load(k - 1)[0], records[-1])
+                resumes.append({"after_frame": k - 1, "how": how, "time": time.time()})
+                write_json(run_json, {**settings, "settings_hash": digest, "state": "running", "updated": time.time(),
+                                      "resumes": resumes}, "run.json")
+                say(f"resuming after frame {k - 1} ({how})")
+            for i in range(k, stop):
+                fr, t_load = load(i)
+                t0, c0 = time.perf_counter(), time.process_time()
+                pose, info = m.step(fr)
+                dt, dc = time.perf_counter() - t0, time.process_time() - c0
+                pose = check_rigid(pose, f"pose returned by {m.name} for frame {i}", tol=1e-3)
+                _save_state(out, m, i)
+                prev = np.array(records[-1]["pose"]).reshape(4, 4)
+                rel = pose @ np.linalg.inv(prev)
+                rec = {"frame": i, "pose": _pose16(pose), "rel": _pose16(rel), "step_s": dt, "step_cpu_s": dc,
+                       "load_s": t_load, "time": time.time(), "settings_hash": digest, "info": info or {}}
+                flog.append(rec)
+                _drop_states(out, i)
+                records.append(rec)
+                computed += 1
+                why = untracked_reasons(info)
+                flags = [f for f in (info or {}).get("flags") or [] if f not in why]
+                say(f"frame {i}/{n}: {dt:.2f} s" + (f"  NOT TRACKED ({', '.join(why)}): kept the prediction" if why else "")
+                    + (f"  flags: {', '.join(map(str, flags))}" if flags else ""))
+    except KeyboardInterrupt:
+        saved = f"frames 0-{len(records) - 1} are saved in {out}" if records else "no frame was saved yet"
+        raise Interrupted(f"at frame {len(records)} of {n} ({saved})") from None
     complete = len(records) == n
     untracked = [r["frame"] for r in records[1:] if untracked_reasons(r.get("info"))]
     if untracked:
@@ -302,6 +314,12 @@ def _track_locked(seq, out: Path, m: Method, depth_source: str, init_pose, max_f
     write_json(run_json, {**settings, "settings_hash": digest, "state": "complete" if complete else "running",
                           "updated": time.time(), "resumes": resumes}, "run.json")
     return RunResult(out, poses, metrics, computed, complete, records, untracked)
+
+
+def _inside(path: Path, folder: Path) -> bool:
+    """Whether `path` is `folder` or lies inside it (links resolved)."""
+    p, f = path.expanduser().resolve(), folder.expanduser().resolve()
+    return p == f or f in p.parents
 
 
 def _resume(out: Path, m: Method, frame: Frame, last: dict) -> str:

@@ -90,6 +90,50 @@ def check_intrinsics(K: np.ndarray, path: Path | None) -> np.ndarray:
     return K
 
 
+# A principal point farther than this share of the image from its centre is a camera matrix of another
+# image size (a crop or a resize the matrix did not follow); real cameras sit within a few per cent.
+PRINCIPAL_POINT_TOL = 0.25
+# Objects farther than this from the camera are a unit mistake (poses in millimetres), not a scene a
+# 9x9 rig with a few-millimetre baseline can measure.
+MAX_OBJECT_DISTANCE_M = 50.0
+
+
+def check_intrinsics_fit(K: np.ndarray, size: tuple[int, int], path: Path | None) -> None:
+    """Refuse a camera matrix whose principal point lies outside the (W, H) image or far from its
+    centre (the K of another image size)."""
+    W, H = size
+    cx, cy = float(K[0, 2]), float(K[1, 2])
+    if not (0 <= cx <= W and 0 <= cy <= H):
+        raise LiftDataError(f"principal point ({cx:g}, {cy:g}) px lies outside the {W}x{H} subviews: the camera "
+                            "matrix is not for these images", path)
+    dx, dy = abs(cx - W / 2) / W, abs(cy - H / 2) / H
+    if max(dx, dy) > PRINCIPAL_POINT_TOL:
+        raise LiftDataError(f"principal point ({cx:g}, {cy:g}) px is {100 * max(dx, dy):.0f} % of the image away "
+                            f"from the centre of the {W}x{H} subviews (at most {100 * PRINCIPAL_POINT_TOL:.0f} %): "
+                            f"is it the camera matrix of another image size (centre ({2 * cx:g}, {2 * cy:g}))?", path)
+
+
+def check_object_pose(T: np.ndarray, what: str, path=None, K: np.ndarray | None = None,
+                      size: tuple[int, int] | None = None) -> np.ndarray:
+    """An obj_to_cam pose in metres with the object in front of the camera (within
+    MAX_OBJECT_DISTANCE_M); with K and the (W, H) size also its origin inside the image."""
+    t = np.asarray(T, dtype=np.float64)[:3, 3]
+    dist = float(np.linalg.norm(t))
+    if dist > MAX_OBJECT_DISTANCE_M:
+        raise LiftDataError(f"{what} puts the object {dist:.1f} m from the camera (more than "
+                            f"{MAX_OBJECT_DISTANCE_M:g} m): poses are in metres; are these millimetres?", path)
+    if t[2] <= 0:
+        raise LiftDataError(f"{what} puts the object behind the camera (z = {t[2]:.4g} m): poses are obj_to_cam, "
+                            "OpenCV axes (z forward)", path)
+    if K is not None and size is not None:
+        u, v = (K @ t)[:2] / t[2]
+        W, H = size
+        if not (0 <= u < W and 0 <= v < H):
+            raise LiftDataError(f"{what} puts the object's origin at pixel ({u:.0f}, {v:.0f}), outside the {W}x{H} "
+                                "centre view: the tracker starts from the object in view", path)
+    return T
+
+
 def _numbered_files(folder: Path, suffix: str, n: int, what: str) -> list[Path]:
     """The n files 0000<suffix> ... of a folder in index order; refuses other counts and names."""
     files = [p for p in list_dir(folder) if p.suffix.lower() == suffix]
@@ -178,6 +222,7 @@ class LiftSequence:
         self._check_rig(root / "camera_poses")
         self.frames = self._list_frames()
         self._size: tuple[int, int] = self._check_image_sizes()
+        check_intrinsics_fit(self.K, self._size, root / "camera_matrix.txt")
         self.obj_to_cam = self._read_object_poses(root / "object_poses", invert_rigid(centre))
         prompt_path = root / "gdino_prompt.txt"
         self.prompt = read_text(prompt_path, "prompt file").strip() if prompt_path.is_file() else None
@@ -314,7 +359,10 @@ class LiftSequence:
         for i in range(len(self.frames)):
             p = folder / f"{i:04d}.txt"
             poses.append(check_rigid(read_matrix(p, (4, 4), "object pose"), "object pose", p))
-        return cam_from_base[None] @ np.stack(poses)
+        out = cam_from_base[None] @ np.stack(poses)
+        for i, T in enumerate(out):
+            check_object_pose(T, "object pose", folder / f"{i:04d}.txt")
+        return out
 
     # --- access --------------------------------------------------------------------------------
     def __len__(self) -> int:

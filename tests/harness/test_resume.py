@@ -50,6 +50,10 @@ def _interrupt(seq: Path, out: Path, at: int, sig: int) -> None:
     proc.send_signal(sig)
     proc.wait(60)
     assert proc.returncode != 0
+    if sig == signal.SIGINT:  # one line saying where it stopped, no traceback
+        err = [line for line in proc.stderr.read().decode().splitlines() if line.strip()]
+        assert proc.returncode == 130 and len(err) == 1 and "interrupted at frame" in err[0] \
+            and "rerun the same command to resume" in err[0], err
 
 
 def test_an_interrupted_run_resumes_to_the_uninterrupted_poses(revisit_seq, tmp_path):

@@ -89,6 +89,21 @@ def _scale_mesh(seq: Path, factor: float) -> None:
     write_mesh_ply(seq / "object.ply", V * factor, F)
 
 
+def _camera(seq: Path, **entries) -> None:
+    K = np.loadtxt(seq / "camera_matrix.txt")
+    K[0, 2], K[1, 2] = entries.get("cx", K[0, 2]), entries.get("cy", K[1, 2])
+    np.savetxt(seq / "camera_matrix.txt", K)
+
+
+def _scale_object_poses(seq: Path, factor: float, only: int | None = None) -> None:
+    """Every object pose's translation (or frame `only`'s) times `factor`."""
+    for p in sorted((seq / "object_poses").glob("*.txt")):
+        if only is None or p.stem == f"{only:04d}":
+            T = np.loadtxt(p)
+            T[:3, 3] *= factor
+            np.savetxt(p, T)
+
+
 CENTRE = 12  # 5x5 views: k = 2*5 + 2
 
 # (id, breakage(seq), command, expected message regex). Commands: "info" (open only), "check"
@@ -122,6 +137,10 @@ SEQUENCE_CASES = [
      "info", r"camera_matrix.txt: camera matrix file is not UTF-8 text"),
     ("camera-matrix-malformed", lambda s: (s / "camera_matrix.txt").write_text("1 2 3\n4 five 6\n"), "info",
      r"camera_matrix.txt: camera matrix is not a whitespace-separated numeric matrix"),
+    ("principal-point-outside", lambda s: _camera(s, cx=100.0), "info",
+     r"camera_matrix.txt: principal point \(100, 17.5\) px lies outside the 48x36 subviews"),
+    ("camera-matrix-of-another-size", lambda s: _camera(s, cx=47.5, cy=35.5), "info",
+     r"camera_matrix.txt: principal point \(47.5, 35.5\) px is 49 % .* another image size"),
     # frame folders
     ("frame-gap", lambda s: (s / "LF_0001").rename(s / "LF_0003"), "track",
      r"seq: frames must be LF_0000 \.\.\. LF_0002 without gaps: LF_0001 is missing"),
@@ -179,6 +198,10 @@ SEQUENCE_CASES = [
      r"object_poses/0001.txt: object pose file is missing"),
     ("object-pose-not-rigid", lambda s: np.savetxt(s / "object_poses" / "0002.txt", np.diag([1.0, 1, 3, 1])), "info",
      r"object_poses/0002.txt: .*not a rigid transform"),
+    ("object-poses-in-millimetres", lambda s: _scale_object_poses(s, 1000.0), "info",
+     r"object_poses/0000.txt: object pose puts the object .* m from the camera .* millimetres\?"),
+    ("object-pose-behind-the-camera", lambda s: _scale_object_poses(s, -1.0, only=1), "info",
+     r"object_poses/0001.txt: object pose puts the object behind the camera"),
     ("mesh-garbage", lambda s: (s / "object.ply").write_bytes(b"\x00\x01garbage"), "info",
      r"object.ply: not a PLY file"),
     ("mesh-truncated", lambda s: (s / "object.ply").write_bytes((s / "object.ply").read_bytes()[:300]), "info",
@@ -538,3 +561,28 @@ def test_reports_on_a_clean_clone_name_the_command_to_run_first(tmp_path, capsys
     with pytest.raises(LiftDataError, match=r"reports/bench/runs/nope .*run `make bench` first"):
         run_reports(out=tmp_path / "out", notebooks_dir=nbs, params_dir=params, log=lambda *_: None)
     assert not (tmp_path / "out").exists()  # nothing was run
+
+
+@pytest.mark.parametrize("case_id, extra, pattern", [
+    ("max-frames-0", ["--max-frames", "0"], r"--max-frames must be a whole number >= 1, got 0"),
+    ("max-frames-negative", ["--max-frames", "-1"], r"--max-frames must be a whole number >= 1, got -1"),
+    ("init-pose-in-millimetres", ["--init-pose", "mm"], r"initial pose puts the object .* m from the camera"),
+    ("init-pose-behind-the-camera", ["--init-pose", "behind"], r"initial pose puts the object behind the camera"),
+    ("init-pose-outside-the-image", ["--init-pose", "aside"], r"initial pose puts the object's origin at pixel .* "
+                                                               r"outside the 48x36 centre view"),
+], ids=lambda v: v if isinstance(v, str) and "-" in v else None)
+def test_bad_track_arguments_are_one_line(case_id, extra, pattern, seq, tmp_path, capsys):
+    if "--init-pose" in extra:
+        T = np.loadtxt(seq / "object_poses" / "0000.txt")
+        T[:3, 3] = {"mm": T[:3, 3] * 1000, "behind": T[:3, 3] * [1, 1, -1], "aside": T[:3, 3] + [T[2, 3], 0, 0]}[extra[1]]
+        np.save(tmp_path / "init.npy", T[None])
+        extra = ["--init-pose", tmp_path / "init.npy"]
+    rc, out, err = run_cli(["track", seq, "--out", tmp_path / "run", "--method", "icp", *extra], capsys)
+    assert_one_line_error(rc, err, pattern)
+
+
+def test_out_inside_the_sequence_is_refused(seq, capsys):
+    for out in (seq, seq / "run", seq / "LF_0001" / "run"):
+        rc, _, err = run_cli(["track", seq, "--out", out, "--method", "icp"], capsys)
+        assert_one_line_error(rc, err, r"is inside the sequence folder .*choose a folder outside it")
+        assert not (seq / "run").exists() and not (seq / "run.json").exists()
