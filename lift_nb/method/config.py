@@ -196,7 +196,7 @@ class TrackingConfig(ConfigNode):
             rendered at the predicted pose (not the previous frame's masks).
         disparity_window: from frame 1 on, the light-field disparity is searched only where the
             prediction puts the object: its depth span at the predicted pose, widened on each side by
-            this share of the object's size plus the predicted motion's translation; a frame whose
+            this share of the object's size plus the depth the prediction moves its centre by; a frame whose
             confident disparities pile up at the window's edges is searched again over the whole
             light field's range (0: always the whole range, estimated per frame).
             Why: design.md#disparity-window.

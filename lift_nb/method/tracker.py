@@ -334,7 +334,9 @@ class LiftTracker:
             pose = w.candidates[chosen]
             w.info["model"] = {"chosen": chosen, "candidates": terms,
                                "against": "model" if older is None else f"keyframe{st.keyframes[older].frame}"}
-        if w.route == "model" and st.model.gaussians is not None and w.views is not None:
+        if w.route == "model" and st.model.gaussians is not None and w.views is not None and older is None:
+            # back at a keyframe's view that keyframe is the reference (design.md#revisits): the model,
+            # fused from the other keyframes at their tracked poses, would pull the pose to their drift
             pose = self._refine_against_model(w, objective, pose, photometric)
         if self.config.refine.ray_translation_scale < 1:
             pose = self._depth_from_model(w, objective, pose)
@@ -527,13 +529,17 @@ class LiftTracker:
 
     def _search_depth(self, guess: Guess) -> tuple[float, float] | None:
         """Camera z the disparity is searched in (``tracking.disparity_window``): the object's span at
-        the prediction, widened by that share of its size plus the predicted translation (how far a
-        prediction is off is of the order of the motion it predicts); None: the whole range."""
+        the prediction, widened by that share of its size plus the depth the prediction moves the
+        object's centre by (how far a prediction is off is of the order of the motion it predicts);
+        None: the whole range."""
         share = self.config.tracking.disparity_window
         if share <= 0 or self.config.points.source != "lightfield":
             return None
-        lo, hi = np.percentile(self._expected_points(guess)[:, 2], [1, 99])
-        margin = share * self.state.prev.size + float(np.linalg.norm(guess.motion[:3, 3]))
+        expected = self._expected_points(guess)
+        lo, hi = np.percentile(expected[:, 2], [1, 99])
+        centre = self.state.prev.cloud.points.astype(np.float64).mean(0)
+        moved = guess.motion[:3, :3] @ centre + guess.motion[:3, 3]
+        margin = share * self.state.prev.size + abs(float(moved[2] - centre[2]))
         return float(lo - margin), float(hi + margin)
 
     def _silhouette(self, lf: LightField, guess: Guess) -> np.ndarray | None:

@@ -68,8 +68,9 @@ class TrackRefineConfig(ConfigNode):
         converged_mm: ... and moves it less than this (millimetres).
         along_ray: Adam may translate along the centre camera's viewing ray through the object
             (False: only across it, as ``refine.ray_translation_scale = 0`` does frame to frame; the
-            tracker re-fits the depth on the model's surface either way). On box_diffuse_revisit
-            False scored ADD AUC 0.971 / ΔR_abs 1.44° against 0.973 / 0.70° (one run each).
+            tracker re-fits the depth on the model's surface either way). Why False:
+            lift_nb/method/design.md#tracking-and-mapping (suite mean ADD AUC 0.933 against 0.918,
+            the long tea box's drift 2.73 → 4.54 mm against 3.07 → 9.95 mm).
         backend: rasterizer backend.
     """
 
@@ -86,7 +87,7 @@ class TrackRefineConfig(ConfigNode):
     step_mm: float = 0.1
     converged_deg: float = 0.005
     converged_mm: float = 0.01
-    along_ray: bool = True
+    along_ray: bool = False
     backend: str = "auto"
 
     def check(self) -> None:

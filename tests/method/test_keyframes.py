@@ -298,6 +298,8 @@ def test_back_at_a_keyframes_view_the_frame_is_registered_to_that_keyframe(mode)
         assert planted[0] > 2.5 and planted[1] > 1.5  # the plant took
         pose, info = tr.step(lfs[4])
         ends[revisit_deg] = (_err(pose, poses[4]), info["model"])
+        if mode == "model":  # the keyframe's registration stands: no refinement against the whole model
+            assert ("track" in info) == (revisit_deg == 0), info.get("track")
     (mm, deg), model = ends[5.0]
     assert model["against"] == "keyframe0" and model["chosen"] == "keyframe0", model
     assert ends[0.0][1]["against"] == "model"
@@ -340,7 +342,10 @@ def test_a_frame_the_model_no_longer_explains_becomes_a_keyframe(sequence):
     the first frame after the latest keyframe becomes a keyframe (the view and new-surface rules
     switched off here): a ratio below 1 makes every frame one, 0 none."""
     _, poses, lfs = sequence
-    off = {**TINY, "refine.steps": 0, "tracking.keyframe_deg": 180.0, "tracking.keyframe_coverage": 1.0}
+    # revisits off too: a frame back at an older keyframe's view is ranked against that keyframe and
+    # not refined against the model (design.md#revisits), so it has no render loss to test
+    off = {**TINY, "refine.steps": 0, "tracking.keyframe_deg": 180.0, "tracking.keyframe_coverage": 1.0,
+           "tracking.revisit_deg": 0.0}
     made = {}
     for ratio in (0.5, 0.0):
         tr = LiftTracker(build_config("fast", "full", {**off, "tracking.keyframe_loss_ratio": ratio}))
