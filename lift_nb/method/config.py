@@ -198,8 +198,9 @@ class TrackingConfig(ConfigNode):
             prediction puts the object: its depth span at the predicted pose, widened on each side by
             this share of the object's size plus the depth the prediction moves its centre by; a frame whose
             confident disparities pile up at the window's edges is searched again over the whole
-            light field's range (0: always the whole range, estimated per frame).
-            Why: design.md#disparity-window.
+            light field's range (0, the default: always the whole range, estimated per frame; 0.25
+            saves about a third of the points stage but moved two sequences' ADD AUC down in one
+            bench, design.md#disparity-window).
     """
 
     mode: str = "model"
@@ -222,7 +223,7 @@ class TrackingConfig(ConfigNode):
     suspect_fitness: float = 0.5
     lost_overlap: float = 0.3
     silhouette_prompt: bool = True
-    disparity_window: float = 0.25
+    disparity_window: float = 0.0
 
     def check(self) -> None:
         one_of("tracking.mode", self.mode, TRACKING_MODES)

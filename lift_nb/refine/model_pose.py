@@ -69,8 +69,8 @@ class TrackRefineConfig(ConfigNode):
         along_ray: Adam may translate along the centre camera's viewing ray through the object
             (False: only across it, as ``refine.ray_translation_scale = 0`` does frame to frame; the
             tracker re-fits the depth on the model's surface either way). Why False:
-            lift_nb/method/design.md#tracking-and-mapping (suite mean ADD AUC 0.933 against 0.918,
-            the long tea box's drift 2.73 → 4.54 mm against 3.07 → 9.95 mm).
+            lift_nb/method/design.md#tracking-and-mapping (alone, one bench: suite mean ADD AUC
+            0.933 against 0.918, the long tea box's drift 2.73 → 4.54 mm against 3.07 → 9.95 mm).
         backend: rasterizer backend.
     """
 

@@ -1,0 +1,77 @@
+"""Finished `lift track` / `lift bench` run folders side by side: ADD AUC, CPU s per tracked frame and
+keyframes per sequence, and the error at a chosen frame, one column per labelled root.
+
+    .venv/bin/python benchmarks/compare_runs.py --out reports/bench/tracking_defaults.md \
+        --title "..." --note "..." old=reports/bench/runs/sensor/lift new=/tmp/b/runs/sensor/lift
+
+Each ROOT holds one folder per sequence with `metrics.json` and `frames.jsonl` (a run folder of
+`lift track`); a sequence missing from a root is shown as "-". The mean row is over the sequences
+every root has. Nothing is recomputed: the numbers are the runs' own.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+
+def run_row(folder: Path) -> dict | None:
+    """ADD AUC, CPU s per tracked frame, keyframes, and per-frame errors of one run folder, or None."""
+    metrics = folder / "metrics.json"
+    if not metrics.is_file():
+        return None
+    m = json.loads(metrics.read_text())
+    records = [json.loads(line) for line in (folder / "frames.jsonl").read_text().splitlines() if line.strip()]
+    tracked = [r for r in records if r["frame"] > 0]
+    return {"add": float(m["ADD_AUC"]), "cpu": float(np.mean([r["step_cpu_s"] for r in tracked])),
+            "keyframes": sum(bool((r.get("info") or {}).get("keyframe")) for r in tracked), "frames": len(records),
+            "t_mm": [1000 * t for t in m["per_frame"]["t_abs_m"]], "r_deg": list(m["per_frame"]["R_abs_deg"])}
+
+
+def table(roots: list[tuple[str, Path]]) -> list[str]:
+    seqs = sorted({p.parent.name for _, r in roots for p in r.glob("*/metrics.json")})
+    rows = {(label, s): run_row(root / s) for label, root in roots for s in seqs}
+    lines = ["| sequence | " + " | ".join(f"`{label}`" for label, _ in roots) + " |",
+             "|---|" + "---|" * len(roots)]
+    for s in seqs:
+        cells = []
+        for label, _ in roots:
+            r = rows[(label, s)]
+            cells.append("-" if r is None else f"{r['add']:.3f} · {r['cpu']:.2f} s · kf {r['keyframes']}")
+        lines.append(f"| {s} | " + " | ".join(cells) + " |")
+    common = [s for s in seqs if all(rows[(label, s)] is not None for label, _ in roots)]
+    if common:
+        means = []
+        for label, _ in roots:
+            v = [rows[(label, s)] for s in common]
+            means.append(f"**{np.mean([r['add'] for r in v]):.3f} · {np.mean([r['cpu'] for r in v]):.2f} s**")
+        lines.append(f"| mean of {len(common)} | " + " | ".join(means) + " |")
+    return lines
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("roots", nargs="+", help="LABEL=ROOT (a folder of per-sequence run folders)")
+    ap.add_argument("--out", required=True, help="markdown report to write")
+    ap.add_argument("--title", default="Runs side by side")
+    ap.add_argument("--note", action="append", default=[], help="a paragraph above the table (repeatable)")
+    args = ap.parse_args(argv)
+    roots = []
+    for item in args.roots:
+        label, sep, root = item.partition("=")
+        if not sep or not Path(root).is_dir():
+            ap.error(f"{item!r}: give LABEL=ROOT with an existing folder")
+        roots.append((label, Path(root)))
+    text = [f"# {args.title}", "", *[p + "\n" for p in args.note],
+            "Cells: ADD AUC · CPU s per tracked frame (process time, frame 0 left out) · keyframes after frame 0.",
+            "", *table(roots), ""]
+    Path(args.out).write_text("\n".join(text))
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

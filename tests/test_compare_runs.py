@@ -1,0 +1,40 @@
+"""benchmarks/compare_runs.py: run folders side by side, numbers taken from the runs as they are."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _module():
+    spec = importlib.util.spec_from_file_location("compare_runs", ROOT / "benchmarks" / "compare_runs.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _run(folder: Path, add: float, cpu: list[float], keyframes: list[bool]) -> None:
+    folder.mkdir(parents=True)
+    n = len(cpu) + 1
+    (folder / "metrics.json").write_text(json.dumps({"ADD_AUC": add, "per_frame": {"t_abs_m": [0.001] * n,
+                                                                                    "R_abs_deg": [0.5] * n}}))
+    rows = [{"frame": 0, "step_cpu_s": 99.0, "info": {"keyframe": True}}]  # frame 0 is left out
+    rows += [{"frame": i + 1, "step_cpu_s": c, "info": {"keyframe": k}} for i, (c, k) in enumerate(zip(cpu, keyframes))]
+    (folder / "frames.jsonl").write_text("\n".join(json.dumps(r) for r in rows) + "\n")
+
+
+def test_the_table_takes_each_runs_numbers_and_means_over_common_sequences(tmp_path):
+    _run(tmp_path / "a" / "s1", 0.9, [1.0, 3.0], [False, True])
+    _run(tmp_path / "a" / "s2", 0.7, [2.0], [False])
+    _run(tmp_path / "b" / "s1", 0.8, [4.0, 6.0], [True, True])  # b has no s2: the mean is over s1 only
+    out = tmp_path / "r.md"
+    assert _module().main(["--out", str(out), f"a={tmp_path / 'a'}", f"b={tmp_path / 'b'}"]) == 0
+    text = out.read_text()
+    assert "| s1 | 0.900 · 2.00 s · kf 1 | 0.800 · 5.00 s · kf 2 |" in text
+    assert "| s2 | 0.700 · 2.00 s · kf 0 | - |" in text
+    assert f"| mean of 1 | **{np.mean([0.9]):.3f} · 2.00 s** | **0.800 · 5.00 s** |" in text
