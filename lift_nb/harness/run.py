@@ -318,8 +318,7 @@ def _track_locked(seq, out: Path, m: Method, depth_source: str, init_pose, max_f
 
 def _inside(path: Path, folder: Path) -> bool:
     """Whether `path` is `folder` or lies inside it (links resolved)."""
-    p, f = path.expanduser().resolve(), folder.expanduser().resolve()
-    return p == f or f in p.parents
+    return path.expanduser().resolve().is_relative_to(folder.expanduser().resolve())
 
 
 def _resume(out: Path, m: Method, frame: Frame, last: dict) -> str:

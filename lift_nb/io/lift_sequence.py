@@ -110,7 +110,7 @@ def check_intrinsics_fit(K: np.ndarray, size: tuple[int, int], path: Path | None
     if max(dx, dy) > PRINCIPAL_POINT_TOL:
         raise LiftDataError(f"principal point ({cx:g}, {cy:g}) px is {100 * max(dx, dy):.0f} % of the image away "
                             f"from the centre of the {W}x{H} subviews (at most {100 * PRINCIPAL_POINT_TOL:.0f} %): "
-                            f"is it the camera matrix of another image size (centre ({2 * cx:g}, {2 * cy:g}))?", path)
+                            f"is it the camera matrix of another image size (about {2 * cx:.0f}x{2 * cy:.0f})?", path)
 
 
 def check_object_pose(T: np.ndarray, what: str, path=None, K: np.ndarray | None = None,

@@ -31,9 +31,6 @@ class MappingConfig(ConfigNode):
 
     Attributes:
         window: keyframes whose views the model is optimised on (the newest ones).
-        train_steps: online-training steps of a keyframe's own Gaussians before they join the model
-            (None: ``gaussians.train.steps``, as a frame of the paper's route gets). Fewer suffice
-            where the model's optimisation follows; why: design.md#tracking-and-mapping.
         steps: optimisation steps per new keyframe (0: the fused model as it is).
         views: subviews kept per keyframe for the window (evenly spread over the grid).
         max_side: longest side of those views' object crops, pixels.
@@ -43,7 +40,6 @@ class MappingConfig(ConfigNode):
     """
 
     window: int = 3
-    train_steps: int | None = None
     steps: int = 20
     views: int = 8
     max_side: int = 96
@@ -52,8 +48,6 @@ class MappingConfig(ConfigNode):
     seed: int | None = None
 
     def check(self) -> None:
-        if self.train_steps is not None and self.train_steps < 0:
-            raise LiftDataError(f"mapping.train_steps must be >= 0 or None, got {self.train_steps}")
         if self.window < 1 or self.steps < 0 or self.views < 1 or self.max_side < 8:
             raise LiftDataError("mapping.window and views must be >= 1, steps >= 0, max_side >= 8")
         check_number("mapping.lr", self.lr)

@@ -104,11 +104,13 @@ class TrackerState:
 
 @dataclass
 class Guess:
-    """The prediction of a frame: motion (centre camera frame), the pose it gives, the pose before."""
+    """The prediction of a frame: motion (centre camera frame), the pose it gives, the pose before;
+    `expected`: the object's points where it puts them (LiftTracker._expected_points, made once)."""
 
     motion: np.ndarray
     pose: np.ndarray
     start: np.ndarray
+    expected: np.ndarray | None = field(default=None, repr=False)
 
 
 @dataclass
@@ -147,9 +149,6 @@ class LiftTracker:
         # a frame gets them only as a keyframe)
         self._no_training = _resolved_copy(self.config, gaussians=replace(g, train=replace(g.train, steps=0)))
         self._no_gaussians = _resolved_copy(self.config, gaussians=replace(g, enabled=False))
-        steps = self.config.mapping.train_steps
-        self._keyframe_training = self.config if steps is None else \
-            _resolved_copy(self.config, gaussians=replace(g, train=replace(g.train, steps=steps)))
 
     # --- the state, by name --------------------------------------------------------------------------
     pose, prev, keyframes, model = (_state_attr(n) for n in ("pose", "prev", "keyframes", "model"))
@@ -467,7 +466,7 @@ class LiftTracker:
 
     def _with_gaussians(self, frame: FrameModel, info: dict) -> FrameModel:
         """A keyframe's own Gaussians (mode "model"): SH initialisation and training on its views."""
-        fit, g_info = frame_gaussians(FrameContext(frame.lf, self._keyframe_training, step_bar=self.step_bar), frame.cloud)
+        fit, g_info = frame_gaussians(FrameContext(frame.lf, self.config, step_bar=self.step_bar), frame.cloud)
         info.update({k: v for k, v in g_info.items() if k != "seconds"})
         return FrameModel(frame.lf, frame.cloud, fit.trained, {**frame.info, **g_info}, initial=fit.initial,
                           cache=frame.cache)
@@ -513,19 +512,29 @@ class LiftTracker:
 
     def _expected_points(self, guess: Guess) -> np.ndarray:
         """(N, 3) the object's points where the prediction puts them, centre camera frame, metres."""
-        st = self.state
-        if st.model is not None:
-            return st.model.points @ guess.pose[:3, :3].T + guess.pose[:3, 3]
-        return st.prev.cloud.points.astype(np.float64) @ guess.motion[:3, :3].T + guess.motion[:3, 3]
+        if guess.expected is None:
+            st = self.state
+            if st.model is not None:
+                guess.expected = st.model.points @ guess.pose[:3, :3].T + guess.pose[:3, 3]
+            else:
+                guess.expected = st.prev.cloud.points.astype(np.float64) @ guess.motion[:3, :3].T + guess.motion[:3, 3]
+        return guess.expected
+
+    def _expected_depths(self, guess: Guess, percentiles: list, margin: float) -> tuple[float, float]:
+        """The camera-z percentiles of the expected points, widened by `margin` metres each side."""
+        lo, hi = np.percentile(self._expected_points(guess)[:, 2], percentiles)
+        return float(lo - margin), float(hi + margin)
+
+    def _prev_centre(self) -> np.ndarray:
+        """(3,) the mean of the last tracked frame's points, centre camera frame."""
+        return self.state.prev.cloud.points.astype(np.float64).mean(0)
 
     def _depth_range(self, guess: Guess) -> tuple[float, float]:
         """Camera z the object's points should span at the prediction, widened by a quarter of its
         size (the prediction's own error) — what a fallback silhouette's points are trimmed to.
         Percentiles 5–95 (as the size is trimmed), not the extremes: a mask's edge pixels can carry
         the background's depth."""
-        lo, hi = np.percentile(self._expected_points(guess)[:, 2], [5, 95])
-        margin = 0.25 * self.state.prev.size
-        return float(lo - margin), float(hi + margin)
+        return self._expected_depths(guess, [5, 95], 0.25 * self.state.prev.size)
 
     def _search_depth(self, guess: Guess) -> tuple[float, float] | None:
         """Camera z the disparity is searched in (``tracking.disparity_window``): the object's span at
@@ -535,12 +544,9 @@ class LiftTracker:
         share = self.config.tracking.disparity_window
         if share <= 0 or self.config.points.source != "lightfield":
             return None
-        expected = self._expected_points(guess)
-        lo, hi = np.percentile(expected[:, 2], [1, 99])
-        centre = self.state.prev.cloud.points.astype(np.float64).mean(0)
+        centre = self._prev_centre()
         moved = guess.motion[:3, :3] @ centre + guess.motion[:3, 3]
-        margin = share * self.state.prev.size + abs(float(moved[2] - centre[2]))
-        return float(lo - margin), float(hi + margin)
+        return self._expected_depths(guess, [1, 99], share * self.state.prev.size + abs(float(moved[2] - centre[2])))
 
     def _silhouette(self, lf: LightField, guess: Guess) -> np.ndarray | None:
         """The predicted footprint of the object in every view of `lf` (model, else previous cloud)."""
@@ -551,7 +557,7 @@ class LiftTracker:
     def _far_from(self, rel: np.ndarray, prediction: np.ndarray, curr: FrameModel) -> bool:
         tr = self.config.tracking
         d = rel @ np.linalg.inv(prediction)
-        centre = self.state.prev.cloud.points.astype(np.float64).mean(0)
+        centre = self._prev_centre()
         shift = np.linalg.norm(rel[:3, :3] @ centre + rel[:3, 3] - (prediction[:3, :3] @ centre + prediction[:3, 3]))
         return bool(rotation_angle_deg(d[:3, :3]) > tr.suspect_deg or shift > tr.suspect_translation * curr.size)
 
