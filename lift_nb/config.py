@@ -51,12 +51,26 @@ class ConfigNode:
         """Raise LiftDataError when one of this node's own fields is invalid (children are checked by
         :meth:`validate`)."""
 
-    def validate(self):
-        """Check this node and, recursively, every child node; returns self."""
+    SIGNED = ()  # not annotated: a class attribute, never a dataclass field
+    """Numeric fields of this node that may be negative (every other number must be >= 0)."""
+
+    def validate(self, _prefix: str = ""):
+        """Check this node and, recursively, every child node; returns self.
+
+        First the rule every setting shares: a number (int or float, alone or in a tuple) is finite
+        and, unless the node names it in ``SIGNED`` (a disparity range, a position), not negative:
+        rates, weights, ratios, counts and sizes have no sign, so a NaN, an infinity or a minus sign
+        is a typing mistake (``--set gaussians.train.lr_means=nan`` would otherwise run). Then the
+        node's own :meth:`check`.
+        """
         for f in dataclasses.fields(self):
+            if f.name.startswith("_"):
+                continue
             value = getattr(self, f.name)
             if isinstance(value, ConfigNode):
-                value.validate()
+                value.validate(f"{_prefix}{f.name}.")
+            else:
+                _check_sign(f"{_prefix}{f.name}", value, f.name in self.SIGNED)
         self.check()
         return self
 
@@ -364,6 +378,17 @@ def check_number(name: str, value, positive: bool = True) -> None:
     ok = _finite(value) and (value > 0 if positive else value >= 0)
     if not ok:
         raise LiftDataError(f"{name} must be a finite number {'>' if positive else '>='} 0, got {value}")
+
+
+def _check_sign(name: str, value, signed: bool) -> None:
+    """The shared rule of ConfigNode.validate for a number or a tuple of numbers."""
+    for v in value if isinstance(value, (tuple, list)) else (value,):
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            continue
+        if not _finite(v):
+            raise LiftDataError(f"{name} must be a finite number, got {value}")
+        if v < 0 and not signed:
+            raise LiftDataError(f"{name} must not be negative, got {value}")
 
 
 def _finite(v) -> bool:

@@ -1,4 +1,4 @@
-"""The package's one exception type for bad input."""
+"""The package's exception types: bad input (and its special case, a frame without the object) and Ctrl-C."""
 
 from __future__ import annotations
 
@@ -15,6 +15,11 @@ class LiftDataError(ValueError):
         self.path = None if path is None else Path(path)
         self.problem = problem
         super().__init__(problem if path is None else f"{path}: {problem}")
+
+
+class ObjectNotVisible(LiftDataError):
+    """The frame shows no object to track: empty masks, a blank or textureless frame, nothing
+    segmented. Fatal on the first frame; on a later one the tracker marks the frame lost."""
 
 
 class Interrupted(KeyboardInterrupt):

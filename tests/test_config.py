@@ -77,6 +77,33 @@ def test_each_node_validates_the_same_way():
     assert sum(1 for _ in _nodes(LiftConfig())) > 15  # the walk reaches every node of the tree
 
 
+def _numeric_leaves(cfg):
+    for path, value, tp, _ in walk(cfg):
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            yield path, value
+
+
+@pytest.mark.parametrize("bad", ["nan", "inf", "-1"])
+def test_no_number_setting_takes_nan_inf_or_a_minus_sign(bad):
+    """The shared rule of ConfigNode.validate, on every numeric leaf of the tree (issue 24: ``--set
+    gaussians.train.lr_means=nan`` ran with a worse loss)."""
+    paths = list(_numeric_leaves(LiftConfig()))
+    assert len(paths) > 100
+    for path, value in paths:
+        if bad != "-1" and isinstance(value, int):
+            continue  # an int setting does not parse "nan" at all (a conversion error, also one line)
+        with pytest.raises(LiftDataError, match=path.replace(".", r"\.")):
+            build_config(overrides={path: bad})
+
+
+def test_a_signed_setting_keeps_its_sign():
+    from lift_nb.disparity.structure_tensor import StructureTensorConfig
+
+    assert StructureTensorConfig(disparity_range=(-2.0, 2.0)).validate().disparity_range == (-2.0, 2.0)
+    with pytest.raises(LiftDataError, match="disparity_range must be a finite number"):
+        StructureTensorConfig(disparity_range=(float("nan"), 2.0)).validate()
+
+
 def test_seed_is_resolved_once_and_explicit_seeds_are_kept():
     cfg = build_config(overrides={"seed": 7, "refine.seed": 3}).resolved()
     seeds = {p: v for p, v in cfg.flat().items() if p.endswith("seed")}

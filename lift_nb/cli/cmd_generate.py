@@ -26,6 +26,23 @@ def _list() -> str:
     return "\n".join(lines)
 
 
+def parse_frames(text: str, option: str) -> tuple[int, ...]:
+    """'5-7,10' → (5, 6, 7, 10); a clear error naming the option for anything else."""
+    from ..errors import LiftDataError
+
+    out: list[int] = []
+    for part in str(text).split(","):
+        a, sep, b = part.strip().partition("-")
+        try:
+            lo, hi = int(a), int(b) if sep else int(a)
+        except ValueError:
+            raise LiftDataError(f"{option} takes frame numbers and ranges such as 5-7,10; got {text!r}") from None
+        if hi < lo:
+            raise LiftDataError(f"{option}: range {part.strip()!r} runs backwards")
+        out += range(lo, hi + 1)
+    return tuple(out)
+
+
 def run_generate(args) -> int:
     import time
 
@@ -38,7 +55,8 @@ def run_generate(args) -> int:
     if not args.scene or not args.out:
         raise LiftDataError("give a SCENE and --out DIR (or --list)")
     spec = SequenceSpec.preset(args.scene, args.preset, size=args.size, frames=args.frames, views=args.views,
-                               seed=args.seed, baseline=args.baseline, y_spacing=args.y_spacing)
+                               seed=args.seed, baseline=args.baseline, y_spacing=args.y_spacing,
+                               hidden=parse_frames(args.hide, "--hide") if args.hide else None)
     from .progress import bar, say
 
     t0 = time.perf_counter()
@@ -86,6 +104,9 @@ def register(sub) -> None:
     p.add_argument("--y-spacing", type=float, default=None, metavar="METRES",
                    help="spacing of neighbouring view rows, metres (default: the --baseline)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--hide", metavar="FRAMES", default=None,
+                   help="frames in which the object is out of sight, e.g. 5-7 (rendered without it, masks empty; "
+                        "the tracker should mark them lost and pick the object up again)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace what OUT holds completely (without it, a folder with other settings is refused; "
                         "one with this exact spec is reused)")

@@ -88,6 +88,9 @@ def run(args) -> int:
         print(f"check: {len(res['problems'])} problem(s); valid: {decoded}")
         return 2
     print(f"check: everything decoded and valid ({decoded})")
+    if res.get("hidden_frames"):
+        print(f"note: the object is out of sight (masks empty) in frames {res['hidden_frames']}: "
+              "trackers mark them lost")
     return 0
 
 

@@ -61,6 +61,7 @@ class PlaneSweepConfig(ConfigNode):
             design.md#sub-pixel-refinement), "parabola", or "none".
     """
 
+    SIGNED = ("disparity_range",)  # disparities have a sign (near or far of the focal plane)
     disparity_range: tuple[float, float] | None = None
     disparity_step: float = 0.05
     max_candidates: int = 128

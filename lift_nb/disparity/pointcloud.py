@@ -28,7 +28,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..config import ConfigNode, one_of
-from ..errors import LiftDataError
+from ..errors import LiftDataError, ObjectNotVisible
 from ..geometry import unproject
 from ..lightfield import LightField
 from ..pointcloud import PointCloud
@@ -268,7 +268,7 @@ def resolve_mask(lf: LightField, mask, max_share: float = 0.95) -> np.ndarray:
     m = np.asarray(m, dtype=bool)
     n = int(m.sum())
     if n == 0:
-        raise LiftDataError("the object mask is empty (no pixel set in the centre view)")
+        raise ObjectNotVisible("the object mask is empty (no pixel set in the centre view)", lf.meta.get("path"))
     if n > max_share * m.size:
         raise LiftDataError(f"the object mask covers {100 * n / m.size:.1f} % of the image (more than "
                             f"{100 * max_share:.0f} %): that is not an object mask, and no surroundings are left "

@@ -52,7 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config import ConfigNode, check_range_pair
-from ..errors import LiftDataError
+from ..errors import LiftDataError, ObjectNotVisible
 from ..lightfield import LightField
 from .result import DisparityResult
 
@@ -87,6 +87,7 @@ class StructureTensorConfig(ConfigNode):
     inner_sigma: float = 0.75
     outer_sigma: float = 2.0
     views: str = "all"
+    SIGNED = ("disparity_range",)  # disparities have a sign (near or far of the focal plane)
     disparity_range: tuple[float, float] | None = None
     shear_step: float = 0.5
     validity: float = 0.5
@@ -533,17 +534,10 @@ def structure_tensor_maps(images: np.ndarray, cfg: StructureTensorConfig, offset
     return out
 
 
-def estimate_disparity_range(lf: LightField, min_side: int = 48, max_abs: float = 12.0) -> tuple[float, float]:
-    """A quick (min, max) of the image-space disparity of a light field, px per view step.
-
-    The views are shrunk by a factor k ≤ 4 (so disparities shrink by k; the shorter side stays
-    >= min_side), the structure tensor runs on the grey centre cross there with integer shears
-    covering ±max_abs px at full resolution, and the 1st/99th percentiles of the confident
-    estimates, scaled back by k and padded by k/4 px, give the range.
-
-    Raises:
-        LiftDataError: when the light field has no confident texture at all.
-    """
+def _quick_maps(lf: LightField, min_side: int, max_abs: float) -> tuple[np.ndarray, np.ndarray, int]:
+    """(confidence, disparity, k) of the structure tensor on the grey centre cross of the views
+    shrunk by k <= 4 (the shorter side stays >= min_side; disparities in px per view step of the
+    shrunk views), integer shears covering ±max_abs px at full resolution."""
     import cv2
 
     H, W = lf.H, lf.W
@@ -561,17 +555,52 @@ def estimate_disparity_range(lf: LightField, min_side: int = 48, max_abs: float 
     reach = max(1, int(np.ceil(max_abs / k)))
     offsets = np.arange(-reach, reach + 1, dtype=np.float64)
     maps = structure_tensor_maps(small[..., None], cfg, offsets, lf.vertical_step_ratio)
-    conf, d = maps["confidence"], maps["disparity"]
+    return maps["confidence"], maps["disparity"], k
+
+
+def estimate_disparity_range(lf: LightField, min_side: int = 48, max_abs: float = 12.0) -> tuple[float, float]:
+    """A quick (min, max) of the image-space disparity of a light field, px per view step.
+
+    The views are shrunk by a factor k ≤ 4 (so disparities shrink by k; the shorter side stays
+    >= min_side), the structure tensor runs on the grey centre cross there with integer shears
+    covering ±max_abs px at full resolution, and the 1st/99th percentiles of the confident
+    estimates, scaled back by k and padded by k/4 px, give the range.
+
+    Raises:
+        ObjectNotVisible: when the light field has no confident texture at all.
+    """
+    conf, d, k = _quick_maps(lf, min_side, max_abs)
     keep = conf >= 0.9
     if keep.sum() < max(10, 0.001 * conf.size):
         keep = conf >= np.quantile(conf, 0.8)
         keep &= conf > 0.3
     if keep.sum() < 10:
-        raise LiftDataError("no textured region in the light field: cannot estimate its disparity range "
-                            "(flat or empty views?)")
+        raise ObjectNotVisible("no textured region in the light field: cannot estimate its disparity range "
+                               "(flat or empty views?)", lf.meta.get("path"))
     lo, hi = np.percentile(d[keep], [1, 99]) * k
     pad = 0.25 * k
     return float(lo - pad), float(hi + pad)
+
+
+def depth_ratio_to_lightfield(lf: LightField, depth: np.ndarray, mask: np.ndarray | None = None,
+                              min_side: int = 48, max_abs: float = 12.0) -> tuple[float, float] | None:
+    """How a (H, W) centre-view depth map (metres, 0 = none) compares with the light field's own
+    depth Z = f_x·b/d: (median per-pixel ratio depth / Z, median Z in metres) over the pixels where
+    the quick structure tensor of estimate_disparity_range is confident (disparity above 0.5 px per
+    view step: nearer than f_x·b/0.5) and the depth is valid, inside `mask` when given; None when
+    fewer than 20 such pixels."""
+    import cv2
+
+    conf, d, k = _quick_maps(lf, min_side, max_abs)
+    size = (d.shape[1], d.shape[0])
+    ref = cv2.resize(np.asarray(depth, np.float32), size, interpolation=cv2.INTER_NEAREST)
+    keep = (conf >= 0.9) & (d * k > 0.5) & (ref > 0)
+    if mask is not None:
+        keep &= cv2.resize(np.asarray(mask, np.uint8), size, interpolation=cv2.INTER_NEAREST) > 0
+    if keep.sum() < 20:
+        return None
+    Z = lf.K[0, 0] * lf.baseline / (d[keep] * k)
+    return float(np.median(ref[keep] / Z)), float(np.median(Z))
 
 
 def _check_lightfield(lf: LightField, min_views: tuple[int, int] = (3, 3)) -> None:

@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import Interrupted, LiftDataError
+from ..flags import UNTRACKED_FLAGS
 from ..geometry import check_rigid
 from .base import Frame, Method
 from .registry import make_method
@@ -44,9 +45,6 @@ from .registry import make_method
 RUN_VERSION = 1
 
 
-# Flags of a method's per-frame info that mean the frame was not registered (the pose is the prediction):
-# the peers' and, "lost", the LiFT tracker's (lift_nb.method.tracker: the object did not overlap the model).
-UNTRACKED_FLAGS = ("fallback_to_prediction", "too_few_points", "registration_error", "lost")
 
 
 @dataclass
@@ -258,6 +256,8 @@ def _track_locked(seq, out: Path, m: Method, depth_source: str, init_pose, max_f
 
     try:  # Ctrl-C ends with one line saying where (the CLI prints it); the state on disk resumes
         if k < stop:
+            if with_depth:  # a depth PNG in another unit is plausible on its own: compare it with the light field
+                seq.check_depth_scale(0, depth_source)
             if k == 0:
                 fr, t_load = load(0)
                 t0, c0 = time.perf_counter(), time.process_time()
@@ -343,7 +343,9 @@ def _finish(out: Path, seq, poses: np.ndarray, records: list, settings: dict, po
 
     write_poses(out, poses)
     times = np.array([r.get("step_s", -1.0) for r in records])
-    write_bop_csv(out / "results_bop.csv", poses, times=times)
+    # BOP's score is the method's confidence: 0 where the pose is the prediction, not a measurement
+    scores = np.array([0.0 if untracked_reasons(r.get("info")) else 1.0 for r in records])
+    write_bop_csv(out / "results_bop.csv", poses, times=times, scores=scores)
     if seq.obj_to_cam is None:
         return None
     metrics = evaluate(poses, seq.obj_to_cam, points)

@@ -14,7 +14,9 @@ def detect_format(path: str | Path) -> str:
     """'lift', 'hci' or 'grid' for a folder, else LiftDataError naming what was looked for."""
     path = Path(path)
     if not path.exists():
-        raise LiftDataError("path does not exist", path)
+        from .files import link_problem
+
+        raise LiftDataError(link_problem(path) or "path does not exist", path)
     if not path.is_dir():
         raise LiftDataError("expected a folder (LiFT sequence, HCI scene, or NAME_RR_CC.png views)", path)
     if (path / "metadata.json").exists() or (path / "camera_matrix.txt").exists():

@@ -17,6 +17,23 @@ def os_problem(exc: OSError) -> str:
     return exc.strerror or type(exc).__name__
 
 
+def link_problem(path: str | Path) -> str | None:
+    """What is wrong with `path` when it is a symbolic link that leads nowhere (a loop, or a missing
+    target), else None: such a path is neither a file nor a folder, and saying so would mislead."""
+    path = Path(path)
+    if not path.is_symlink():
+        return None
+    try:
+        path.stat()
+    except OSError as exc:
+        import errno
+
+        if exc.errno == errno.ELOOP:
+            return "is a symbolic link that loops (it leads back to itself)"
+        return f"is a broken symbolic link (its target {os.readlink(path)!r} does not exist)"
+    return None
+
+
 def read_bytes(path: str | Path, what: str = "file") -> bytes:
     """The bytes of a file; LiftDataError (naming the path) when it is missing, a folder or unreadable."""
     path = Path(path)

@@ -43,7 +43,7 @@ def read_rgb(path: str | Path) -> np.ndarray:
 
     Handling, stated so nothing happens silently:
       * 8-bit RGB: divided by 255.
-      * 16-bit RGB: divided by 65535.
+      * 16-bit RGB: divided by 65535; refused when every value is <= 255 (8-bit data in a 16-bit file).
       * RGBA (8 or 16 bit): the alpha channel is dropped.
       * single-channel grey: replicated to three channels.
       * anything else (2 channels, float or 32-bit images): refused with LiftDataError.
@@ -54,6 +54,10 @@ def read_rgb(path: str | Path) -> np.ndarray:
         scale = 255.0
     elif img.dtype == np.uint16:
         scale = 65535.0
+        top = int(img[..., :3].max()) if img.ndim == 3 else int(img.max())
+        if 0 < top <= 255:  # below 0.4 % of full scale everywhere: 8-bit values written as 16-bit
+            raise LiftDataError(f"16-bit image whose values all lie in 0-{top}: 8-bit values saved as 16-bit? "
+                                "(16-bit images are read as 0-65535; save it as 8-bit or scale it by 257)", path)
     else:
         raise LiftDataError(f"unsupported pixel type {img.dtype} (expected 8- or 16-bit)", path)
     if img.ndim == 2:

@@ -49,7 +49,7 @@ import numpy as np
 from ..errors import LiftDataError
 from ..geometry import check_rigid, invert_rigid
 from ..lightfield import LightField
-from .files import list_dir, read_text
+from .files import link_problem, list_dir, read_text
 from .images import png_size, read_depth_mm, read_mask, read_rgb, write_depth_mm, write_mask, write_rgb
 
 # A mask covering more than this share of the image border is refused as inverted (an object mask
@@ -57,10 +57,16 @@ from .images import png_size, read_depth_mm, read_mask, read_rgb, write_depth_mm
 MASK_BORDER_MAX = 0.5
 # Depth (metres) whose median over the valid pixels is below this was written in metres, not mm.
 DEPTH_MEDIAN_MIN = 0.02
+# A depth map more than this factor off the light field's own depth (either way) is refused: measured
+# on the suite's first frames, sensor depth / light-field depth is 0.99-1.10 (the shiny box the most).
+DEPTH_SCALE_TOL = 1.5
 # Rig check: views farther than this many spacings from their grid position are refused; the rig's
-# measured extent must be within this factor of n_views × spacing.
+# measured extent must be within this factor of n_views × spacing. The light-field depth scales with
+# the spacing (Z = f·b/d), so a spacing 10 % off puts every depth 10 % off (t_abs 12.4 against 8.1 mm
+# measured); a calibrated rig's extent matches its nominal spacing far closer than 5 % (per-view
+# calibration errors of ~0.1 mm on a 40 mm extent).
 RIG_POSITION_TOL = 0.3
-RIG_SCALE_TOL = 1.25
+RIG_SCALE_TOL = 1.05
 
 
 def _mm(metres: float) -> str:
@@ -147,7 +153,7 @@ def _numbered_files(folder: Path, suffix: str, n: int, what: str) -> list[Path]:
                             f"found {bad!r}", folder)
     for p in files:
         if not p.is_file():
-            raise LiftDataError(f"{what} is a folder, expected a file", p)
+            raise LiftDataError(f"{what} {link_problem(p) or 'is a folder, expected a file'}", p)
     return [folder / name for name in expected]
 
 
@@ -158,11 +164,13 @@ class FrameFiles:
     masks: list[Path] | None
 
 
-def mask_problem(m: np.ndarray) -> str | None:
-    """Why a (H, W) bool object mask is implausible (empty, all foreground, inverted), or None."""
+def mask_problem(m: np.ndarray, allow_empty: bool = False) -> str | None:
+    """Why a (H, W) bool object mask is implausible (empty unless `allow_empty`, all foreground,
+    inverted), or None. An empty mask is the object out of sight in that view (occlusion): allowed
+    from frame 1 on; frame 0 starts the track, so its centre view must show the object."""
     n = int(m.sum())
     if n == 0:
-        return "mask is empty (no object pixel)"
+        return None if allow_empty else "mask is empty (no object pixel)"
     if n == m.size:
         return "mask is all foreground (every pixel set)"
     border = np.concatenate([m[0], m[-1], m[1:-1, 0], m[1:-1, -1]])
@@ -318,7 +326,7 @@ class LiftSequence:
                 raise LiftDataError("not a frame folder name: frames are LF_NNNN, numbered from LF_0000 with 4 "
                                     "or more digits (e.g. LF_0002); rename it or move it out of the sequence", p)
             if not p.is_dir():
-                raise LiftDataError("is a file, expected a frame folder", p)
+                raise LiftDataError(link_problem(p) or "is a file, expected a frame folder", p)
             numbered[int(m[1])] = p
         numbers = sorted(numbered)
         if numbers != list(range(len(numbers))):
@@ -416,7 +424,8 @@ class LiftSequence:
         return img
 
     def read_mask(self, i: int, k: int) -> np.ndarray | None:
-        """(H, W) bool mask k of frame i, or None without masks; refused when implausible."""
+        """(H, W) bool mask k of frame i, or None without masks; refused when implausible (see
+        mask_problem: an empty mask is the object out of sight, except in frame 0's centre view)."""
         ff = self.frames[self._check_index(i)]
         if ff.masks is None:
             return None
@@ -425,9 +434,10 @@ class LiftSequence:
         W, H = self._size
         if m.shape != (H, W):
             raise LiftDataError(f"frame {i}: mask is {m.shape[1]}x{m.shape[0]} but the views are {W}x{H}", p)
-        problem = mask_problem(m)
+        problem = mask_problem(m, allow_empty=i > 0 or k != self.centre_index)
         if problem:
-            raise LiftDataError(f"frame {i}: {problem}", p)
+            raise LiftDataError(f"frame {i}: {problem}" + (": the first frame must show the object (it starts "
+                                                           "the track)" if i == 0 and not m.any() else ""), p)
         return m
 
     def read_views(self, i: int) -> np.ndarray:
@@ -466,6 +476,28 @@ class LiftSequence:
         """(W, H) of the subviews (from the PNG headers, checked on open)."""
         return self._size
 
+    def check_depth_scale(self, i: int = 0, source: str | None = None) -> None:
+        """Refuse a depth map whose scale disagrees with the light field's own depth (Z = f_x·b/d) by
+        more than DEPTH_SCALE_TOL: depth PNGs in centimetres, TUM's 5000 per metre, or a camera
+        matrix / x_spacing that does not belong to the views. Nothing is checked without that depth
+        map or where the light field has too little confident texture."""
+        from ..disparity.structure_tensor import depth_ratio_to_lightfield
+
+        depth = self.read_depth(i, source)
+        if depth is None:
+            return
+        lf = self.load(i, depth=False)
+        found = depth_ratio_to_lightfield(lf, depth, lf.centre_mask())
+        if found is None:
+            return
+        ratio, z_lf = found
+        if not 1 / DEPTH_SCALE_TOL <= ratio <= DEPTH_SCALE_TOL:
+            raise LiftDataError(
+                f"frame {i}: the depth map is {ratio:.2f}x the depth the light field measures (median "
+                f"{1000 * ratio * z_lf:.0f} mm against {1000 * z_lf:.0f} mm from K, x_spacing and the views): depth PNGs "
+                "hold uint16 millimetres (centimetres? TUM's 5000 per metre?), or K / x_spacing belong to "
+                "other images", self.depth_path(i, source))
+
     def mesh_points(self) -> np.ndarray | None:
         """(N, 3) vertices of object.ply (metres; read once and checked), or None without a mesh."""
         if self.mesh_path is None:
@@ -481,30 +513,42 @@ class LiftSequence:
         of every frame, and the mesh. Returns {"problems": [(path, problem), ...], "decoded": {...}}
         (poses and headers were checked on open)."""
         problems: list[tuple[str, str]] = []
-        counts = {"views": 0, "masks": 0, "depth": 0, "depth_gt": 0, "object poses": 0 if self.obj_to_cam is None
+        counts = {"views": 0, "masks": 0, "depth": 0, "depth_gt": 0, "depth scale checks": 0, "object poses": 0 if self.obj_to_cam is None
                   else len(self), "camera poses": self.S * self.T}
 
         def attempt(what, fn):
             try:
-                fn()
+                out = fn()
                 counts[what] += 1
+                return out
             except LiftDataError as exc:
                 problems.append((str(exc.path or self.root), exc.problem))
 
+        hidden = []  # frames whose masks are all empty: the object out of sight
         for i, ff in enumerate(self.frames):
+            seen = False
             for k in range(self.S * self.T):
                 attempt("views", lambda: self.read_view(i, k))
                 if ff.masks is not None:
-                    attempt("masks", lambda: self.read_mask(i, k))
+                    m = attempt("masks", lambda: self.read_mask(i, k))
+                    seen = seen or m is None or bool(m.any())
+            if ff.masks is not None and not seen:
+                hidden.append(i)
             for source, key in (("sensor", "depth"), ("gt", "depth_gt")):
                 if self.depth_path(i, source).exists():
                     attempt(key, lambda: self.read_depth(i, source))
             if log and (i + 1) % 10 == 0:
                 log(f"checked {i + 1}/{len(self)} frames")
+        for source in ("sensor", "gt"):
+            if self.depth_path(0, source).exists():
+                attempt("depth scale checks", lambda: self.check_depth_scale(0, source))
         if self.mesh_path is not None:
             counts["mesh"] = 0
             attempt("mesh", self.mesh_points)
-        return {"problems": problems, "decoded": counts}
+        if len(hidden) > len(self) // 2:  # a few hidden frames are occlusion; most of them a writing mistake
+            problems.append((str(self.root), f"the masks are empty in {len(hidden)} of {len(self)} frames (the "
+                                             "object out of sight that often? masks hold object > 0)"))
+        return {"problems": problems, "decoded": counts, "hidden_frames": hidden}
 
 
 def rig_row_spacing(camera_poses: np.ndarray) -> float | None:

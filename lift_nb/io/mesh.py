@@ -56,6 +56,7 @@ def check_ply_header(path: str | Path) -> int:
     except UnicodeDecodeError:
         raise LiftDataError("PLY header is not ASCII text", path) from None
     fmt, n_vertices, vertex_bytes, element = None, None, 0, None
+    counts: dict[str, int] = {}
     for line in lines:
         words = line.split()
         if not words:
@@ -64,11 +65,12 @@ def check_ply_header(path: str | Path) -> int:
             fmt = words[1]
         elif words[0] == "element" and len(words) == 3:
             element = words[1]
+            try:
+                counts[element] = int(words[2])
+            except ValueError:
+                raise LiftDataError(f"PLY {element} count {words[2]!r} is not a number", path) from None
             if element == "vertex":
-                try:
-                    n_vertices = int(words[2])
-                except ValueError:
-                    raise LiftDataError(f"PLY vertex count {words[2]!r} is not a number", path) from None
+                n_vertices = counts[element]
         elif words[0] == "property" and element == "vertex" and vertex_bytes is not None:
             if words[1] == "list" or words[1] not in _PLY_SIZES:
                 vertex_bytes = None  # unusual layout: the reader decides
@@ -81,7 +83,31 @@ def check_ply_header(path: str | Path) -> int:
     if fmt != "ascii" and vertex_bytes and size < body_start + n_vertices * vertex_bytes:
         raise LiftDataError(f"PLY is truncated: {size} bytes, its {n_vertices} vertices need "
                             f"{body_start + n_vertices * vertex_bytes}", path)
+    if fmt == "ascii":
+        # an ASCII PLY has one line per element: a header that claims more would be padded with
+        # zeros by the reader (or, claiming 1e9, exhaust the memory before any check); one that
+        # claims fewer reads faces as vertices
+        lines_held = _count_data_lines(path, body_start)
+        declared = sum(counts.values())
+        if lines_held != declared:
+            what = ", ".join(f"{n} {e}" for e, n in counts.items())
+            raise LiftDataError(f"PLY header declares {what} ({declared} data lines), but the file holds "
+                                f"{lines_held}: the header's counts are wrong", path)
     return n_vertices
+
+
+def _count_data_lines(path: Path, start: int, chunk: int = 1 << 20) -> int:
+    """Non-empty lines of a text file from byte `start` on (streamed: any size, little memory)."""
+    n, last = 0, b"\n"
+    with open(path, "rb") as fh:
+        fh.seek(start)
+        while True:
+            block = fh.read(chunk)
+            if not block:
+                break
+            n += block.count(b"\n") - block.count(b"\n\n") - block.count(b"\n\r\n")
+            last = block[-1:]
+    return n + (last != b"\n")
 
 
 def check_model_points(V: np.ndarray, path: str | Path | None = None) -> np.ndarray:

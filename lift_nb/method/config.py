@@ -192,6 +192,12 @@ class TrackingConfig(ConfigNode):
         suspect_translation: ... or by more than this share of the object size is suspect.
         suspect_fitness: a coarse registration with less fitness than this is suspect.
         lost_overlap: a frame whose best pose overlaps the model less than this is lost.
+        lost_loss_ratio: ... and so is one whose best pose the model does not explain: its
+            photometric loss against the model above this × the median of the last three tracked
+            frames' (same route), while a failure sign is up (the segmentation fell back to the
+            prior, a low fitness, a jump from the prediction). 4: above the largest ratio of 605
+            tracked suite frames (2.9, a throw), below those of frames without the object (6.3, 17);
+            design.md#lost-frames. 0: never.
         silhouette_prompt: from frame 1 on, the segmentation's prior is the model's silhouette
             rendered at the predicted pose (not the previous frame's masks).
         disparity_window: from frame 1 on, the light-field disparity is searched only where the
@@ -222,6 +228,7 @@ class TrackingConfig(ConfigNode):
     suspect_translation: float = 0.5
     suspect_fitness: float = 0.5
     lost_overlap: float = 0.3
+    lost_loss_ratio: float = 4.0
     silhouette_prompt: bool = True
     disparity_window: float = 0.0
 

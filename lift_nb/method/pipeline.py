@@ -26,7 +26,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import torch
 
-from ..errors import LiftDataError
+from ..errors import LiftDataError, ObjectNotVisible
 from ..fitting.points import PointCloud
 from ..gaussians import Gaussians, sh_dc_to_rgb
 from ..geometry import rotation_angle_deg
@@ -109,6 +109,7 @@ def segment_frame(ctx: FrameContext, previous_masks: np.ndarray | None = None) -
 
     Raises:
         LiftDataError: "gt" without the dataset's masks, or the backend's own errors.
+        ObjectNotVisible: "gt" with an empty centre mask (the object out of sight).
     """
     cfg, lf = ctx.config.segment, ctx.lf
     t0 = time.perf_counter()
@@ -118,6 +119,9 @@ def segment_frame(ctx: FrameContext, previous_masks: np.ndarray | None = None) -
         if lf.masks is None:
             raise LiftDataError("segmentation 'gt' needs the sequence's masks/ (none for this frame)",
                                 lf.meta.get("path"))
+        if not lf.centre_mask().any():
+            raise ObjectNotVisible("the object's mask is empty in the centre view: it is out of sight",
+                                   lf.meta.get("path"))
         masks = lf.masks
     else:
         from ..segment import segment_lightfield
@@ -381,7 +385,7 @@ def build_frame_model(lf: LightField, config: LiftConfig, previous_masks: np.nda
     try:
         masks, info["segment"] = segment_frame(ctx, previous_masks)
     except LiftDataError as exc:
-        if not has_fallback:
+        if not has_fallback or isinstance(exc, ObjectNotVisible):  # no object: a prior would make one up
             raise
         info["segment"] = {"backend": "fallback", "fallback": True, "error": str(exc), "seconds": 0.0}
     else:

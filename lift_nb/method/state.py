@@ -21,7 +21,7 @@ from ..errors import LiftDataError
 from ..lightfield import LightField
 from .pipeline import FrameModel
 
-STATE_VERSION = 1
+STATE_VERSION = 2  # 2: TrackerState.model_losses
 
 
 def _without_open3d(model: FrameModel) -> FrameModel:

@@ -38,7 +38,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import torch
 
-from ..errors import LiftDataError
+from ..errors import LiftDataError, ObjectNotVisible
+from ..flags import LOST, NOT_VISIBLE
 from ..geometry import nearest_rigid, rotation_angle_deg
 from ..lightfield import LightField
 from ..timing import StageClock, stage
@@ -89,6 +90,8 @@ class TrackerState:
         model: the object model fused from them, or None.
         keyframe_loss: mode "model": the model's render loss on the first frame tracked after the
             latest keyframe (the reference of tracking.keyframe_loss_ratio), or None.
+        model_losses: {route: the photometric losses against the model of the last tracked frames'
+            chosen poses} (the reference of tracking.lost_loss_ratio).
     """
 
     frame: int = 0
@@ -100,6 +103,7 @@ class TrackerState:
     keyframes: list = field(default_factory=list)
     model: ObjectModel | None = None
     keyframe_loss: float | None = None
+    model_losses: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -115,9 +119,10 @@ class Guess:
 
 @dataclass
 class FrameWork:
-    """One frame in flight between the phases: its model, candidates, log and flags."""
+    """One frame in flight between the phases: its model (None for a frame without the object),
+    candidates, log and flags."""
 
-    curr: FrameModel
+    curr: FrameModel | None
     guess: Guess
     info: dict
     flags: list = field(default_factory=list)
@@ -125,6 +130,7 @@ class FrameWork:
     candidates: dict = field(default_factory=dict)
     views: tuple | None = None  # route "frame": (frame t, frame t+1) crops; route "model": (pool, selection)
     route: str = "model"  # "model" (against the model) or "frame" (the frame's own splat, frame to frame)
+    model_loss: float | None = None  # the chosen pose's photometric loss against the model
 
 
 def _state_attr(name: str) -> property:
@@ -194,9 +200,14 @@ class LiftTracker:
         with StageClock() as clock:
             self.state.frame += 1
             guess = self._predict()
-            work = self._observe(lf, guess)
-            self._track(work)
-            pose, chosen = self._decide(work)
+            try:
+                work = self._observe(lf, guess)
+            except ObjectNotVisible as exc:  # occlusion is a state, not an error (design.md#lost-frames)
+                work = FrameWork(None, guess, {"not_visible": exc.problem}, flags=[NOT_VISIBLE, LOST])
+                pose, chosen = guess.pose, "prediction"
+            else:
+                self._track(work)
+                pose, chosen = self._decide(work)
             self._map(work, pose)
         work.info.update(chosen=chosen, flags=work.flags, route=work.route, **clock.report(),
                          rel=(self.state.pose @ np.linalg.inv(guess.start)).tolist())
@@ -339,12 +350,26 @@ class LiftTracker:
             pose = self._refine_against_model(w, objective, pose, photometric)
         if self.config.refine.ray_translation_scale < 1:
             pose = self._depth_from_model(w, objective, pose)
-        overlap = terms[chosen]["overlap"]
-        if tr.recover and overlap < tr.lost_overlap:
-            w.flags.append("lost")
-            w.info["model"]["overlap"] = overlap
+        w.model_loss = terms[chosen]["photometric"]
+        failed = self._model_check(w, terms[chosen]["overlap"]) if tr.recover else None
+        if failed:
+            w.flags.append(LOST)
+            w.info["model"]["lost"] = failed
         w.flags += w.suspect
         return nearest_rigid(pose), chosen  # float32 refinements would otherwise drift the chain off SO(3)
+
+    def _model_check(self, w: FrameWork, overlap: float) -> dict | None:
+        """Why the chosen pose is no measurement (design.md#lost-frames), or None: it overlaps the
+        model too little, or the model does not explain the frame at it while a failure sign is up."""
+        tr = self.config.tracking
+        if overlap < tr.lost_overlap:
+            return {"overlap": overlap}
+        recent = self.state.model_losses.get(w.route) or []
+        signs = w.suspect + [f for f in w.flags if f == "segmentation_fallback"]
+        if w.model_loss is None or not recent or not signs or tr.lost_loss_ratio <= 0:
+            return None
+        ratio = w.model_loss / max(float(np.median(recent)), 1e-12)
+        return {"loss_ratio": ratio, "signs": signs} if ratio > tr.lost_loss_ratio else None
 
     def _rank_against_keyframe(self, w: FrameWork, kf: Keyframe) -> tuple[str, dict]:
         """Back at an older keyframe's view: that keyframe, seen the same way, is the reference and its
@@ -406,7 +431,7 @@ class LiftTracker:
     def _map(self, w: FrameWork, pose: np.ndarray) -> None:
         """Commit the frame to the state; a lost frame keeps the last good frame as the reference."""
         st = self.state
-        if "lost" in w.flags:
+        if LOST in w.flags:
             st.lost += 1
             st.pose = nearest_rigid(w.guess.pose)
             st.motions.append(w.guess.motion)
@@ -414,6 +439,8 @@ class LiftTracker:
         if st.lost:
             w.flags.append("recovered")
         st.lost = 0
+        if w.model_loss is not None:
+            st.model_losses[w.route] = (st.model_losses.get(w.route, []) + [float(w.model_loss)])[-3:]
         st.motions = (st.motions + [pose @ np.linalg.inv(st.pose)])[-max(self.config.tracking.velocity_frames, 1):]
         st.pose, st.prev = pose, w.curr
         if st.keyframes:

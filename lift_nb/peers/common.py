@@ -16,6 +16,7 @@ import numpy as np
 
 from ..config import ConfigNode
 from ..errors import LiftDataError
+from ..flags import FALLBACK_TO_PREDICTION, REGISTRATION_ERROR, TOO_FEW_POINTS
 from ..geometry import bounding_box_diagonal, rotation_angle_deg, unproject
 from ..harness.base import Frame, Method
 
@@ -173,13 +174,13 @@ class PeerTracker(Method):
         info: dict = {"points": len(curr.points), "flags": []}
         if len(curr.points) < cfg.min_points or len(self.prev.points) < cfg.min_points:
             rel, ok = pred, False
-            info["flags"].append("too_few_points")
+            info["flags"].append(TOO_FEW_POINTS)
         else:
             try:
                 rel, reg_info, ok = self.register(self.prev, curr, pred)
             except _library_errors() as exc:  # degenerate input (no correspondences): a lost frame
                 rel, reg_info, ok = pred, {"error": str(exc).strip()[:200]}, False
-                info["flags"].append("registration_error")
+                info["flags"].append(REGISTRATION_ERROR)
             info.update(reg_info)
             if ok:
                 dr, dt = motion_distance(rel, pred, self.prev.points.mean(axis=0))
@@ -187,12 +188,13 @@ class PeerTracker(Method):
                     ok = False
                     info["flags"].append("implausible_jump")
             if not ok:
-                info["flags"].append("fallback_to_prediction")
+                info["flags"].append(FALLBACK_TO_PREDICTION)
                 rel = pred
         info["registered"] = bool(ok)
         self.pose = rel @ self.pose
         self.last_rel = rel
-        self.prev = curr
+        if len(curr.points) >= cfg.min_points:  # a frame without the object (occlusion) is no reference
+            self.prev = curr
         info["state"] = self.state_dict()
         return self.pose.copy(), info
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import LiftDataError
+from ..errors import LiftDataError, ObjectNotVisible
 from .foundation import FoundationConfig, segment_foundation
 from .lf_grabcut import LFGrabCutConfig, segment_lf_grabcut
 from .prompts import mask_to_box, parse_prompt
@@ -237,7 +237,7 @@ def segment_lightfield(lf, backend: str = "lf-grabcut", prompt=None, config=None
                                 lf.meta.get("path"))
         masks = lf.masks.copy()
         if not masks.any():
-            raise LiftDataError("the ground-truth masks are empty in every view", lf.meta.get("path"))
+            raise ObjectNotVisible("the ground-truth masks are empty in every view", lf.meta.get("path"))
         info = {"seed": "gt"}
     elif backend == "lf-grabcut":
         cfg = config if config is not None else LFGrabCutConfig()

@@ -48,6 +48,12 @@ MOTION_PRESETS = {
     "long": {"size": (200, 150), "frames": 100},
 }
 MAX_SPACING = 0.2  # metres: a larger view spacing was given in millimetres
+# Rendering holds about this many bytes per subview pixel (images, coverage, the empty set's per-view
+# states, the light cache; peak 0.78 GB at 128x96 and 1.07 GB at 256x192, 9x9 views, of which ~0.7 GB
+# is the interpreter and its libraries): requests that could not fit are refused before they start.
+MEMORY_BYTES_PER_PIXEL = 100
+MAX_MEMORY_GIB = 8
+MAX_SIDE = 8192
 
 _OBJECT_SEEDS = {name: 100 + k for k, name in enumerate(sorted(OBJECTS))}
 # Bumped whenever the rendered output changes, so that folders made by older code are regenerated.
@@ -107,6 +113,8 @@ class SequenceSpec:
         baseline: metres between neighbouring view columns (x_spacing).
         y_spacing: metres between neighbouring view rows; None: the baseline.
         render, sensor: renderer and depth-sensor settings.
+        hidden: frames in which the object is out of sight (rendered as the empty set, masks empty;
+            its ground-truth pose is still written): occlusion, for the tracker's `lost` state.
     """
 
     scene: str
@@ -118,6 +126,7 @@ class SequenceSpec:
     y_spacing: float | None = None
     render: RenderConfig = field(default_factory=RenderConfig)
     sensor: SensorConfig = field(default_factory=SensorConfig)
+    hidden: tuple = ()
 
     def __post_init__(self):
         parse_scene(self.scene)
@@ -135,6 +144,15 @@ class SequenceSpec:
                                     f"{MAX_SPACING}), got {b}" + (": millimetres?" if b > MAX_SPACING else ""))
         if self.y_spacing is not None:
             self.y_spacing = float(self.y_spacing)
+        W, H = self.size
+        gib = MEMORY_BYTES_PER_PIXEL * W * H * self.views[0] * self.views[1] / 2 ** 30
+        if max(self.size) > MAX_SIDE or gib > MAX_MEMORY_GIB:
+            raise LiftDataError(f"--size {W} {H} with --views {self.views[0]} {self.views[1]} needs about "
+                                f"{gib:.1f} GiB to render (at most {MAX_MEMORY_GIB} GiB and {MAX_SIDE} px a side)")
+        self.hidden = tuple(sorted({int(i) for i in self.hidden}))
+        if any(i < 1 or i >= self.frames for i in self.hidden):
+            raise LiftDataError(f"--hide: frames 1 ... {self.frames - 1} can be hidden (frame 0 shows the "
+                                f"object: it starts the track), got {list(self.hidden)}")
 
     @property
     def spacing(self) -> tuple[float, float]:
@@ -156,6 +174,10 @@ class SequenceSpec:
         d = asdict(self)
         if d["y_spacing"] is None:  # the key of a square rig is the one of the code before y_spacing
             del d["y_spacing"]
+        if not d["hidden"]:  # likewise a sequence without hidden frames
+            del d["hidden"]
+        else:
+            d["hidden"] = list(d["hidden"])
         d["render"]["lights"] = [asdict(light) for light in self.render.lights]
         d["generator_version"] = GENERATOR_VERSION
         motion = parse_scene(self.scene)[2]
@@ -328,6 +350,9 @@ def generate_sequence(spec: SequenceSpec, out: str | Path, overwrite: bool = Fal
             "image_size": list(spec.size), "depth": "simulated active-stereo sensor (lift_nb.synthetic.sensor)",
             "depth_gt": "exact ray-cast z of the centre view", "centre_view": [spec.views[0] // 2, spec.views[1] // 2],
             **motion_metadata(motion, spec.frames)}
+    if spec.hidden:
+        meta["hidden_frames"] = list(spec.hidden)
+        meta["hidden_help"] = "frames in which the object is out of sight: rendered as the empty set, masks empty"
     writer = LiftSequenceWriter(out, renderer.K, spec.baseline, cam_to_base[None, None] @ renderer.rig_poses,
                                 prompt=obj.prompt, extra_metadata=meta, y_spacing=spec.spacing[0])
     V, F, first = _dedupe_vertices(obj.mesh.vertices, obj.mesh.triangles)
@@ -336,7 +361,7 @@ def generate_sequence(spec: SequenceSpec, out: str | Path, overwrite: bool = Fal
     frames = []
     for i, P in enumerate(poses):
         t0 = time.perf_counter()
-        lf = renderer.render(obj, P, i)
+        lf = renderer.render_empty(i) if i in spec.hidden else renderer.render(obj, P, i)
         t1 = time.perf_counter()
         meas = sensor.measure(lf.geometry, np.random.default_rng([spec.seed, 5, i]))
         t2 = time.perf_counter()

@@ -132,6 +132,11 @@ class ProceduralScene:
                           meta={"format": "procedural"})
 
 
+    def render_empty(self) -> LightField:
+        """The light field without the box (out of sight: behind the rig); its masks are empty."""
+        return self.render(make_pose(np.eye(3), [0.0, 0.0, -100.0]))
+
+
 def default_pose(z: float = 0.5) -> np.ndarray:
     """A three-quarter view of the box (so three faces are visible), z metres in front of the rig."""
     return make_pose(rotvec_to_matrix(np.array([0.5, -0.6, 0.15])), [0.0, 0.0, z])
@@ -159,15 +164,16 @@ def procedural_trajectory(n_frames: int, step_t=(0.004, 0.0, 0.0), step_rotvec=(
 
 
 def write_procedural_sequence(root, n_frames: int = 3, scene: ProceduralScene | None = None,
-                              poses: np.ndarray | None = None):
-    """Write a small procedural LiFT sequence (masks, exact depth as depth/ and depth_gt/, object.ply)."""
+                              poses: np.ndarray | None = None, hidden=()):
+    """Write a small procedural LiFT sequence (masks, exact depth as depth/ and depth_gt/, object.ply);
+    in the frames listed in `hidden` the box is out of sight (empty masks; its true pose is written)."""
     from ..io.lift_sequence import LiftSequenceWriter
 
     scene = scene or ProceduralScene()
     poses = procedural_trajectory(n_frames) if poses is None else poses
     first = None
     for i, P in enumerate(poses):
-        lf = scene.render(P)
+        lf = scene.render_empty() if i in hidden else scene.render(P)
         if first is None:
             first = LiftSequenceWriter(root, lf.K, lf.baseline, lf.poses, prompt="box",
                                        extra_metadata={"generator": "lift_nb.synthetic.procedural"})

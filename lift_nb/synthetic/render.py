@@ -407,6 +407,26 @@ class LightFieldRenderer:
                  "rerendered_fraction": n_px / float(S * T * H * W), "edge_fraction": n_edge / float(S * T * H * W)}
         return LightFieldRender(images, cov >= 0.5, cov, depth.astype(np.float32), geom, stats)
 
+    def render_empty(self, frame: int = 0) -> LightFieldRender:
+        """Every subview of the empty set: a frame in which the object is out of sight (hidden); its
+        masks are empty and its exact depth is the set's. The camera noise is the frame's own."""
+        import time
+
+        t0 = time.perf_counter()
+        bg = self.background()
+        rng = np.random.default_rng([self.seed, frame])
+        W, H = self.size
+        images = np.stack([np.stack([to_display(bg[s][t].radiance.reshape(H, W, 3), self.cfg, rng)
+                                     for t in range(self.T)]) for s in range(self.S)]).astype(np.float32)
+        centre = bg[self.S // 2][self.T // 2]
+        Dz = self.cams[self.S // 2][self.T // 2].dirs()[:, 2]
+        depth = np.where(np.isfinite(centre.t), centre.t * Dz, 0.0).reshape(H, W).astype(np.float32)
+        geom = object_geometry(None, self.set_surfaces, self.cam_to_base, None, self.room, self.cfg.lights)
+        empty = np.zeros((self.S, self.T, H, W), np.float32)
+        stats = {"background_s": 0.0, "cache_s": 0.0, "frame_s": time.perf_counter() - t0,
+                 "rerendered_fraction": 0.0, "edge_fraction": 0.0, "hidden": True}
+        return LightFieldRender(images, empty >= 0.5, empty, depth, geom, stats)
+
     def _render_full(self, obj: SceneObject, obj_to_base: np.ndarray, frame: int) -> LightFieldRender:
         import time
 

@@ -48,6 +48,7 @@ class SensorConfig(ConfigNode):
         min_depth, max_depth: valid range; depth outside becomes 0 (missing).
     """
 
+    SIGNED = ("position",)  # a point in space (every other number is >= 0)
     baseline: float = 0.05
     position: tuple = (0.075, -0.01, 0.0)
     aim_depth: float = 0.5

@@ -89,6 +89,25 @@ def _scale_mesh(seq: Path, factor: float) -> None:
     write_mesh_ply(seq / "object.ply", V * factor, F)
 
 
+def _ascii_mesh_claiming(seq: Path, n_vertices: int) -> None:
+    """object.ply rewritten as ASCII with a header claiming `n_vertices` vertices."""
+    import open3d as o3d
+
+    from lift_nb.io.mesh import read_mesh
+
+    V, F = read_mesh(seq / "object.ply")
+    mesh = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V), o3d.utility.Vector3iVector(F.astype(np.int32)))
+    o3d.io.write_triangle_mesh(str(seq / "object.ply"), mesh, write_ascii=True)
+    text = (seq / "object.ply").read_text()
+    (seq / "object.ply").write_text(text.replace(f"element vertex {len(V)}\n", f"element vertex {n_vertices}\n"))
+
+
+def _scale_depth(seq: Path, factor: float) -> None:
+    """Every sensor depth PNG times `factor` (another unit)."""
+    for p in sorted((seq / "depth").glob("*.png")):
+        _png(p, np.clip(np.rint(_read_png(p) * factor), 0, 65535).astype(np.uint16))
+
+
 def _camera(seq: Path, **entries) -> None:
     K = np.loadtxt(seq / "camera_matrix.txt")
     K[0, 2], K[1, 2] = entries.get("cx", K[0, 2]), entries.get("cy", K[1, 2])
@@ -123,6 +142,8 @@ SEQUENCE_CASES = [
     ("baseline-10x", lambda s: _meta(s, x_spacing=0.05), "info", r"spans 20 mm horizontally.*x_spacing"),
     ("n-views-transposed", lambda s: _meta(s, n_views=[1, 25]), "info",
      r"spans 20 mm horizontally.*n_views \[1, 25\].*24 steps"),
+    ("baseline-10-percent-off", lambda s: _meta(s, x_spacing=0.0055), "info",
+     r"spans 20 mm horizontally, but metadata.json .* says 4 steps of 5.5 mm = 22 mm"),
     ("y-spacing-wrong", lambda s: _meta(s, y_spacing=0.01), "info", r"spans 20 mm vertically.*y_spacing"),
     # camera_poses/
     ("camera-poses-shuffled", lambda s: _swap(s / "camera_poses" / "0001.txt", s / "camera_poses" / "0007.txt"),
@@ -170,8 +191,9 @@ SEQUENCE_CASES = [
      "info", r"LF_0001/masks/0003.png: mask is 40x30 but the views are 48x36"),
     ("mask-count", lambda s: (s / "LF_0001" / "masks" / "0003.png").unlink(), "info",
      r"LF_0001/masks: expected S\*T = 25 mask PNGs, found 24"),
-    ("mask-empty", lambda s: _png(s / "LF_0001" / "masks" / f"{CENTRE:04d}.png", np.zeros((36, 48), np.uint8)),
-     "track", r"LF_0001/masks/0012.png: frame 1: mask is empty"),
+    # an empty mask later on is the object out of sight (a lost frame: tests/method/test_occlusion.py)
+    ("mask-empty-first-frame", lambda s: _png(s / "LF_0000" / "masks" / f"{CENTRE:04d}.png", np.zeros((36, 48), np.uint8)),
+     "track", r"LF_0000/masks/0012.png: frame 0: mask is empty .*the first frame must show the object"),
     ("mask-all-true", lambda s: _png(s / "LF_0002" / "masks" / f"{CENTRE:04d}.png", np.full((36, 48), 255, np.uint8)),
      "track", r"LF_0002/masks/0012.png: frame 2: mask is all foreground"),
     ("mask-inverted", lambda s: [_png(p, 255 - _read_png(p)) for p in (s / "LF_0001" / "masks").glob("*.png")],
@@ -191,6 +213,11 @@ SEQUENCE_CASES = [
      r"depth/0001.png: depth image must be 16-bit"),
     ("depth-missing", lambda s: (s / "depth" / "0001.png").unlink(), "track",
      r"method 'icp' needs the depth of every frame; depth/0001.png is missing"),
+    # a depth map in another unit is plausible on its own; frame 0 is compared with the light field's depth
+    ("depth-in-centimetres", lambda s: _scale_depth(s, 0.1), "track",
+     r"depth/0000.png: frame 0: the depth map is 0.1\dx the depth the light field measures .*centimetres\?"),
+    ("depth-tum-scale", lambda s: _scale_depth(s, 5.0), "check",
+     r"depth/0000.png: frame 0: the depth map is [45].\d\dx the depth the light field measures"),
     ("depth-bad-check", lambda s: (s / "depth_gt" / "0002.png").write_bytes(b"\x89PNG\r\n\x1a\n broken"), "check",
      r"depth_gt/0002.png: cannot decode image"),
     # ground truth, mesh, prompt
@@ -206,6 +233,9 @@ SEQUENCE_CASES = [
      r"object.ply: not a PLY file"),
     ("mesh-truncated", lambda s: (s / "object.ply").write_bytes((s / "object.ply").read_bytes()[:300]), "info",
      r"object.ply: PLY is truncated"),
+    ("mesh-header-count-lies", lambda s: _ascii_mesh_claiming(s, 50000), "info",
+     r"object.ply: PLY header declares 50000 vertex, 12 face \(50012 data lines\), but the file holds 20"),
+    ("mesh-header-count-short", lambda s: _ascii_mesh_claiming(s, 7), "info", r"object.ply: PLY header declares 7 vertex"),
     ("mesh-no-vertices", lambda s: (s / "object.ply").write_text("ply\nformat ascii 1.0\nelement vertex 0\nend_header\n"),
      "info", r"object.ply: PLY has no vertices"),
     ("mesh-in-millimetres", lambda s: _scale_mesh(s, 1000.0), "track",
@@ -213,6 +243,15 @@ SEQUENCE_CASES = [
     ("mesh-in-millimetres-eval", lambda s: _scale_mesh(s, 1000.0), "eval", r"object.ply: mesh is .* m across"),
     ("prompt-not-utf8", lambda s: (s / "gdino_prompt.txt").write_bytes(b"bo\xeete\n"), "info",
      r"gdino_prompt.txt: prompt file is not UTF-8 text"),
+    # views and links that are not what they seem
+    ("view-16-bit-holding-8-bit", lambda s: _png(s / "LF_0001" / "0003.png",
+                                                 _read_png(s / "LF_0001" / "0003.png").astype(np.uint16)), "check",
+     r"LF_0001/0003.png: 16-bit image whose values all lie in 0-\d+: 8-bit values saved as 16-bit"),
+    ("frame-folder-symlink-loop", lambda s: (shutil.rmtree(s / "LF_0002"), (s / "LF_0002").symlink_to(s / "LF_0002")),
+     "info", r"LF_0002: is a symbolic link that loops"),
+    ("view-broken-symlink", lambda s: ((s / "LF_0001" / "0003.png").unlink(),
+                                       (s / "LF_0001" / "0003.png").symlink_to(s / "gone.png")), "info",
+     r"LF_0001/0003.png: subview PNG is a broken symbolic link \(its target .*gone.png' does not exist\)"),
     # the sequence path itself
     ("sequence-is-a-file", lambda s: (shutil.rmtree(s), s.write_text("x")), "track",
      r"seq: expected a sequence folder, found a file"),
