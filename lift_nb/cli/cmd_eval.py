@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import LiftDataError
 
 
@@ -33,6 +35,14 @@ def evaluate_sequence(seq_path, poses_path, mesh=None, align: str = "none") -> d
     est = read_poses(poses_path)
     if len(est) != len(seq):
         raise LiftDataError(f"{len(est)} poses for a sequence of {len(seq)} frames", poses_path)
+    from ..io.lift_sequence import MAX_OBJECT_DISTANCE_M
+
+    # estimates in millimetres would score as a tracker 1000x off; a diverged tracker's poses are
+    # scored as they are (only the median distance is looked at)
+    distance = float(np.median(np.linalg.norm(np.asarray(est)[:, :3, 3], axis=1)))
+    if align == "none" and distance > MAX_OBJECT_DISTANCE_M:
+        raise LiftDataError(f"the poses put the object {distance:.1f} m from the camera (median; more than "
+                            f"{MAX_OBJECT_DISTANCE_M:g} m): poses are in metres; are these millimetres?", poses_path)
     points = check_model_points(read_mesh_vertices(mesh), mesh) if mesh is not None else seq.mesh_points()
     if align == "first-frame":
         est = align_first_frame(est, seq.obj_to_cam)

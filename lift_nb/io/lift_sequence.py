@@ -363,6 +363,11 @@ class LiftSequence:
     def _read_object_poses(self, folder: Path, cam_from_base: np.ndarray) -> np.ndarray | None:
         if not folder.is_dir():
             return None
+        extra = sorted(p.name for p in list_dir(folder, "object_poses/") if p.suffix == ".txt"
+                       and p.stem.isdigit() and int(p.stem) >= len(self.frames))
+        if extra:  # a pose for a frame that is not there: frames missing, or poses of another sequence
+            raise LiftDataError(f"object pose {extra[0]} is for a frame past the sequence's {len(self.frames)} "
+                                "(LF_ folders missing, or poses of another sequence?)", folder)
         poses = []
         for i in range(len(self.frames)):
             p = folder / f"{i:04d}.txt"

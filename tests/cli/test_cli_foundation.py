@@ -41,6 +41,16 @@ def test_eval_perfect_and_perturbed(seq, tmp_path, capsys):
     assert main(["eval", str(seq), str(tmp_path / "shift" / "poses.npy"), "--out", str(out)]) == 0
     m = json.loads(out.read_text())
     assert m["ADD_AUC"] == pytest.approx(0.5, abs=0.011) and m["t_abs_m"] == pytest.approx(0.05)
+    diverged = gt.copy()
+    diverged[1:, 2, 3] = -3.0  # a tracker gone wrong is scored, however far off
+    write_poses(tmp_path / "diverged", diverged)
+    assert main(["eval", str(seq), str(tmp_path / "diverged" / "poses.npy"), "--out", str(out)]) == 0
+    assert json.loads(out.read_text())["ADD_AUC"] < 0.4
+    in_mm = gt.copy()
+    in_mm[:, :3, 3] *= 1000  # ... but estimates in millimetres are refused, not scored
+    write_poses(tmp_path / "mm", in_mm)
+    assert main(["eval", str(seq), str(tmp_path / "mm" / "poses.npy")]) == 2
+    assert "are these millimetres?" in capsys.readouterr().err
 
 
 def test_errors_are_one_line_not_tracebacks(seq, tmp_path, capsys):

@@ -227,6 +227,8 @@ SEQUENCE_CASES = [
      r"object_poses/0002.txt: .*not a rigid transform"),
     ("object-poses-in-millimetres", lambda s: _scale_object_poses(s, 1000.0), "info",
      r"object_poses/0000.txt: object pose puts the object .* m from the camera .* millimetres\?"),
+    ("object-pose-past-the-frames", lambda s: shutil.copy(s / "object_poses" / "0002.txt", s / "object_poses" / "0003.txt"),
+     "info", r"object_poses: object pose 0003.txt is for a frame past the sequence's 3"),
     ("object-pose-behind-the-camera", lambda s: _scale_object_poses(s, -1.0, only=1), "info",
      r"object_poses/0001.txt: object pose puts the object behind the camera"),
     ("mesh-garbage", lambda s: (s / "object.ply").write_bytes(b"\x00\x01garbage"), "info",
