@@ -265,7 +265,8 @@ def cases() -> list[Case]:
                     ("principal-point-outside", camera(lambda K: (K.__setitem__((0, 2), 3 * W), K)[1])),
                     ("of-an-image-twice-the-size", camera(lambda K: np.diag([2, 2, 1.0]) @ K)),
                     ("last-row-wrong", camera(lambda K: (K.__setitem__((2, 2), 2.0), K)[1])),
-                    ("transposed", camera(lambda K: K.T))]:
+                    ("transposed", camera(lambda K: K.T)),
+                    ("focal-in-other-units", camera(lambda K: np.diag([100.0, 100.0, 1.0]) @ K))]:
         add(f"camera-matrix-{cid}", "camera_matrix.txt", br, "info", R)
     # camera_poses/
     for cid, br in [("one-missing", remove("camera_poses/0003.txt")), ("folder-missing", remove("camera_poses")),
@@ -292,6 +293,9 @@ def cases() -> list[Case]:
                     ("3x4", pose_file("object_poses/0001.txt", lambda T: T[:3])),
                     ("extra-frame", write("object_poses/0004.txt", "1 0 0 0\n0 1 0 0\n0 0 1 0.5\n0 0 0 1\n"))]:
         add(f"object-poses-{cid}", "object_poses/", br, "info", R)
+    # 15 m: within the 50 m of the open-time check; compared with the light field's depth at run start
+    add("object-poses-in-centimetres", "object_poses/", object_poses(translate(30.0)), "track", R)
+    add("object-poses-in-centimetres-check", "object_poses/", object_poses(translate(30.0)), "check", R)
     # subviews
     for cid, br in [("missing", remove(V)), ("zero-bytes", write(V, b"")),
                     ("truncated", lambda s, w: (s / V).write_bytes((s / V).read_bytes()[:60])),
@@ -348,7 +352,9 @@ def cases() -> list[Case]:
                          ("no-vertices", write("object.ply", "ply\nformat ascii 1.0\nelement vertex 0\nend_header\n"), "info"),
                          ("header-claims-1e9", ascii_mesh(1_000_000_000), "eval"),
                          ("header-claims-5e4", ascii_mesh(50_000), "eval"), ("header-claims-fewer", ascii_mesh(5), "eval"),
-                         ("in-millimetres", ascii_mesh(scale=1000.0), "eval"), ("degenerate", ascii_mesh(scale=1e-6), "eval"),
+                         ("in-millimetres", ascii_mesh(scale=1000.0), "eval"),
+                         ("too-large", write("object.ply", "ply\nformat binary_little_endian 1.0\nelement vertex "
+                                                           "900000000\nproperty float x\nend_header\n"), "info"), ("degenerate", ascii_mesh(scale=1e-6), "eval"),
                          ("no-end-header", write("object.ply", "ply\nformat ascii 1.0\nelement vertex 3\n"), "info"),
                          ("obj-named-ply", write("object.ply", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"), "info"),
                          ("a-folder", chain(remove("object.ply"), lambda s, w: (s / "object.ply").mkdir()), "info")]:

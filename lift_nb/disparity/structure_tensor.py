@@ -588,10 +588,13 @@ def depth_ratio_to_lightfield(lf: LightField, depth: np.ndarray, mask: np.ndarra
     depth Z = f_x·b/d: (median per-pixel ratio depth / Z, median Z in metres) over the pixels where
     the quick structure tensor of estimate_disparity_range is confident (disparity above 0.5 px per
     view step: nearer than f_x·b/0.5) and the depth is valid, inside `mask` when given; None when
-    fewer than 20 such pixels."""
+    fewer than 20 such pixels, or for a light field without EPIs to measure (a single view)."""
     import cv2
 
-    conf, d, k = _quick_maps(lf, min_side, max_abs)
+    try:
+        conf, d, k = _quick_maps(lf, min_side, max_abs)
+    except LiftDataError:  # no EPI to measure the light field's depth on: nothing to compare with
+        return None
     size = (d.shape[1], d.shape[0])
     ref = cv2.resize(np.asarray(depth, np.float32), size, interpolation=cv2.INTER_NEAREST)
     keep = (conf >= 0.9) & (d * k > 0.5) & (ref > 0)

@@ -99,6 +99,9 @@ def check_intrinsics(K: np.ndarray, path: Path | None) -> np.ndarray:
 # A principal point farther than this share of the image from its centre is a camera matrix of another
 # image size (a crop or a resize the matrix did not follow); real cameras sit within a few per cent.
 PRINCIPAL_POINT_TOL = 0.25
+# f_x as a multiple of the image width: a 127° to a 1.4° horizontal field of view (the suite's is
+# 1.9x, a 30° view; HCI's cotton 2.9x, 20°); outside it K is in other units or for other images.
+FOCAL_RANGE = (0.25, 40.0)
 # Objects farther than this from the camera are a unit mistake (poses in millimetres), not a scene a
 # 9x9 rig with a few-millimetre baseline can measure.
 MAX_OBJECT_DISTANCE_M = 50.0
@@ -112,6 +115,12 @@ def check_intrinsics_fit(K: np.ndarray, size: tuple[int, int], path: Path | None
     if not (0 <= cx <= W and 0 <= cy <= H):
         raise LiftDataError(f"principal point ({cx:g}, {cy:g}) px lies outside the {W}x{H} subviews: the camera "
                             "matrix is not for these images", path)
+    fx = float(K[0, 0])
+    if not FOCAL_RANGE[0] * W <= fx <= FOCAL_RANGE[1] * W:
+        fov = 2 * np.degrees(np.arctan(W / (2 * fx)))
+        raise LiftDataError(f"focal length {fx:g} px is {fx / W:.2g}x the {W} px image width (a {fov:.1f}° field of "
+                            f"view; expected {FOCAL_RANGE[0]:g}-{FOCAL_RANGE[1]:g}x): is the camera matrix for "
+                            "these images, in pixels?", path)
     dx, dy = abs(cx - W / 2) / W, abs(cy - H / 2) / H
     if max(dx, dy) > PRINCIPAL_POINT_TOL:
         raise LiftDataError(f"principal point ({cx:g}, {cy:g}) px is {100 * max(dx, dy):.0f} % of the image away "
@@ -481,6 +490,25 @@ class LiftSequence:
         """(W, H) of the subviews (from the PNG headers, checked on open)."""
         return self._size
 
+    def check_object_scale(self, i: int = 0) -> None:
+        """Refuse a ground-truth object pose whose depth disagrees with the light field's own depth of
+        the object (Z = f_x·b/d over its mask) by more than DEPTH_SCALE_TOL: poses in centimetres
+        (within the 50 m of check_object_pose), or K / x_spacing of other images. Nothing is checked
+        without poses and masks, or where the object has too little confident texture."""
+        from ..disparity.structure_tensor import depth_ratio_to_lightfield
+
+        if self.obj_to_cam is None or self.frames[i].masks is None:
+            return
+        lf = self.load(i, depth=False)
+        z_pose = float(self.obj_to_cam[i][2, 3])
+        found = depth_ratio_to_lightfield(lf, np.full((lf.H, lf.W), z_pose, np.float32), lf.centre_mask())
+        if found is not None and not 1 / DEPTH_SCALE_TOL <= found[0] <= DEPTH_SCALE_TOL:
+            raise LiftDataError(
+                f"frame {i}: the object pose puts the object at z = {1000 * z_pose:.0f} mm, {found[0]:.2f}x the depth "
+                f"the light field measures on its mask ({1000 * found[1]:.0f} mm from K, x_spacing and the views): "
+                "poses are in metres (centimetres?), or K / x_spacing belong to other images",
+                self.root / "object_poses" / f"{i:04d}.txt")
+
     def check_depth_scale(self, i: int = 0, source: str | None = None) -> None:
         """Refuse a depth map whose scale disagrees with the light field's own depth (Z = f_x·b/d) by
         more than DEPTH_SCALE_TOL: depth PNGs in centimetres, TUM's 5000 per metre, or a camera
@@ -547,6 +575,8 @@ class LiftSequence:
         for source in ("sensor", "gt"):
             if self.depth_path(0, source).exists():
                 attempt("depth scale checks", lambda: self.check_depth_scale(0, source))
+        if self.obj_to_cam is not None and self.has_masks:
+            attempt("depth scale checks", lambda: self.check_object_scale(0))
         if self.mesh_path is not None:
             counts["mesh"] = 0
             attempt("mesh", self.mesh_points)

@@ -28,6 +28,10 @@ def _read_checked(path: str | Path):
     return mesh, V
 
 
+# A mesh is read whole (Open3D) to score ADD on its vertices: larger ones are refused before any
+# allocation (100 M vertices would be 2.4 GB of float64 alone; the suite's meshes have < 10 k).
+MAX_MESH_VERTICES = 20_000_000
+
 _PLY_SIZES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2, "int16": 2, "uint16": 2,
               "int": 4, "uint": 4, "int32": 4, "uint32": 4, "float": 4, "float32": 4, "double": 8, "float64": 8}
 
@@ -80,6 +84,9 @@ def check_ply_header(path: str | Path) -> int:
         raise LiftDataError(f"PLY format {fmt!r} is not ascii or binary_little/big_endian", path)
     if not n_vertices or n_vertices <= 0:
         raise LiftDataError("PLY has no vertices ('element vertex 0' or none)", path)
+    if n_vertices > MAX_MESH_VERTICES:
+        raise LiftDataError(f"PLY declares {n_vertices} vertices (at most {MAX_MESH_VERTICES}: an object mesh for "
+                            "ADD needs far fewer; decimate it)", path)
     if fmt != "ascii" and vertex_bytes and size < body_start + n_vertices * vertex_bytes:
         raise LiftDataError(f"PLY is truncated: {size} bytes, its {n_vertices} vertices need "
                             f"{body_start + n_vertices * vertex_bytes}", path)

@@ -238,6 +238,14 @@ SEQUENCE_CASES = [
     ("mesh-header-count-lies", lambda s: _ascii_mesh_claiming(s, 50000), "info",
      r"object.ply: PLY header declares 50000 vertex, 12 face \(50012 data lines\), but the file holds 20"),
     ("mesh-header-count-short", lambda s: _ascii_mesh_claiming(s, 7), "info", r"object.ply: PLY header declares 7 vertex"),
+    ("mesh-too-large", lambda s: (s / "object.ply").write_text("ply\nformat binary_little_endian 1.0\nelement vertex "
+                                                             "900000000\nproperty float x\nend_header\n"), "info",
+     r"object.ply: PLY declares 900000000 vertices \(at most 20000000"),
+    ("object-poses-scaled-30x", lambda s: _scale_object_poses(s, 30.0), "check",  # within the 50 m bound
+     r"object_poses/0000.txt: frame 0: the object pose puts the object at z = .* the depth the light field measures"),
+    ("focal-length-in-other-units", lambda s: np.savetxt(s / "camera_matrix.txt", np.loadtxt(s / "camera_matrix.txt")
+                                                         @ np.diag([100.0, 100.0, 1.0]) ), "info",
+     r"camera_matrix.txt: focal length .* px is .*x the 48 px image width"),
     ("mesh-no-vertices", lambda s: (s / "object.ply").write_text("ply\nformat ascii 1.0\nelement vertex 0\nend_header\n"),
      "info", r"object.ply: PLY has no vertices"),
     ("mesh-in-millimetres", lambda s: _scale_mesh(s, 1000.0), "track",
