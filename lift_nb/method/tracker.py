@@ -434,7 +434,7 @@ class LiftTracker:
         if LOST in w.flags:
             st.lost += 1
             st.pose = nearest_rigid(w.guess.pose)
-            st.motions.append(w.guess.motion)
+            st.motions = (st.motions + [w.guess.motion])[-max(self.config.tracking.velocity_frames, 1):]
             return  # the next frame tries again against the model
         if st.lost:
             w.flags.append("recovered")
