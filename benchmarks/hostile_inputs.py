@@ -563,7 +563,8 @@ def report(rows: list[dict], path: Path) -> str:
         "Written by `benchmarks/hostile_inputs.py` (issue 24): each case breaks one thing in a copy of a tiny "
         "procedural sequence (4 frames, 5x5 views of 48x36) or passes one bad option, and runs one `lift` "
         "process. *clean error*: exit 2 and one `lift CMD: error:` line; *accepted*: exit 0 with the pristine "
-        "result (ADD AUC within 0.02) or, for occlusion, exactly the hidden frames reported as not tracked.",
+        "result (ADD AUC within 0.02) or, for occlusion, exactly the hidden frames reported as not tracked. "
+        "Occlusion on suite sequences (the track back within 2 mm / 2°): `reports/bench/occlusion.md`.",
         "",
         f"**{len(rows)} cases:** " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())) + ".",
         "",
