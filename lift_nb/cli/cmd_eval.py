@@ -39,7 +39,7 @@ def evaluate_sequence(seq_path, poses_path, mesh=None, align: str = "none") -> d
 
     # estimates in millimetres would score as a tracker 1000x off; a diverged tracker's poses are
     # scored as they are (only the median distance is looked at)
-    distance = float(np.median(np.linalg.norm(np.asarray(est)[:, :3, 3], axis=1)))
+    distance = float(np.median(np.linalg.norm(est[:, :3, 3], axis=1)))
     if align == "none" and distance > MAX_OBJECT_DISTANCE_M:
         raise LiftDataError(f"the poses put the object {distance:.1f} m from the camera (median; more than "
                             f"{MAX_OBJECT_DISTANCE_M:g} m): poses are in metres; are these millimetres?", poses_path)

@@ -582,28 +582,34 @@ def estimate_disparity_range(lf: LightField, min_side: int = 48, max_abs: float 
     return float(lo - pad), float(hi + pad)
 
 
-def depth_ratio_to_lightfield(lf: LightField, depth: np.ndarray, mask: np.ndarray | None = None,
-                              min_side: int = 48, max_abs: float = 12.0) -> tuple[float, float] | None:
-    """How a (H, W) centre-view depth map (metres, 0 = none) compares with the light field's own
-    depth Z = f_x·b/d: (median per-pixel ratio depth / Z, median Z in metres) over the pixels where
-    the quick structure tensor of estimate_disparity_range is confident (disparity above 0.5 px per
-    view step: nearer than f_x·b/0.5) and the depth is valid, inside `mask` when given; None when
-    fewer than 20 such pixels, or for a light field without EPIs to measure (a single view)."""
-    import cv2
-
+def quick_depth(lf: LightField, min_side: int = 48, max_abs: float = 12.0) -> np.ndarray | None:
+    """The light field's own centre-view depth Z = f_x·b/d (metres) from the quick structure tensor
+    of estimate_disparity_range, at its shrunk resolution (h, w): NaN where it is not confident or
+    the disparity is below 0.5 px per view step (farther than f_x·b/0.5). None for a light field
+    without EPIs to measure (a single view)."""
     try:
         conf, d, k = _quick_maps(lf, min_side, max_abs)
-    except LiftDataError:  # no EPI to measure the light field's depth on: nothing to compare with
+    except LiftDataError:
         return None
-    size = (d.shape[1], d.shape[0])
+    with np.errstate(divide="ignore"):
+        Z = lf.K[0, 0] * lf.baseline / (d * k)
+    return np.where((conf >= 0.9) & (d * k > 0.5), Z, np.nan)
+
+
+def depth_ratio(Z: np.ndarray, depth: np.ndarray, mask: np.ndarray | None = None) -> tuple[float, float] | None:
+    """(median per-pixel ratio depth / Z, median Z in metres) of a (H, W) depth map (metres, 0 = none)
+    against quick_depth's Z, over the pixels where both are valid (inside `mask` when given); None
+    when fewer than 20 such pixels."""
+    import cv2
+
+    size = (Z.shape[1], Z.shape[0])
     ref = cv2.resize(np.asarray(depth, np.float32), size, interpolation=cv2.INTER_NEAREST)
-    keep = (conf >= 0.9) & (d * k > 0.5) & (ref > 0)
+    keep = np.isfinite(Z) & (ref > 0)
     if mask is not None:
         keep &= cv2.resize(np.asarray(mask, np.uint8), size, interpolation=cv2.INTER_NEAREST) > 0
     if keep.sum() < 20:
         return None
-    Z = lf.K[0, 0] * lf.baseline / (d[keep] * k)
-    return float(np.median(ref[keep] / Z)), float(np.median(Z))
+    return float(np.median(ref[keep] / Z[keep])), float(np.median(Z[keep]))
 
 
 def _check_lightfield(lf: LightField, min_views: tuple[int, int] = (3, 3)) -> None:

@@ -257,9 +257,7 @@ def _track_locked(seq, out: Path, m: Method, depth_source: str, init_pose, max_f
     try:  # Ctrl-C ends with one line saying where (the CLI prints it); the state on disk resumes
         if k < stop:
             # a depth PNG or a pose in another unit is plausible on its own: compare them with the light field
-            if with_depth:
-                seq.check_depth_scale(0, depth_source)
-            seq.check_object_scale(0)
+            seq.check_scales(0, sources=(depth_source,) if with_depth else ())
             if k == 0:
                 fr, t_load = load(0)
                 t0, c0 = time.perf_counter(), time.process_time()

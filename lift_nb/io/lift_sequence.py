@@ -490,46 +490,48 @@ class LiftSequence:
         """(W, H) of the subviews (from the PNG headers, checked on open)."""
         return self._size
 
-    def check_object_scale(self, i: int = 0) -> None:
-        """Refuse a ground-truth object pose whose depth disagrees with the light field's own depth of
-        the object (Z = f_x·b/d over its mask) by more than DEPTH_SCALE_TOL: poses in centimetres
-        (within the 50 m of check_object_pose), or K / x_spacing of other images. Nothing is checked
-        without poses and masks, or where the object has too little confident texture."""
-        from ..disparity.structure_tensor import depth_ratio_to_lightfield
+    def scale_problems(self, i: int = 0, sources=("sensor", "gt"), pose: bool = True) -> list[tuple[str, str]]:
+        """[(path, problem)] of frame i's depth maps (of `sources`, where present) and, with `pose`,
+        its ground-truth object pose, whose scale disagrees with the light field's own depth
+        (Z = f_x·b/d, estimated once) by more than DEPTH_SCALE_TOL: depth PNGs in centimetres or at
+        TUM's 5000 per metre, poses in centimetres (within the 50 m of check_object_pose), or a K /
+        x_spacing of other images. The pose is compared over the object's mask (needs masks);
+        nothing is compared where the light field has too little confident texture."""
+        from ..disparity.structure_tensor import depth_ratio, quick_depth
 
-        if self.obj_to_cam is None or self.frames[i].masks is None:
-            return
+        depths = {src: d for src in sources if (d := self.read_depth(i, src)) is not None}
+        pose = pose and self.obj_to_cam is not None and self.frames[i].masks is not None
+        if not depths and not pose:
+            return []
         lf = self.load(i, depth=False)
-        z_pose = float(self.obj_to_cam[i][2, 3])
-        found = depth_ratio_to_lightfield(lf, np.full((lf.H, lf.W), z_pose, np.float32), lf.centre_mask())
-        if found is not None and not 1 / DEPTH_SCALE_TOL <= found[0] <= DEPTH_SCALE_TOL:
-            raise LiftDataError(
-                f"frame {i}: the object pose puts the object at z = {1000 * z_pose:.0f} mm, {found[0]:.2f}x the depth "
-                f"the light field measures on its mask ({1000 * found[1]:.0f} mm from K, x_spacing and the views): "
-                "poses are in metres (centimetres?), or K / x_spacing belong to other images",
-                self.root / "object_poses" / f"{i:04d}.txt")
+        Z = quick_depth(lf)
+        if Z is None:
+            return []
+        problems = []
+        for src, depth in depths.items():
+            found = depth_ratio(Z, depth, lf.centre_mask())
+            if found is not None and not 1 / DEPTH_SCALE_TOL <= found[0] <= DEPTH_SCALE_TOL:
+                ratio, z_lf = found
+                problems.append((str(self.depth_path(i, src)), (
+                    f"frame {i}: the depth map is {ratio:.2f}x the depth the light field measures (median "
+                    f"{1000 * ratio * z_lf:.0f} mm against {1000 * z_lf:.0f} mm from K, x_spacing and the views): "
+                    "depth PNGs hold uint16 millimetres (centimetres? TUM's 5000 per metre?), or K / x_spacing "
+                    "belong to other images")))
+        if pose:
+            z_pose = float(self.obj_to_cam[i][2, 3])
+            found = depth_ratio(Z, np.full((lf.H, lf.W), z_pose, np.float32), lf.centre_mask())
+            if found is not None and not 1 / DEPTH_SCALE_TOL <= found[0] <= DEPTH_SCALE_TOL:
+                problems.append((str(self.root / "object_poses" / f"{i:04d}.txt"), (
+                    f"frame {i}: the object pose puts the object at z = {1000 * z_pose:.0f} mm, {found[0]:.2f}x the "
+                    f"depth the light field measures on its mask ({1000 * found[1]:.0f} mm from K, x_spacing and "
+                    "the views): poses are in metres (centimetres?), or K / x_spacing belong to other images")))
+        return problems
 
-    def check_depth_scale(self, i: int = 0, source: str | None = None) -> None:
-        """Refuse a depth map whose scale disagrees with the light field's own depth (Z = f_x·b/d) by
-        more than DEPTH_SCALE_TOL: depth PNGs in centimetres, TUM's 5000 per metre, or a camera
-        matrix / x_spacing that does not belong to the views. Nothing is checked without that depth
-        map or where the light field has too little confident texture."""
-        from ..disparity.structure_tensor import depth_ratio_to_lightfield
-
-        depth = self.read_depth(i, source)
-        if depth is None:
-            return
-        lf = self.load(i, depth=False)
-        found = depth_ratio_to_lightfield(lf, depth, lf.centre_mask())
-        if found is None:
-            return
-        ratio, z_lf = found
-        if not 1 / DEPTH_SCALE_TOL <= ratio <= DEPTH_SCALE_TOL:
-            raise LiftDataError(
-                f"frame {i}: the depth map is {ratio:.2f}x the depth the light field measures (median "
-                f"{1000 * ratio * z_lf:.0f} mm against {1000 * z_lf:.0f} mm from K, x_spacing and the views): depth PNGs "
-                "hold uint16 millimetres (centimetres? TUM's 5000 per metre?), or K / x_spacing belong to "
-                "other images", self.depth_path(i, source))
+    def check_scales(self, i: int = 0, sources=("sensor", "gt"), pose: bool = True) -> None:
+        """:meth:`scale_problems`, the first one raised (LiftDataError naming its file)."""
+        problems = self.scale_problems(i, sources, pose)
+        if problems:
+            raise LiftDataError(problems[0][1], problems[0][0])
 
     def mesh_points(self) -> np.ndarray | None:
         """(N, 3) vertices of object.ply (metres; read once and checked), or None without a mesh."""
@@ -546,7 +548,7 @@ class LiftSequence:
         of every frame, and the mesh. Returns {"problems": [(path, problem), ...], "decoded": {...}}
         (poses and headers were checked on open)."""
         problems: list[tuple[str, str]] = []
-        counts = {"views": 0, "masks": 0, "depth": 0, "depth_gt": 0, "depth scale checks": 0, "object poses": 0 if self.obj_to_cam is None
+        counts = {"views": 0, "masks": 0, "depth": 0, "depth_gt": 0, "object poses": 0 if self.obj_to_cam is None
                   else len(self), "camera poses": self.S * self.T}
 
         def attempt(what, fn):
@@ -572,11 +574,7 @@ class LiftSequence:
                     attempt(key, lambda: self.read_depth(i, source))
             if log and (i + 1) % 10 == 0:
                 log(f"checked {i + 1}/{len(self)} frames")
-        for source in ("sensor", "gt"):
-            if self.depth_path(0, source).exists():
-                attempt("depth scale checks", lambda: self.check_depth_scale(0, source))
-        if self.obj_to_cam is not None and self.has_masks:
-            attempt("depth scale checks", lambda: self.check_object_scale(0))
+        problems += self.scale_problems(0)  # frame 0's depth maps and pose against the light field
         if self.mesh_path is not None:
             counts["mesh"] = 0
             attempt("mesh", self.mesh_points)

@@ -365,7 +365,7 @@ class LiftTracker:
         if overlap < tr.lost_overlap:
             return {"overlap": overlap}
         recent = self.state.model_losses.get(w.route) or []
-        signs = w.suspect + [f for f in w.flags if f == "segmentation_fallback"]
+        signs = w.suspect + (["segmentation_fallback"] if "segmentation_fallback" in w.flags else [])
         if w.model_loss is None or not recent or not signs or tr.lost_loss_ratio <= 0:
             return None
         ratio = w.model_loss / max(float(np.median(recent)), 1e-12)

@@ -400,12 +400,17 @@ class LightFieldRenderer:
                 n_px += len(idx)
                 if (s, t) == (S // 2, T // 2):
                     centre_state = st
-        # Exact depth of the centre view: z of the pixel-centre hit (the centre camera is the frame).
-        Dz = self.cams[S // 2][T // 2].dirs()[:, 2]
-        depth = np.where(np.isfinite(centre_state.t), centre_state.t * Dz, 0.0).reshape(H, W)
+        depth = self._centre_depth(centre_state)
         stats = {"background_s": t_bg, "cache_s": t_cache, "frame_s": time.perf_counter() - t0 - t_bg,
                  "rerendered_fraction": n_px / float(S * T * H * W), "edge_fraction": n_edge / float(S * T * H * W)}
-        return LightFieldRender(images, cov >= 0.5, cov, depth.astype(np.float32), geom, stats)
+        return LightFieldRender(images, cov >= 0.5, cov, depth, geom, stats)
+
+    def _centre_depth(self, state: ViewState) -> np.ndarray:
+        """(H, W) float32 exact depth of the centre view: z of the pixel-centre hit (the centre camera
+        is the frame), 0 where nothing is hit."""
+        W, H = self.size
+        Dz = self.cams[self.S // 2][self.T // 2].dirs()[:, 2]
+        return np.where(np.isfinite(state.t), state.t * Dz, 0.0).reshape(H, W).astype(np.float32)
 
     def render_empty(self, frame: int = 0) -> LightFieldRender:
         """Every subview of the empty set: a frame in which the object is out of sight (hidden); its
@@ -418,14 +423,12 @@ class LightFieldRenderer:
         W, H = self.size
         images = np.stack([np.stack([to_display(bg[s][t].radiance.reshape(H, W, 3), self.cfg, rng)
                                      for t in range(self.T)]) for s in range(self.S)]).astype(np.float32)
-        centre = bg[self.S // 2][self.T // 2]
-        Dz = self.cams[self.S // 2][self.T // 2].dirs()[:, 2]
-        depth = np.where(np.isfinite(centre.t), centre.t * Dz, 0.0).reshape(H, W).astype(np.float32)
+        depth = self._centre_depth(bg[self.S // 2][self.T // 2])
         geom = object_geometry(None, self.set_surfaces, self.cam_to_base, None, self.room, self.cfg.lights)
-        empty = np.zeros((self.S, self.T, H, W), np.float32)
+        coverage = np.zeros((self.S, self.T, H, W), np.float32)
         stats = {"background_s": 0.0, "cache_s": 0.0, "frame_s": time.perf_counter() - t0,
                  "rerendered_fraction": 0.0, "edge_fraction": 0.0, "hidden": True}
-        return LightFieldRender(images, empty >= 0.5, empty, depth, geom, stats)
+        return LightFieldRender(images, coverage > 0, coverage, depth, geom, stats)
 
     def _render_full(self, obj: SceneObject, obj_to_base: np.ndarray, frame: int) -> LightFieldRender:
         import time
@@ -452,8 +455,6 @@ class LightFieldRenderer:
                 n_edge += ne
                 if (s, t) == (S // 2, T // 2):
                     centre_state = st
-        Dz = self.cams[S // 2][T // 2].dirs()[:, 2]
-        depth = np.where(np.isfinite(centre_state.t), centre_state.t * Dz, 0.0).reshape(H, W)
         stats = {"background_s": 0.0, "cache_s": t_cache, "frame_s": time.perf_counter() - t0,
                  "rerendered_fraction": 1.0, "edge_fraction": n_edge / float(S * T * H * W)}
-        return LightFieldRender(images, cov >= 0.5, cov, depth.astype(np.float32), geom, stats)
+        return LightFieldRender(images, cov >= 0.5, cov, self._centre_depth(centre_state), geom, stats)

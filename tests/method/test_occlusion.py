@@ -78,7 +78,7 @@ def test_a_blank_frame_is_lost_not_fatal(scene_and_frames):
     frames[3] = blank
     est, infos = _track(frames, poses[0])
     assert LOST in infos[3]["flags"] and NOT_VISIBLE in infos[3]["flags"]
-    assert "LF_0003" in infos[3]["not_visible"] or "textured" in infos[3]["not_visible"]
+    assert "no textured region" in infos[3]["not_visible"]
     assert all(LOST not in infos[i]["flags"] for i in (1, 2, 4, 5))
     deg, mm = _errors(est[5], poses[5])
     assert deg < 2.0 and mm < 2.0, (deg, mm)
