@@ -1,4 +1,5 @@
-"""Object meshes (PLY/OBJ) through Open3D, with clear errors."""
+"""Object meshes: PLY read and written by `plyfile` (numpy arrays, no hidden padding), any other
+format (OBJ, STL, ...) read by Open3D; every reader gives clear errors naming the file."""
 
 from __future__ import annotations
 
@@ -9,23 +10,84 @@ import numpy as np
 from ..errors import LiftDataError
 
 
-def _read_checked(path: str | Path):
-    """(Open3D triangle mesh, (N, 3) float64 vertices) of a mesh file, after the checks every reader shares.
-    A file with points but no faces (a point-cloud PLY) gives its points as vertices."""
+def _fan_triangles(faces) -> np.ndarray:
+    """(M, 3) int64 triangles of a PLY face list (triangles kept, polygons split into fans)."""
+    faces = list(faces)
+    if not faces:
+        return np.zeros((0, 3), np.int64)
+    lengths = np.array([len(f) for f in faces])
+    if np.all(lengths == 3):
+        return np.stack([np.asarray(f, np.int64) for f in faces])
+    tris = [(f[0], f[i], f[i + 1]) for f in faces for i in range(1, len(f) - 1)]
+    return np.asarray(tris, np.int64).reshape(-1, 3)
+
+
+def _read_ply(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """(vertices (N, 3) float64, triangles (M, 3) int64, colours (N, 3) float64 in [0, 1] or None) of a
+    PLY file. The header is checked first (check_ply_header), so nothing is allocated for a file that
+    cannot hold what it declares."""
+    import plyfile
+
+    check_ply_header(path)
+    try:
+        ply = plyfile.PlyData.read(str(path), mmap=False)
+    except plyfile.PlyParseError as exc:
+        raise LiftDataError(f"PLY cannot be parsed ({exc})", path) from None
+    except (ValueError, EOFError, UnicodeDecodeError) as exc:
+        raise LiftDataError(f"PLY body does not match its header ({exc})", path) from None
+    names = [el.name for el in ply.elements]
+    if "vertex" not in names:
+        raise LiftDataError("PLY has no vertex element", path)
+    vertex = ply["vertex"].data
+    fields = vertex.dtype.names or ()
+    if not {"x", "y", "z"} <= set(fields):
+        raise LiftDataError(f"PLY vertices have no x, y, z properties (they have {', '.join(fields)})", path)
+    V = np.stack([np.asarray(vertex[c], np.float64) for c in "xyz"], axis=1)
+    T = np.zeros((0, 3), np.int64)
+    if "face" in names:
+        face = ply["face"].data
+        key = next((k for k in ("vertex_indices", "vertex_index") if k in (face.dtype.names or ())), None)
+        if key is not None:
+            T = _fan_triangles(face[key])
+            if T.size and (T.min() < 0 or T.max() >= len(V)):
+                raise LiftDataError(f"PLY faces index vertex {int(T.max())} of {len(V)}", path)
+    colors = None
+    if {"red", "green", "blue"} <= set(fields):
+        C = np.stack([np.asarray(vertex[c], np.float64) for c in ("red", "green", "blue")], axis=1)
+        integer = np.issubdtype(vertex.dtype["red"], np.integer)
+        colors = np.clip(C / 255.0 if integer else C, 0.0, 1.0)
+    return V, T, colors
+
+
+def _read_other(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """The same triple for a non-PLY mesh (Open3D's readers); a file with points but no faces gives
+    its points as vertices."""
     import open3d as o3d
 
-    path = Path(path)
-    if not path.is_file():
-        raise LiftDataError("mesh file is missing", path)
     mesh = o3d.io.read_triangle_mesh(str(path))
     V = np.asarray(mesh.vertices, dtype=np.float64)
     if V.shape[0] == 0:
         V = np.asarray(o3d.io.read_point_cloud(str(path)).points, dtype=np.float64)
+    T = np.asarray(mesh.triangles, dtype=np.int64).reshape(-1, 3)
+    colors = np.asarray(mesh.vertex_colors, dtype=np.float64) if mesh.has_vertex_colors() else None
+    return V, T, colors
+
+
+def _read_checked(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """(vertices, triangles, colours or None) of a mesh file, after the checks every reader shares."""
+    path = Path(path)
+    if not path.is_file():
+        raise LiftDataError("mesh file is missing", path)
+    is_ply = path.suffix.lower() == ".ply"
+    if not is_ply:
+        with open(path, "rb") as fh:
+            is_ply = fh.read(3) == b"ply"
+    V, T, colors = _read_ply(path) if is_ply else _read_other(path)
     if V.shape[0] == 0:
         raise LiftDataError("mesh has no vertices (empty or unreadable file)", path)
     if not np.all(np.isfinite(V)):
         raise LiftDataError("mesh vertices contain NaN or infinite values", path)
-    return mesh, V
+    return V, T, colors
 
 
 # A mesh is read whole (Open3D) to score ADD on its vertices: larger ones are refused before any
@@ -128,33 +190,48 @@ def check_model_points(V: np.ndarray, path: str | Path | None = None) -> np.ndar
 
 
 def read_mesh_vertices(path: str | Path) -> np.ndarray:
-    """(N, 3) float64 vertices of a mesh file (PLY, OBJ, ... anything Open3D reads), metres."""
-    return _read_checked(path)[1]
+    """(N, 3) float64 vertices of a mesh file (PLY, or anything Open3D reads: OBJ, STL, ...), metres."""
+    return _read_checked(path)[0]
 
 
 def read_mesh(path: str | Path):
-    """(vertices (N, 3), triangles (M, 3) int) of a triangle mesh."""
-    mesh, V = _read_checked(path)
-    return V, np.asarray(mesh.triangles, dtype=np.int64)
+    """(vertices (N, 3) float64, triangles (M, 3) int64) of a triangle mesh."""
+    V, T, _ = _read_checked(path)
+    return V, T
 
 
 def read_mesh_vertex_colors(path: str | Path) -> np.ndarray | None:
     """(N, 3) float64 vertex colours in [0, 1] of a mesh file, or None when it has none."""
-    mesh, _ = _read_checked(path)
-    return np.asarray(mesh.vertex_colors, dtype=np.float64) if mesh.has_vertex_colors() else None
+    return _read_checked(path)[2]
 
 
 def write_mesh_ply(path: str | Path, vertices: np.ndarray, triangles: np.ndarray,
                    colors: np.ndarray | None = None) -> Path:
-    """Write a binary PLY triangle mesh (vertices in metres, optional (N, 3) colours in [0, 1])."""
-    import open3d as o3d
+    """Write a binary little-endian PLY triangle mesh: float64 x, y, z (metres), optional uchar red,
+    green, blue from (N, 3) colours in [0, 1], faces as uchar-counted int32 `vertex_indices`."""
+    import plyfile
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    mesh = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(np.asarray(vertices, dtype=np.float64)),
-                                     o3d.utility.Vector3iVector(np.asarray(triangles, dtype=np.int32)))
+    V = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+    T = np.asarray(triangles, dtype=np.int32).reshape(-1, 3)
+    vdtype = [("x", "<f8"), ("y", "<f8"), ("z", "<f8")]
     if colors is not None:
-        mesh.vertex_colors = o3d.utility.Vector3dVector(np.clip(np.asarray(colors, dtype=np.float64), 0, 1))
-    if not o3d.io.write_triangle_mesh(str(path), mesh, write_ascii=False):
-        raise LiftDataError("Open3D could not write the mesh", path)
+        vdtype += [("red", "u1"), ("green", "u1"), ("blue", "u1")]
+    vert = np.empty(len(V), dtype=vdtype)
+    vert["x"], vert["y"], vert["z"] = V.T
+    if colors is not None:
+        C = np.round(np.clip(np.asarray(colors, dtype=np.float64).reshape(-1, 3), 0, 1) * 255).astype(np.uint8)
+        vert["red"], vert["green"], vert["blue"] = C.T
+    face = np.empty(len(T), dtype=[("vertex_indices", "i4", (3,))])
+    face["vertex_indices"] = T
+    elements = [plyfile.PlyElement.describe(vert, "vertex"),
+                plyfile.PlyElement.describe(face, "face", len_types={"vertex_indices": "u1"},
+                                            val_types={"vertex_indices": "i4"})]
+    try:
+        plyfile.PlyData(elements, text=False, byte_order="<").write(str(path))
+    except OSError as exc:
+        from .files import os_problem
+
+        raise LiftDataError(f"cannot write the mesh ({os_problem(exc)})", path) from None
     return path
