@@ -534,12 +534,20 @@ def interrupt_case(pristine: Path, scratch: Path) -> dict:
     work.mkdir(parents=True)
     argv = ["track", str(pristine), "--out", str(work / "run"), "--method", "lift", *TINY_LIFT]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    p = subprocess.Popen(LIFT + argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=ROOT, text=True)
     frames = work / "run" / "frames.jsonl"
-    t0 = time.time()
-    while time.time() - t0 < 300 and not (frames.exists() and len(frames.read_text().splitlines()) >= 2):
-        time.sleep(0.2)
-    p.send_signal(signal.SIGINT)
+    for _attempt in range(3):
+        # signal once frame 0 is saved; the tiny run may finish first on a loaded machine (then the
+        # case says nothing about Ctrl-C), so it starts again from scratch
+        shutil.rmtree(work / "run", ignore_errors=True)
+        p = subprocess.Popen(LIFT + argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=ROOT,
+                             text=True)
+        t0 = time.time()
+        while time.time() - t0 < 300 and p.poll() is None and not (frames.exists() and frames.read_text().strip()):
+            time.sleep(0.05)
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+            break
+        p.communicate()
     out, err = p.communicate(timeout=120)
     rc2, out2, err2, _ = _run(argv)
     lines = [ln for ln in err.splitlines() if ln.strip() and "Open3D" not in ln]
@@ -603,7 +611,7 @@ def main(argv=None) -> int:
     todo = [c for c in cases() if not args.only or c.id.startswith(tuple(args.only))]
     with ThreadPoolExecutor(max_workers=max(1, args.workers)) as pool:
         rows = list(pool.map(lambda c: run_case(c, pristine, scratch / "cases", reference), todo))
-    if not args.only:
+    if not args.only or any("fault-sigint-during-track".startswith(o) for o in args.only):
         rows.append(interrupt_case(pristine, scratch / "cases"))
     print(report(rows, Path(args.out)))
     return 0

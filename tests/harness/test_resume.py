@@ -90,3 +90,23 @@ def test_a_run_without_a_saved_state_restarts_from_the_logged_pose(revisit_seq, 
     assert [r["how"] for r in run["resumes"]] == ["restarted"] and run["resumes"][0]["after_frame"] == 2
     poses = [json.loads(line)["pose"] for line in (out / "frames.jsonl").read_text().splitlines()]
     assert len(poses) == 4 and np.all(np.isfinite(poses))
+
+
+@pytest.mark.parametrize("delay", [0.15, 0.4, 0.8])
+def test_ctrl_c_while_starting_is_one_line(tmp_path, delay):
+    """Ctrl-C at any moment of start-up (Python's imports, the commands' imports, the first frame):
+    exit 130 and one line, never a traceback, whichever phase the signal lands in."""
+    import sys
+
+    seq = tmp_path / "missing-is-fine"
+    p = subprocess.Popen([sys.executable, "-m", "lift_nb.cli", "info", str(seq), "--check"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    if p.returncode == 2:  # finished before the signal: the refusal of the missing folder, one line
+        assert len(lines) == 1 and "error" in lines[0]
+        return
+    assert p.returncode == 130, err
+    assert "Traceback" not in err and len(lines) == 1 and "interrupted" in lines[0], err
