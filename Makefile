@@ -12,7 +12,7 @@ export TRANSFORMERS_OFFLINE := 1
 export VTK_DEFAULT_OPENGL_WINDOW := vtkEGLRenderWindow
 export PYTHONWARNINGS := ignore::DeprecationWarning
 
-.PHONY: demo test lab browser data bench reports reports-smoke notebooks benchmarks clean-venv syslibs
+.PHONY: demo test lab browser screenshots data bench reports reports-smoke notebooks benchmarks clean-venv syslibs
 
 $(STAMP): requirements.txt pyproject.toml
 	@$(MAKE) --no-print-directory syslibs
@@ -54,13 +54,20 @@ test: $(STAMP) browser
 	$(PY) tools/build_notebooks.py --check
 	LIFT_NO_BROWSER_INSTALL=1 $(PY) -m pytest -q
 
+# The real-browser test with its screenshots kept beside the notebooks' reports (reports/00_*/,
+# reports/04_*/); `make test` keeps them in runs/browser/ so that a test run leaves git clean.
+screenshots: $(STAMP) browser
+	LIFT_BROWSER_SHOTS=reports LIFT_NO_BROWSER_INSTALL=1 $(PY) -m pytest -q tests/browser
+
 # A free loopback port, --allow-root only as root, the URL printed; figures inline (no MPLBACKEND here:
 # lift_nb.notebook.setup picks inline under JupyterLab, Agg headless).
 lab: $(STAMP)
 	$(PY) -m lift_nb.lab
 
+# The notebooks are their percent sources notebooks/NN_name.py; this writes executable .ipynb copies
+# (no outputs, never committed) into build/notebooks/ for tools that want .ipynb.
 notebooks: $(STAMP)
-	$(PY) tools/build_notebooks.py
+	$(PY) tools/build_notebooks.py --ipynb build/notebooks
 
 data: $(STAMP)
 	$(PY) -m lift_nb.synthetic.suite --out data/synthetic

@@ -4,6 +4,11 @@ It picks a free loopback port (from 8888 up, or `--port`), adds `--allow-root` o
 root, serves the whole checkout (so `notebooks/`, `reports/` and `docs/` are all reachable), opens on
 notebook 00, and prints the URL (with its token) before Lab starts. The notebooks themselves move
 to the repository root and pick their matplotlib backend (lift_nb.notebook.setup).
+
+Lab gets this project's defaults (LAB_OVERRIDES, written to build/lab/settings/overrides.json and
+passed as its app settings folder; a user's own settings still win): a `.py` opens as a notebook
+(jupytext's "Jupytext Notebook" viewer; the notebooks are percent sources, environment.md#notebooks;
+right-click → Open With → Editor shows the text), and no news or update prompt (no network here).
 """
 
 from __future__ import annotations
@@ -17,7 +22,21 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-FIRST_NOTEBOOK = "notebooks/00_lightfield_explorer.ipynb"
+FIRST_NOTEBOOK = "notebooks/00_lightfield_explorer.py"
+LAB_OVERRIDES = {
+    "@jupyterlab/docmanager-extension:plugin": {"defaultViewers": {"python": "Jupytext Notebook"}},
+    "@jupyterlab/apputils-extension:notification": {"fetchNews": "false", "checkForUpdates": False},
+}
+
+
+def write_lab_settings(folder: Path | None = None) -> Path:
+    """Write LAB_OVERRIDES as `folder`/overrides.json (default build/lab/settings); returns the folder."""
+    import json
+
+    folder = Path(folder or ROOT / "build" / "lab" / "settings")
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "overrides.json").write_text(json.dumps(LAB_OVERRIDES, indent=1) + "\n")
+    return folder
 
 
 def port_is_free(port: int, host: str = "127.0.0.1") -> bool:
@@ -45,7 +64,8 @@ def lab_command(port: int, token: str, root: Path = ROOT, host: str = "127.0.0.1
     jupyter = Path(sys.executable).with_name("jupyter")
     exe = str(jupyter) if jupyter.is_file() else (shutil.which("jupyter") or "jupyter")
     cmd = [exe, "lab", f"--ip={host}", f"--port={port}", "--port-retries=0", f"--ServerApp.root_dir={root}",
-           f"--IdentityProvider.token={token}", f"--LabApp.default_url=/lab/tree/{FIRST_NOTEBOOK}"]
+           f"--IdentityProvider.token={token}", f"--LabApp.default_url=/lab/tree/{FIRST_NOTEBOOK}",
+           f"--LabApp.app_settings_dir={write_lab_settings()}"]
     if not open_browser:
         cmd.append("--no-browser")
     if hasattr(os, "geteuid") and os.geteuid() == 0:

@@ -9,8 +9,10 @@ show (see :func:`decide_interactive`):
   backend (no display needed); widgets and 3D windows are replaced by the PNGs the notebook saves.
 
 `setup` also moves the kernel to the repository root (:func:`repo_root`), wherever the kernel was
-started (JupyterLab starts it in `notebooks/`), so the notebooks' relative paths (`reports/...`,
-`../shared/data/...`) mean the same in Lab, under papermill and in CI.
+started (JupyterLab starts it in `notebooks/`), so the notebooks' relative paths (`runs/notebooks/...`,
+`data/real/...`) mean the same in Lab, under papermill and in CI. Interactive runs write into
+`runs/notebooks/NN_name/` (git-ignored); only `lift reports` passes `out_dir=reports/NN_name`. It also
+quiets the libraries' logging once (:func:`quiet_libraries`).
 """
 
 from __future__ import annotations
@@ -19,7 +21,31 @@ import os
 import sys
 from pathlib import Path
 
-_STATE = {"out_dir": Path("reports/_scratch"), "interactive": False, "backend": None}
+_STATE = {"out_dir": Path("runs/notebooks/_scratch"), "interactive": False, "backend": None}
+
+
+class SavedPath(type(Path())):
+    """The path of a file a notebook saved: a Path that displays nothing when it ends a cell (a
+    notebook's outputs show the figure, not `PosixPath('/abs/path.png')`)."""
+
+    def _ipython_display_(self) -> None:
+        pass
+
+
+def quiet_libraries() -> None:
+    """Silence the libraries' chatter once per kernel: Open3D's INFO lines, numba's and papermill's
+    loggers below WARNING. (Open3D's "Enabling Open3D WebVisualizer" is turned off in lift_nb/__init__,
+    before Open3D can be imported.)"""
+    import logging
+
+    for name in ("numba", "papermill", "traitlets", "matplotlib", "PIL", "distributed", "jupytext"):
+        logging.getLogger(name).setLevel(logging.WARNING)
+    try:
+        import open3d as o3d
+
+        o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
+    except ImportError:
+        pass
 
 
 def _looks_like_repo(p: Path) -> bool:
@@ -101,6 +127,7 @@ def setup(out_dir: str | Path, interactive: bool | None = None, seed: int = 0) -
     out.mkdir(parents=True, exist_ok=True)
     interactive = decide_interactive(interactive)
     backend = _use_backend(interactive)
+    quiet_libraries()
     _STATE.update(out_dir=out, interactive=interactive, backend=backend)
     np.random.seed(seed)
     try:
@@ -152,16 +179,16 @@ def caption(filename: str, text: str) -> None:
     _record_caption(Path(filename).name, text)
 
 
-def savefig(fig, name: str, caption: str | None = None, dpi: int = 110) -> Path:
+def savefig(fig, name: str, caption: str | None = None, dpi: int = 110) -> SavedPath:
     """Save a matplotlib figure as out_dir/name(.png); `caption` (one line) goes to the reports index."""
     path = out_dir() / (name if name.endswith(".png") else name + ".png")
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=dpi, bbox_inches="tight")
     _record_caption(path.name, caption)
-    return path
+    return SavedPath(path)
 
 
-def save_table(rows: list[dict], name: str, caption: str | None = None, floatfmt: str = ".4g") -> Path:
+def save_table(rows: list[dict], name: str, caption: str | None = None, floatfmt: str = ".4g") -> SavedPath:
     """Write rows (dicts) as out_dir/name.md (markdown) and name.csv; returns the .md.
 
     The columns are every key of any row, in first-seen order; a row without a key leaves its cell empty."""
@@ -183,4 +210,4 @@ def save_table(rows: list[dict], name: str, caption: str | None = None, floatfmt
         w.writeheader()
         w.writerows(rows)
     _record_caption(path.name, caption)
-    return path
+    return SavedPath(path)

@@ -103,17 +103,21 @@ def check_inputs(notebooks: list[Path], params_dir: Path, root: Path = ROOT) -> 
 
 
 def execute_notebook(nb_path: Path, out_dir: Path, parameters: dict, timeout: int = 3600) -> Path:
-    """Execute one notebook with papermill into out_dir (its executed copy is out_dir/<name>.ipynb).
+    """Execute one notebook (a `.py` source or an `.ipynb`) with papermill into out_dir: its executed
+    copy, with outputs, is out_dir/<stem>.ipynb.
 
     Raises:
         papermill.PapermillExecutionError: with the failing cell's index, source and error.
     """
     import papermill
 
+    from .notebook_sources import write_ipynb
+
     out_dir.mkdir(parents=True, exist_ok=True)
     params = {**parameters, "out_dir": str(out_dir)}
-    executed = out_dir / nb_path.name
-    papermill.execute_notebook(str(nb_path), str(executed), parameters=params, cwd=str(ROOT),
+    # papermill reads .ipynb only: the source's executable copy, executed in place
+    executed = write_ipynb(nb_path, out_dir / f"{Path(nb_path).stem}.ipynb")
+    papermill.execute_notebook(str(executed), str(executed), parameters=params, cwd=str(ROOT),
                                kernel_name="python3", progress_bar=False, execution_timeout=timeout)
     return executed
 
@@ -134,9 +138,9 @@ def run_reports(smoke: bool = False, out: Path | None = None, notebooks_dir: Pat
     notebooks_dir = notebooks_dir or ROOT / "notebooks"
     params_dir = params_dir or ROOT / "reports" / "params"
     out = Path(out) if out is not None else ROOT / "reports" / ("_smoke" if smoke else "")
-    notebooks = sorted(notebooks_dir.glob("*.ipynb"))
-    if only:
-        notebooks = [p for p in notebooks if any(p.stem.startswith(o) for o in only)]
+    from .notebook_sources import find_notebooks
+
+    notebooks = find_notebooks(notebooks_dir, only)
     if not notebooks:
         raise LiftDataError("no notebooks to run", notebooks_dir)
     if not smoke and check:

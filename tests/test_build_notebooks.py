@@ -1,108 +1,115 @@
-"""tools/build_notebooks.py keeps .ipynb / .py pairs in step and never drops an edit silently; the
-jupytext pairing (notebooks/jupytext.toml) makes a save in JupyterLab write the same .py."""
+"""The notebooks are their percent sources: a JupyterLab save (jupytext's contents manager, the one
+`make lab` serves) writes a source back unchanged whatever Lab adds (kernelspec, language_info,
+outputs, cell ids), an edit lands in the source, and tools/build_notebooks.py --check names any
+source out of that form with its fix."""
 
 from __future__ import annotations
 
 import importlib.util
 import json
-import os
 import shutil
-import time
 from pathlib import Path
 
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
+STEMS = sorted(p.stem for p in (REPO / "notebooks").glob("[0-9][0-9]_*.py"))
 
 
 @pytest.fixture
-def tool(tmp_path, monkeypatch):
-    """The tool on a copy of the notebooks (ROOT, SRC, OUT pointed at tmp_path)."""
+def tool():
     spec = importlib.util.spec_from_file_location("build_notebooks", REPO / "tools" / "build_notebooks.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    (tmp_path / "notebooks" / "src").mkdir(parents=True)
-    shutil.copy(REPO / "notebooks" / "jupytext.toml", tmp_path / "notebooks")
-    for stem in ("00_lightfield_explorer", "03_sh_initialisation"):
-        shutil.copy(REPO / "notebooks" / "src" / f"{stem}.py", tmp_path / "notebooks" / "src")
-        shutil.copy(REPO / "notebooks" / f"{stem}.ipynb", tmp_path / "notebooks")
-    monkeypatch.setattr(mod, "ROOT", tmp_path)
-    monkeypatch.setattr(mod, "SRC", tmp_path / "notebooks" / "src")
-    monkeypatch.setattr(mod, "OUT", tmp_path / "notebooks")
-    monkeypatch.setattr(mod, "CONFIG", tmp_path / "notebooks" / "jupytext.toml")
     return mod
 
 
-def _edit_in_lab(nb_path: Path, new_line: str, outputs: bool = True) -> None:
-    """What a Lab session leaves in the .ipynb when the pairing is bypassed: an edited cell, outputs."""
-    data = json.loads(nb_path.read_text())
-    code = [c for c in data["cells"] if c["cell_type"] == "code"]
-    code[1]["source"] = code[1]["source"] + ([new_line] if isinstance(code[1]["source"], list) else "\n" + new_line)
-    if outputs:
-        code[1]["outputs"] = [{"output_type": "stream", "name": "stdout", "text": ["hi\n"]}]
-        code[1]["execution_count"] = 3
-    nb_path.write_text(json.dumps(data))
-    later = time.time() + 5
-    os.utime(nb_path, (later, later))
+@pytest.fixture
+def copy(tmp_path):
+    """A checkout-like folder with the notebooks and their jupytext.toml."""
+    nbs = tmp_path / "notebooks"
+    nbs.mkdir()
+    shutil.copy(REPO / "notebooks" / "jupytext.toml", nbs)
+    for stem in STEMS:
+        shutil.copy(REPO / "notebooks" / f"{stem}.py", nbs)
+    return tmp_path
 
 
-def test_outputs_are_stripped_without_losing_anything(tool, tmp_path, capsys):
-    nb_path = tmp_path / "notebooks" / "00_lightfield_explorer.ipynb"
-    data = json.loads(nb_path.read_text())
-    data["cells"][2]["outputs"] = [{"output_type": "stream", "name": "stdout", "text": ["x\n"]}]
-    data["cells"][2]["execution_count"] = 1
-    nb_path.write_text(json.dumps(data))
-    assert tool.main(["--check"]) == 1
-    assert "carries outputs" in capsys.readouterr().err
-    assert tool.main([]) == 0
-    assert tool.main(["--check"]) == 0
-
-
-def test_an_edit_made_in_the_notebook_is_never_discarded(tool, tmp_path, capsys):
-    nb_path = tmp_path / "notebooks" / "00_lightfield_explorer.ipynb"
-    src = tmp_path / "notebooks" / "src" / "00_lightfield_explorer.py"
-    _edit_in_lab(nb_path, "print('edited in Lab')")
-    assert tool.main(["--check"]) == 1
-    err = capsys.readouterr().err
-    assert "00_lightfield_explorer.ipynb is newer" in err and "--from-ipynb 00_lightfield_explorer" in err
-    assert "edited in Lab" in err  # the diff shows what differs
-    assert tool.main([]) == 1  # a plain rebuild refuses to overwrite it
-    assert "edited in Lab" in nb_path.read_text()
-    assert tool.main(["--from-ipynb", "00"]) == 0
-    assert "print('edited in Lab')" in src.read_text()
-    cells = json.loads(nb_path.read_text())["cells"]
-    assert all(not c.get("outputs") for c in cells if c["cell_type"] == "code")  # rebuilt without outputs
-    assert tool.main(["--check"]) == 0
-
-
-def test_force_keeps_the_source(tool, tmp_path):
-    nb_path = tmp_path / "notebooks" / "03_sh_initialisation.ipynb"
-    _edit_in_lab(nb_path, "x = 1", outputs=False)
-    assert tool.main(["--force", "03"]) == 0
-    assert "x = 1" not in nb_path.read_text()
-    assert tool.main(["--check"]) == 0
-
-
-def test_a_lab_save_writes_the_source(tmp_path):
-    """Save through jupytext's contents manager (what JupyterLab uses with the pairing): the .py
-    follows the edit and stays in the form the tool expects."""
-    cm_mod = pytest.importorskip("jupytext.sync_contentsmanager")
-    root = tmp_path / "repo"
-    (root / "notebooks" / "src").mkdir(parents=True)
-    shutil.copy(REPO / "notebooks" / "jupytext.toml", root / "notebooks")
-    stem = "03_sh_initialisation"
-    shutil.copy(REPO / "notebooks" / "src" / f"{stem}.py", root / "notebooks" / "src")
-    shutil.copy(REPO / "notebooks" / f"{stem}.ipynb", root / "notebooks")
+def _contents_manager(root: Path):
     from jupyter_server.services.contents.filemanager import FileContentsManager
+    from jupytext.sync_contentsmanager import build_sync_jupytext_contents_manager_class
 
-    cm = cm_mod.build_sync_jupytext_contents_manager_class(FileContentsManager)(root_dir=str(root))
-    model = cm.get(f"notebooks/{stem}.ipynb")
-    cells = model["content"]["cells"]
-    code = [c for c in cells if c["cell_type"] == "code"]
+    return build_sync_jupytext_contents_manager_class(FileContentsManager)(root_dir=str(root))
+
+
+def _as_lab_leaves_it(model: dict) -> None:
+    """What a Lab session adds to a notebook before saving: its kernel, outputs, counts, cell ids."""
+    content = model["content"]
+    content["metadata"]["kernelspec"] = {"name": "python3", "display_name": "Python 3 (ipykernel)",
+                                         "language": "python"}
+    content["metadata"]["language_info"] = {"name": "python", "version": "3.11.2", "mimetype": "text/x-python"}
+    for i, cell in enumerate(content["cells"]):
+        cell["id"] = f"lab-{i}"
+        if cell["cell_type"] == "code":
+            cell["outputs"] = [{"output_type": "stream", "name": "stdout", "text": "ran\n"}]
+            cell["execution_count"] = i + 1
+
+
+@pytest.mark.parametrize("stem", STEMS)
+def test_a_lab_save_writes_the_source_back_unchanged(copy, stem):
+    cm = _contents_manager(copy)
+    model = cm.get(f"notebooks/{stem}.py")
+    assert model["type"] == "notebook"  # jupytext opens the source as a notebook
+    _as_lab_leaves_it(model)
+    before = (copy / "notebooks" / f"{stem}.py").read_text()
+    cm.save(model, f"notebooks/{stem}.py")
+    assert (copy / "notebooks" / f"{stem}.py").read_text() == before
+    assert sorted(p.name for p in (copy / "notebooks").iterdir() if p.suffix == ".ipynb") == []
+
+
+def test_an_edit_saved_in_lab_lands_in_the_source_and_passes_the_check(copy, tool):
+    cm = _contents_manager(copy)
+    stem = "03_sh_initialisation"
+    model = cm.get(f"notebooks/{stem}.py")
+    _as_lab_leaves_it(model)
+    code = [c for c in model["content"]["cells"] if c["cell_type"] == "code"]
     code[1]["source"] += "\nprint('saved from Lab')"
-    code[1]["outputs"] = [{"output_type": "stream", "name": "stdout", "text": "x\n"}]
-    cm.save(model, f"notebooks/{stem}.ipynb")
-    py = (root / "notebooks" / "src" / f"{stem}.py").read_text()
-    assert "print('saved from Lab')" in py
-    assert "jupytext" not in py.split("\n# %%")[0]  # no metadata header: the same form as the committed .py
-    assert "# %% tags=[\"parameters\"]" in py
+    cm.save(model, f"notebooks/{stem}.py")
+    text = (copy / "notebooks" / f"{stem}.py").read_text()
+    assert "print('saved from Lab')" in text and "ran\n" not in text
+    assert "jupytext" not in text.split("\n# %%")[0]  # no metadata header
+    assert tool.main(["--check", "--folder", str(copy / "notebooks")]) == 0
+
+
+def test_a_source_out_of_form_is_named_and_rewritten_keeping_its_cells(copy, tool, capsys):
+    src = copy / "notebooks" / "00_lightfield_explorer.py"
+    original = src.read_text()
+    # a jupytext header and a kernelspec, as an unfiltered jupytext or another editor writes them
+    src.write_text("# ---\n# jupyter:\n#   kernelspec:\n#     display_name: Python 3\n#     language: python\n#     name: python3\n# ---\n\n" + original)
+    assert tool.main(["--check", "--folder", str(copy / "notebooks")]) == 1
+    err = capsys.readouterr().err
+    assert "00_lightfield_explorer.py is not in the form a JupyterLab save writes" in err
+    assert "python tools/build_notebooks.py 00_lightfield_explorer" in err
+    assert tool.main(["--folder", str(copy / "notebooks"), "00"]) == 0
+    assert src.read_text() == original
+    assert tool.main(["--check", "--folder", str(copy / "notebooks")]) == 0
+
+
+def test_a_notebook_without_its_parameters_cell_fails_the_check(copy, tool, capsys):
+    src = copy / "notebooks" / "05_registration.py"
+    src.write_text(src.read_text().replace('# %% tags=["parameters"]', "# %%", 1))
+    assert tool.main(["--check", "--folder", str(copy / "notebooks")]) == 1
+    assert 'not tagged "parameters"' in capsys.readouterr().err
+
+
+def test_executable_copies_have_no_outputs_and_the_python_kernel(copy, tool, tmp_path):
+    assert tool.main(["--folder", str(copy / "notebooks"), "--ipynb", str(tmp_path / "built"), "04"]) == 0
+    data = json.loads((tmp_path / "built" / "04_gaussian_training.ipynb").read_text())
+    assert data["metadata"]["kernelspec"]["name"] == "python3"
+    code = [c for c in data["cells"] if c["cell_type"] == "code"]
+    assert code[0]["metadata"]["tags"] == ["parameters"] and all(not c["outputs"] for c in code)
+    assert [c["id"] for c in data["cells"]][:2] == ["cell-000", "cell-001"]
+
+
+def test_the_committed_notebooks_pass_the_check(tool):
+    assert tool.main(["--check"]) == 0

@@ -50,7 +50,7 @@ def test_every_pin_is_used():
     comment = " ".join(ln for ln in text.splitlines() if ln.startswith("#"))
     imports = {"opencv-python-headless": "cv2", "open3d-cpu": "open3d", "pyyaml": "yaml", "huggingface-hub":
                "huggingface_hub", "pytest": "pytest"}
-    code = "\n".join(p.read_text(errors="replace") for d in ("lift_nb", "notebooks/src", "tools", "tests")
+    code = "\n".join(p.read_text(errors="replace") for d in ("lift_nb", "notebooks", "tools", "tests")
                      for p in (REPO / d).rglob("*.py"))
     unused = []
     for name in {**runtime, **tests}:

@@ -1,19 +1,17 @@
-"""Keep each notebooks/NN_name.ipynb and its reviewable source notebooks/src/NN_name.py in step.
+"""Check the notebook sources notebooks/NN_name.py, the only committed form of the notebooks.
 
-The pair is a jupytext pairing (notebooks/jupytext.toml): saving a notebook in JupyterLab writes both
-files. The committed .ipynb carries no outputs and stable cell ids; this tool makes it so, and never
-throws away an edit without saying so:
+A source is in its committed form when a JupyterLab save of it writes it back unchanged (jupytext
+with notebooks/jupytext.toml: percent cells, cell tags kept, no notebook metadata) and it follows the
+notebook rules (a first code cell tagged `parameters` holding smoke, seed, device and out_dir).
 
-    python tools/build_notebooks.py                 # rebuild each .ipynb from its .py (no outputs);
-                                                    # refuses a notebook whose cells differ from its
-                                                    # .py and that is the newer of the two
-    python tools/build_notebooks.py --from-ipynb 00 # take notebook 00's cells (edited in Lab or
-                                                    # elsewhere) into its .py, then rebuild the .ipynb
-    python tools/build_notebooks.py --force 00      # rebuild 00 from its .py, discarding the
-                                                    # .ipynb's differing cells
-    python tools/build_notebooks.py --check         # (make test) fail, naming the file to sync and
-                                                    # the command, when a pair disagrees or an
-                                                    # .ipynb has outputs; writes nothing
+    python tools/build_notebooks.py --check         # (make test) fail, naming the file and the fix;
+                                                    # writes nothing
+    python tools/build_notebooks.py                 # rewrite each source in the form a Lab save
+                                                    # writes (the cells are kept; only their layout
+                                                    # changes), then check
+    python tools/build_notebooks.py --ipynb build/notebooks 00
+                                                    # also write executable .ipynb copies (no outputs)
+                                                    # there, for tools that want .ipynb; never committed
 
 Names are notebook stems or their prefixes (00, 03_sh); none means every notebook.
 """
@@ -22,53 +20,24 @@ from __future__ import annotations
 
 import argparse
 import difflib
-import json
 import sys
 from pathlib import Path
 
-import jupytext
-from jupytext.config import load_jupytext_configuration_file
-
 ROOT = Path(__file__).resolve().parents[1]
-SRC = ROOT / "notebooks" / "src"
-OUT = ROOT / "notebooks"
-CONFIG = OUT / "jupytext.toml"
+sys.path.insert(0, str(ROOT))
+
+from lift_nb.errors import LiftDataError  # noqa: E402
+from lift_nb.notebook_sources import NOTEBOOKS_DIR, find_notebooks, lab_save_text, read_notebook, write_ipynb  # noqa: E402
+
 TOOL = "python tools/build_notebooks.py"
+REQUIRED_PARAMETERS = ("smoke", "seed", "device", "out_dir")
 
 
 def _rel(p: Path) -> str:
     try:
-        return str(p.relative_to(ROOT))
+        return str(Path(p).resolve().relative_to(ROOT))
     except ValueError:
         return str(p)
-
-
-def build(src: Path) -> str:
-    """The committed .ipynb text for a .py source: no outputs, stable ids, a python3 kernelspec."""
-    nb = jupytext.read(src, fmt="py:percent")
-    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
-    nb.metadata["language_info"] = {"name": "python"}
-    nb.metadata.pop("jupytext", None)
-    for i, cell in enumerate(nb.cells):
-        cell["id"] = f"cell-{i:03d}"  # stable ids: rebuilding an unchanged source changes nothing
-        if cell.cell_type == "code":
-            cell.outputs = []
-            cell.execution_count = None
-    return jupytext.writes(nb, fmt="ipynb")
-
-
-def source_of(ipynb: Path) -> str:
-    """The .py text that saving `ipynb` in JupyterLab writes (jupytext with notebooks/jupytext.toml)."""
-    config = load_jupytext_configuration_file(str(CONFIG)) if CONFIG.is_file() else None
-    fmt = {"extension": ".py", "format_name": "percent"}
-    if config is not None:
-        config.set_default_format_options(fmt)
-    return jupytext.writes(jupytext.read(ipynb), fmt=fmt, config=config)
-
-
-def _has_outputs(ipynb: Path) -> bool:
-    cells = json.loads(ipynb.read_text()).get("cells", [])
-    return any(c.get("outputs") or c.get("execution_count") for c in cells if c.get("cell_type") == "code")
 
 
 def _diff(a: str, b: str, name_a: str, name_b: str, limit: int = 24) -> str:
@@ -77,87 +46,68 @@ def _diff(a: str, b: str, name_a: str, name_b: str, limit: int = 24) -> str:
     return "".join("    " + ln if ln.endswith("\n") else "    " + ln + "\n" for ln in lines[:limit]) + more
 
 
-def status(src: Path) -> tuple[str, str]:
-    """(state, message) of one pair: "ok", "stale" (.ipynb only needs a rebuild: outputs, metadata,
-    ids), "missing", "ipynb-newer" or "py-newer" (their cells differ)."""
-    dst = OUT / (src.stem + ".ipynb")
-    stem = src.stem
-    if not dst.is_file():
-        return "missing", f"{_rel(dst)} is missing: run `{TOOL} {stem}`"
-    text = src.read_text()
-    try:
-        from_nb = source_of(dst)
-    except Exception as exc:  # noqa: BLE001 (a damaged notebook: say so, by name)
-        return "ipynb-newer", (f"{_rel(dst)} cannot be read ({exc}); to rebuild it from {_rel(src)}: "
-                               f"`{TOOL} --force {stem}`")
-    if from_nb != text:
-        newer = "ipynb-newer" if dst.stat().st_mtime > src.stat().st_mtime + 1.0 else "py-newer"
-        which = (f"{_rel(dst)} is newer (edited in Lab without the pairing?)" if newer == "ipynb-newer"
-                 else f"{_rel(src)} is newer")
-        msg = (f"{_rel(dst)} and {_rel(src)} differ; {which}.\n"
-               f"  keep the notebook's cells: `{TOOL} --from-ipynb {stem}`\n"
-               f"  keep the source's cells:   `{TOOL} --force {stem}`\n"
-               + _diff(text, from_nb, _rel(src), _rel(dst) + " (as .py)"))
-        return newer, msg
-    if json.loads(dst.read_text()) != json.loads(build(src)):
-        what = "carries outputs" if _has_outputs(dst) else "has other metadata or cell ids"
-        return "stale", (f"{_rel(dst)} {what}; its cells match {_rel(src)}, so nothing is lost by "
-                         f"`{TOOL} {stem}` (rewrites it without outputs)")
-    return "ok", ""
-
-
-def _select(names: list[str]) -> list[Path]:
-    srcs = sorted(SRC.glob("*.py"))
-    if not names:
-        return srcs
-    out = []
-    for n in names:
-        n = Path(n).stem
-        hit = [s for s in srcs if s.stem.startswith(n)]
-        if not hit:
-            raise SystemExit(f"no notebook source matches {n!r} in {_rel(SRC)}")
-        out += [s for s in hit if s not in out]
+def rule_problems(src: Path) -> list[str]:
+    """What breaks the notebook rules in one source (empty when it follows them)."""
+    nb = read_notebook(src)
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    if not code:
+        return ["has no code cell"]
+    first = code[0]
+    if "parameters" not in first.get("metadata", {}).get("tags", []):
+        return ['its first code cell is not tagged "parameters" (write it as `# %% tags=["parameters"]`)']
+    missing = [n for n in REQUIRED_PARAMETERS if f"{n} =" not in first.source]
+    out = [f"its parameters cell lacks {', '.join(missing)}"] if missing else []
+    if not any("lift_nb" in c.source for c in code):
+        out.append("never imports lift_nb")
     return out
+
+
+def status(src: Path) -> str:
+    """'' when the source is in its committed form, else the problem and its fix."""
+    try:
+        saved = lab_save_text(src)
+        problems = rule_problems(src)
+    except LiftDataError as exc:
+        return str(exc)
+    text = src.read_text()
+    if saved != text:
+        return (f"{_rel(src)} is not in the form a JupyterLab save writes: run `{TOOL} {src.stem}` "
+                "(it keeps the cells)\n" + _diff(text, saved, _rel(src), "as a Lab save writes it"))
+    return "; ".join(f"{_rel(src)} {p}" for p in problems)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("names", nargs="*", help="notebook stems or prefixes (default: all)")
-    ap.add_argument("--check", action="store_true", help="report disagreeing pairs and outputs; write nothing")
-    ap.add_argument("--from-ipynb", action="store_true", help="update the .py from the .ipynb, then rebuild")
-    ap.add_argument("--force", action="store_true", help="rebuild from the .py even if the .ipynb's cells differ")
+    ap.add_argument("--check", action="store_true", help="report sources out of form; write nothing")
+    ap.add_argument("--ipynb", metavar="DIR", help="also write executable .ipynb copies into DIR")
+    ap.add_argument("--folder", default=str(NOTEBOOKS_DIR), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    folder = Path(args.folder)
+    sources = [p for p in find_notebooks(folder, args.names or None) if p.suffix == ".py"]
+    if not sources:
+        print(f"no notebook source matches {args.names} in {_rel(folder)}", file=sys.stderr)
+        return 1
     bad = []
-    for src in _select(args.names):
-        dst = OUT / (src.stem + ".ipynb")
-        if args.from_ipynb:
-            if not dst.is_file():
-                bad.append(f"{_rel(dst)} does not exist")
+    for src in sources:
+        if not args.check:
+            try:
+                saved = lab_save_text(src)
+            except LiftDataError as exc:
+                bad.append(str(exc))
                 continue
-            new = source_of(dst)
-            if new != src.read_text():
-                src.write_text(new)
-                print(f"updated {_rel(src)} from {_rel(dst)}")
-        state, msg = status(src)
-        if args.check:
-            if state != "ok":
-                bad.append(msg)
-            continue
-        if state in ("ipynb-newer", "py-newer") and not args.force:
-            if state == "ipynb-newer":
-                bad.append("not rebuilt: " + msg)
-                continue
-            print(f"rebuilt {_rel(dst)} from its newer source {_rel(src)}; the notebook's older cells were:\n"
-                  + _diff(src.read_text(), source_of(dst), _rel(src), _rel(dst) + " (as .py)"))
-        if state != "ok":
-            dst.write_text(build(src))
-            if state == "stale":
-                print(f"rebuilt {_rel(dst)} (no outputs)")
+            if saved != src.read_text():
+                src.write_text(saved)
+                print(f"rewrote {_rel(src)} in the form a Lab save writes")
+            if args.ipynb:
+                dst = write_ipynb(src, Path(args.ipynb) / f"{src.stem}.ipynb")
+                print(f"wrote {_rel(dst)}")
+        problem = status(src)
+        if problem:
+            bad.append(problem)
     if bad:
         print("\n".join(bad), file=sys.stderr)
-        if args.check:
-            print(f"{len(bad)} notebook pair(s) out of step (notebooks/jupytext.toml pairs them; see above)",
-                  file=sys.stderr)
+        print(f"{len(bad)} notebook source(s) out of form (environment.md#notebooks)", file=sys.stderr)
         return 1
     return 0
 

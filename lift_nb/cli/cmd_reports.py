@@ -6,11 +6,12 @@ from pathlib import Path
 
 
 def run(args) -> int:
-    from ..reports import ROOT, run_reports
+    from ..notebook_sources import find_notebooks
+    from ..reports import run_reports
     from .progress import bar, say
 
     only = args.only or None
-    n = len([p for p in (ROOT / "notebooks").glob("*.ipynb") if not only or any(p.stem.startswith(o) for o in only)])
+    n = len(find_notebooks(only=only))
     notebooks = bar(n, "reports", unit="notebook", quiet=args.quiet)
 
     def log(line: str) -> None:  # each line flushed as it happens (a log file shows "running" before "ok")

@@ -2,7 +2,7 @@
 a papermill parameter sweep of one notebook over a grid, each point a task of lift_nb.harness.engine.
 
     lift sweep 07 --grid depth=lightfield,sensor --grid preset=fast,paper --workers 2
-    lift sweep notebooks/07_tracking_and_ablations.ipynb --smoke --grid seed=0,1 --scheduler tcp://HOST:8786
+    lift sweep notebooks/07_tracking_and_ablations.py --smoke --grid seed=0,1 --scheduler tcp://HOST:8786
 
 The parameters of a point: reports/params/<notebook>.yaml (as `lift reports`), `smoke`, the --set
 values, then the point's grid values (each value read as YAML: 3 is a number, true a boolean). Each
@@ -68,17 +68,9 @@ def point_name(point: dict) -> str:
 
 def resolve_notebook(name: str, notebooks_dir: Path | None = None) -> Path:
     """A notebook path, or a name prefix of one in notebooks/ (e.g. 07)."""
-    from ..reports import ROOT
+    from ..notebook_sources import resolve_notebook as resolve
 
-    p = Path(name)
-    if p.suffix == ".ipynb" and p.is_file():
-        return p.resolve()
-    folder = notebooks_dir or ROOT / "notebooks"
-    found = sorted(q for q in folder.glob("*.ipynb") if q.stem.startswith(p.stem))
-    if len(found) != 1:
-        raise LiftDataError(f"{'no notebook' if not found else 'several notebooks'} named like {name!r} "
-                            f"in {folder}" + (f": {[q.name for q in found]}" if found else ""), p)
-    return found[0]
+    return resolve(name, notebooks_dir)
 
 
 def _done(folder: Path, nb: Path, params: dict) -> bool:
@@ -87,7 +79,7 @@ def _done(folder: Path, nb: Path, params: dict) -> bool:
     except (OSError, ValueError):
         return False
     return (isinstance(info, dict) and info.get("state") == "complete" and info.get("notebook") == nb.name
-            and info.get("parameters") == json.loads(json.dumps(params)) and (folder / nb.name).is_file())
+            and info.get("parameters") == json.loads(json.dumps(params)) and (folder / f"{nb.stem}.ipynb").is_file())
 
 
 def sweep_point(nb_path: str, folder: str, params: dict, timeout: int = 3600) -> dict:
@@ -178,7 +170,7 @@ def write_summary(out: Path, nb: Path, grid: list[tuple[str, list]], rows: list[
     tables: dict[str, list] = {}
     for r in rows:
         ok = r["state"] in ("done", "reused")
-        link = f"[{r['folder'].name}/{nb.name}]({r['folder'].name}/{nb.name})" if ok else \
+        link = f"[{r['folder'].name}/{nb.stem}.ipynb]({r['folder'].name}/{nb.stem}.ipynb)" if ok else \
             " ".join(str(r["error"] or "").split())[:200]
         lines.append("| " + " | ".join([str(r["point"].get(k)) for k in keys]
                                        + [r["state"] or "?", f"{r['seconds']:.1f}", link]) + " |")

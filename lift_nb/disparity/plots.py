@@ -1,4 +1,4 @@
-"""Matplotlib figures of the disparity stage (used by notebooks/src/02_disparity_fusion.py)."""
+"""Matplotlib figures of the disparity stage (used by notebooks/02_disparity_fusion.py)."""
 
 from __future__ import annotations
 

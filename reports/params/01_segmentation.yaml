@@ -1,3 +1,3 @@
-# Full-run parameters of notebooks/01_segmentation.ipynb (smoke runs override smoke/out_dir)
+# Full-run parameters of notebooks/01_segmentation.py (smoke runs override smoke/out_dir)
 path: data/synthetic/jug_glossy_tilt
 n_frames: 3

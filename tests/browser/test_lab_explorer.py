@@ -1,23 +1,30 @@
-"""JupyterLab in a real browser: notebook 00 runs on the HCI scene, its widgets move the images.
+"""JupyterLab in a real browser, as a person works in it: open a notebook, Run All, edit a cell, save,
+close; the repository afterwards shows only the edited source, the notebook check passes, and
+nothing under reports/ changed.
 
-Headless Chromium (Debian's, see conftest.py) opens notebooks/00_lightfield_explorer.ipynb in the
-JupyterLab that `make lab` starts, runs all cells (on ../shared/data/real/hci_4d_lf_benchmark/cotton,
-the notebook's default), then moves each widget: the displayed image must change, and the browser
-console must show no error. A screenshot of the explorer after each move is saved into
-reports/00_lightfield_explorer/browser_*.png. The notebook itself is never saved (autosave is off).
+Headless Chromium (Debian's, see conftest.py) drives the JupyterLab that `make lab` starts (with its
+settings: a `.py` opens as a notebook). Notebook 00 first runs as opened (smoke: the procedural light
+field), then its parameters cell is edited to the HCI scene (../shared/data/real/...) and it runs
+again; every widget is moved and its image must change, with no browser console error. Notebook 04
+runs as opened, gets an edited cell, is saved and closed the same way.
+
+Screenshots go to runs/browser/NN_name/ (git-ignored) or, with LIFT_BROWSER_SHOTS=reports (`make
+screenshots`), beside the notebook's report in reports/NN_name/; they are copied there only after the
+repository checks, so the checks see what the person's session did and nothing else.
 """
 
 from __future__ import annotations
 
+import os
+import shutil
+import subprocess
+import sys
 import time
 from pathlib import Path
 
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
-
-NOTEBOOK = "notebooks/00_lightfield_explorer.ipynb"
-SHOTS = REPO / "reports" / "00_lightfield_explorer"
 HCI = REPO.parent / "shared" / "data" / "real" / "hci_4d_lf_benchmark" / "cotton"
 
 # Skip before any fixture starts Chromium or JupyterLab when the scene is not there.
@@ -29,14 +36,23 @@ BENIGN = ("favicon.ico", "Failed to load resource: the server responded with a s
 
 JS_CELLS = """() => {
   const nb = window.jupyterapp.shell.currentWidget;
-  if (!nb || !nb.content || !nb.sessionContext.session) return {ready: false};
+  if (!nb || !nb.content || !nb.content.widgets || !nb.sessionContext || !nb.sessionContext.session)
+    return {ready: false};
   const cells = nb.content.widgets.filter(c => c.model.type === 'code');
   const kernel = nb.sessionContext.session.kernel;
   const errors = [];
   for (const c of cells) for (const o of c.model.outputs.toJSON())
     if (o.output_type === 'error') errors.push(o.ename + ': ' + o.evalue);
-  return {ready: true, status: kernel ? kernel.status : 'none', n: cells.length,
+  return {ready: true, status: kernel ? kernel.status : 'none', n: cells.length, path: nb.context.path,
+          factory: nb.context.factoryName || '', dirty: nb.context.model.dirty,
           done: cells.filter(c => c.model.executionCount !== null).length, errors};
+}"""
+
+JS_CELL_SOURCE = """(args) => {
+  const nb = window.jupyterapp.shell.currentWidget;
+  const cell = nb.content.widgets.filter(c => c.model.type === args.type)[args.index];
+  if (args.source !== null) cell.model.sharedModel.setSource(args.source);
+  return cell.model.sharedModel.getSource();
 }"""
 
 
@@ -48,6 +64,66 @@ def _wait(page, fn, timeout: float, what: str, interval: float = 0.25):
             return v
         page.wait_for_timeout(int(interval * 1000))
     raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+
+
+def _git_changes() -> set[str]:
+    out = subprocess.run(["git", "status", "--porcelain", "--untracked-files=all"], cwd=REPO, capture_output=True,
+                         text=True, check=True).stdout
+    return {ln[3:] for ln in out.splitlines() if ln.strip()}
+
+
+def _tree_state(folder: Path) -> dict:
+    return {str(p.relative_to(folder)): (p.stat().st_size, p.stat().st_mtime_ns)
+            for p in folder.rglob("*") if p.is_file()}
+
+
+def _shots_dir(stem: str) -> Path:
+    if os.environ.get("LIFT_BROWSER_SHOTS") == "reports":
+        return REPO / "reports" / stem
+    return REPO / "runs" / "browser" / stem
+
+
+class Session:
+    """One notebook in Lab: open, run all, edit a cell, save, close (each a method that waits)."""
+
+    def __init__(self, page, lab_server, path: str):
+        self.page, self.path = page, path
+        page.goto(f"{lab_server['url']}/lab/tree/{path}?token={lab_server['token']}")
+        _wait(page, lambda: page.evaluate("() => !!window.jupyterapp"), 60, "JupyterLab to load")
+        self.state = _wait(page, lambda: (lambda s: s if s.get("ready") and s["status"] == "idle" else None)(
+            page.evaluate(JS_CELLS)), 90, f"{path} to open as a notebook with its kernel")
+
+    def run_all(self, timeout: float) -> dict:
+        page = self.page
+        page.evaluate("() => window.jupyterapp.commands.execute('notebook:restart-run-all', {})"
+                      if self.state["done"] else "() => window.jupyterapp.commands.execute('notebook:run-all-cells')")
+        page.wait_for_timeout(500)
+        _dismiss_dialog(page)
+        state = _wait(page, lambda: (lambda s: s if (s["done"] == s["n"] and s["status"] == "idle") or s["errors"]
+                                     else None)(page.evaluate(JS_CELLS)), timeout, f"all cells of {self.path} to run")
+        assert not state["errors"], f"cells of {self.path} failed: {state['errors']}"
+        self.state = state
+        return state
+
+    def cell_source(self, index: int, cell_type: str = "code", source: str | None = None) -> str:
+        return self.page.evaluate(JS_CELL_SOURCE, {"type": cell_type, "index": index, "source": source})
+
+    def save_and_close(self) -> None:
+        page = self.page
+        page.evaluate("() => window.jupyterapp.commands.execute('docmanager:save')")
+        _wait(page, lambda: not page.evaluate(JS_CELLS)["dirty"], 30, f"{self.path} to be saved")
+        page.evaluate("() => window.jupyterapp.shell.currentWidget.close()")
+        _dismiss_dialog(page)
+        _wait(page, lambda: page.evaluate(
+            "(p) => !Array.from(window.jupyterapp.shell.widgets('main')).some(w => w.context && w.context.path === p)",
+            self.path), 30, f"{self.path} to close")
+
+
+def _dismiss_dialog(page) -> None:
+    """Accept a Lab dialog (restart the kernel?) when one is up."""
+    button = page.locator(".jp-Dialog .jp-mod-accept")
+    if button.count():
+        button.first.click()
 
 
 def _image_bytes(page, selector: str) -> bytes:
@@ -81,86 +157,146 @@ CAPTIONS = {
     "browser_refocus_aperture.png": "Browser test: synthetic refocus after narrowing the aperture",
     "browser_3d_azimuth.png": "Browser test: the 3D view after moving the azimuth slider",
     "browser_tracking_frame.png": "Browser test: the tracking viewer after moving the frame slider",
+    "browser_04_after_run_all.png": "JupyterLab in headless Chromium after running notebook 04 as opened "
+                                    "(browser test)",
 }
 
 
-def _record_captions() -> None:
-    """Give the screenshots their lines in the folder's captions.json (the reports index)."""
+def _publish_shots(tmp: Path, stem: str) -> None:
+    """Copy the screenshots into their folder and give them lines in its captions.json."""
     import json
 
-    path = SHOTS / "captions.json"
+    dst = _shots_dir(stem)
+    dst.mkdir(parents=True, exist_ok=True)
+    for shot in sorted(tmp.glob("*.png")):
+        shutil.copy2(shot, dst / shot.name)
+    path = dst / "captions.json"
     data = json.loads(path.read_text()) if path.is_file() else {}
-    data.update({k: v for k, v in CAPTIONS.items() if (SHOTS / k).is_file()})
+    data.update({k: v for k, v in CAPTIONS.items() if (dst / k).is_file()})
     path.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
 
 
-def test_explorer_in_jupyterlab(chromium, lab_server):
+def _browser(pw, chromium):
+    return pw.chromium.launch(executable_path=chromium, headless=True,
+                              args=["--no-sandbox", "--disable-dev-shm-usage", "--disable-gpu"])
+
+
+def _check_repository(edited: str, before_changes: set[str], before_reports: dict) -> None:
+    """Only the edited source changed, the notebook check passes, reports/ is untouched."""
+    assert _git_changes() - before_changes == {edited}, (
+        f"after the session git status shows {sorted(_git_changes() - before_changes)}, expected only {edited}")
+    check = subprocess.run([sys.executable, "tools/build_notebooks.py", "--check"], cwd=REPO, capture_output=True,
+                           text=True)
+    assert check.returncode == 0, check.stderr
+    assert _tree_state(REPO / "reports") == before_reports, "the Lab session changed files under reports/"
+
+
+def test_explorer_open_run_edit_save_close(chromium, lab_server, tmp_path):
     from playwright.sync_api import sync_playwright
 
-    SHOTS.mkdir(parents=True, exist_ok=True)
+    source = REPO / "notebooks" / "00_lightfield_explorer.py"
+    original = source.read_text()
+    before_changes, before_reports = _git_changes(), _tree_state(REPO / "reports")
     console_errors: list[str] = []
     t_start = time.time()
-    with sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=chromium, headless=True,
-                                     args=["--no-sandbox", "--disable-dev-shm-usage", "--disable-gpu"])
-        page = browser.new_page(viewport={"width": 1400, "height": 1500})
-        page.on("console", lambda m: console_errors.append(m.text) if m.type == "error" else None)
-        page.on("pageerror", lambda e: console_errors.append(f"page error: {e}"))
-        page.goto(f"{lab_server['url']}/lab/tree/{NOTEBOOK}?token={lab_server['token']}")
-        _wait(page, lambda: page.evaluate("() => !!window.jupyterapp"), 60, "JupyterLab to load")
-        _wait(page, lambda: (lambda s: s.get("ready") and s["status"] == "idle")(page.evaluate(JS_CELLS)), 60,
-              "the notebook and its kernel")
-        page.evaluate("() => window.jupyterapp.commands.execute('notebook:run-all-cells')")
-        state = _wait(page, lambda: (lambda s: s if (s["done"] == s["n"] and s["status"] == "idle") or s["errors"]
-                                     else None)(page.evaluate(JS_CELLS)), 120, "all cells to run")
-        assert not state["errors"], f"cells failed: {state['errors']}"
-        page.wait_for_selector(".lift-subview-image", timeout=20000)
-        page.locator(".lift-subview-image").first.scroll_into_view_if_needed()
-        page.screenshot(path=str(SHOTS / "browser_after_run_all.png"))
-
-        moves = [  # (slider, image it must change, screenshot name)
-            ("subview-t", "subview-image", "browser_subview_t"),
-            ("subview-s", "subview-image", "browser_subview_s"),
-            ("epi-y", "epi-image", "browser_epi_row"),
-            ("epi-x", "epi-image", "browser_epi_column"),
-            ("refocus-d", "refocus-image", "browser_refocus_disparity"),
-            ("refocus-aperture", "refocus-image", "browser_refocus_aperture"),
-            ("cloud-azimuth", "cloud-image", "browser_3d_azimuth"),
-            ("track-frame", "track-image", "browser_tracking_frame"),
-        ]
-        changed = {}
-        for slider, image, shot in moves:
-            sel = f".lift-{image} img, img.lift-{image}"
-            before = _image_bytes(page, sel)
-            src0 = page.locator(sel).first.get_attribute("src")
-            key = "ArrowLeft" if slider in ("refocus-aperture",) else "ArrowRight"
-            _move_slider(page, slider, presses=8 if slider.startswith(("epi", "cloud", "refocus-d")) else 2, key=key)
-            _wait(page, lambda: page.locator(sel).first.get_attribute("src") != src0, 30,
-                  f"the image of {slider} to update")
-            page.wait_for_timeout(300)
-            after = _image_bytes(page, sel)
-            changed[slider] = after != before
-            _widget_box(page, slider).screenshot(path=str(SHOTS / f"{shot}.png"))
-        # a click in the small centre view picks the EPI point (ipympl's canvas)
-        picker = page.locator(".lift-epi-picker canvas").last
-        if picker.count():
-            sel = ".lift-epi-image img, img.lift-epi-image"
-            src0 = page.locator(sel).first.get_attribute("src")
-            x0 = page.locator(".lift-epi-x .widget-readout").first.inner_text().strip()
-            picker.scroll_into_view_if_needed()
-            box = picker.bounding_box()
-            picker.click(position={"x": box["width"] * 0.3, "y": box["height"] * 0.4})
-            _wait(page, lambda: page.locator(sel).first.get_attribute("src") != src0, 30, "the click to pick a point")
-            x1 = page.locator(".lift-epi-x .widget-readout").first.inner_text().strip()
-            y1 = page.locator(".lift-epi-y .widget-readout").first.inner_text().strip()
-            changed["click"] = x1 != x0
-            _wait(page, lambda: f"point ({x1}, {y1})" in page.locator(".lift-epi-readout").first.inner_text(), 30,
-                  "the EPIs of the clicked point")
-            page.wait_for_timeout(300)
-            _widget_box(page, "epi-x").screenshot(path=str(SHOTS / "browser_epi_click.png"))
-        browser.close()
-    _record_captions()
+    try:
+        with sync_playwright() as pw:
+            browser = _browser(pw, chromium)
+            page = browser.new_page(viewport={"width": 1400, "height": 1500})
+            page.on("console", lambda m: console_errors.append(m.text) if m.type == "error" else None)
+            page.on("pageerror", lambda e: console_errors.append(f"page error: {e}"))
+            lab = Session(page, lab_server, "notebooks/00_lightfield_explorer.py")
+            assert lab.state["factory"] == "Jupytext Notebook", lab.state
+            lab.run_all(120)  # as opened: smoke, the procedural light field
+            params = lab.cell_source(0)
+            assert "smoke = True" in params
+            edited = params.replace("smoke = True", "smoke = False").replace(
+                'path = "data/real/hci/cotton"', f'path = "{os.path.relpath(HCI, REPO)}"')
+            lab.cell_source(0, source=edited)
+            lab.run_all(180)  # the HCI scene
+            page.wait_for_selector(".lift-subview-image", timeout=20000)
+            page.locator(".lift-subview-image").first.scroll_into_view_if_needed()
+            page.screenshot(path=str(tmp_path / "browser_after_run_all.png"))
+            changed = _move_every_widget(page, tmp_path)
+            lab.save_and_close()
+            browser.close()
+        assert source.read_text() != original
+        saved_params = source.read_text().split('# %% tags=["parameters"]\n', 1)[1].split("\n# %%", 1)[0]
+        assert saved_params.strip() == edited.strip(), "the saved source is not the edit made in Lab"
+        _check_repository("notebooks/00_lightfield_explorer.py", before_changes, before_reports)
+    finally:
+        source.write_text(original)
+    _publish_shots(tmp_path, "00_lightfield_explorer")
     errors = [e for e in console_errors if not any(b in e for b in BENIGN)]
     assert all(changed.values()), f"image did not change after moving: {[k for k, v in changed.items() if not v]}"
     assert not errors, f"browser console errors: {errors}"
-    print(f"browser test: {time.time() - t_start:.0f} s after the server was up")
+    print(f"browser test 00: {time.time() - t_start:.0f} s after the server was up")
+
+
+def _move_every_widget(page, shots: Path) -> dict:
+    moves = [  # (slider, image it must change, screenshot name)
+        ("subview-t", "subview-image", "browser_subview_t"),
+        ("subview-s", "subview-image", "browser_subview_s"),
+        ("epi-y", "epi-image", "browser_epi_row"),
+        ("epi-x", "epi-image", "browser_epi_column"),
+        ("refocus-d", "refocus-image", "browser_refocus_disparity"),
+        ("refocus-aperture", "refocus-image", "browser_refocus_aperture"),
+        ("cloud-azimuth", "cloud-image", "browser_3d_azimuth"),
+        ("track-frame", "track-image", "browser_tracking_frame"),
+    ]
+    changed = {}
+    for slider, image, shot in moves:
+        sel = f".lift-{image} img, img.lift-{image}"
+        before = _image_bytes(page, sel)
+        src0 = page.locator(sel).first.get_attribute("src")
+        key = "ArrowLeft" if slider in ("refocus-aperture",) else "ArrowRight"
+        _move_slider(page, slider, presses=8 if slider.startswith(("epi", "cloud", "refocus-d")) else 2, key=key)
+        _wait(page, lambda: page.locator(sel).first.get_attribute("src") != src0, 30,
+              f"the image of {slider} to update")
+        page.wait_for_timeout(300)
+        changed[slider] = _image_bytes(page, sel) != before
+        _widget_box(page, slider).screenshot(path=str(shots / f"{shot}.png"))
+    # a click in the small centre view picks the EPI point (ipympl's canvas)
+    picker = page.locator(".lift-epi-picker canvas").last
+    if picker.count():
+        sel = ".lift-epi-image img, img.lift-epi-image"
+        src0 = page.locator(sel).first.get_attribute("src")
+        x0 = page.locator(".lift-epi-x .widget-readout").first.inner_text().strip()
+        picker.scroll_into_view_if_needed()
+        box = picker.bounding_box()
+        picker.click(position={"x": box["width"] * 0.3, "y": box["height"] * 0.4})
+        _wait(page, lambda: page.locator(sel).first.get_attribute("src") != src0, 30, "the click to pick a point")
+        x1 = page.locator(".lift-epi-x .widget-readout").first.inner_text().strip()
+        y1 = page.locator(".lift-epi-y .widget-readout").first.inner_text().strip()
+        changed["click"] = x1 != x0
+        _wait(page, lambda: f"point ({x1}, {y1})" in page.locator(".lift-epi-readout").first.inner_text(), 30,
+              "the EPIs of the clicked point")
+        page.wait_for_timeout(300)
+        _widget_box(page, "epi-x").screenshot(path=str(shots / "browser_epi_click.png"))
+    return changed
+
+
+def test_training_notebook_open_run_edit_save_close(chromium, lab_server, tmp_path):
+    from playwright.sync_api import sync_playwright
+
+    source = REPO / "notebooks" / "04_gaussian_training.py"
+    original = source.read_text()
+    before_changes, before_reports = _git_changes(), _tree_state(REPO / "reports")
+    note = "What to try: train twice as long and compare the held-out PSNR."
+    try:
+        with sync_playwright() as pw:
+            browser = _browser(pw, chromium)
+            page = browser.new_page(viewport={"width": 1400, "height": 1500})
+            lab = Session(page, lab_server, "notebooks/04_gaussian_training.py")
+            lab.run_all(240)
+            page.screenshot(path=str(tmp_path / "browser_04_after_run_all.png"))
+            text = lab.cell_source(0, cell_type="markdown")
+            lab.cell_source(0, cell_type="markdown", source=text + "\n\n" + note)
+            lab.save_and_close()
+            browser.close()
+        saved = source.read_text()
+        assert note in saved and saved.replace("#\n# " + note + "\n", "", 1) == original
+        _check_repository("notebooks/04_gaussian_training.py", before_changes, before_reports)
+    finally:
+        source.write_text(original)
+    _publish_shots(tmp_path, "04_gaussian_training")

@@ -23,7 +23,7 @@
 smoke = True  # tiny procedural light field (96×72, 9×9 views); False: HCI cotton (512×512)
 seed = 0  # random seed (RANSAC, plot subsampling)
 device = "cpu"  # Depth Anything prior only: "cpu", "cuda" or "auto"; everything else runs on the CPU
-out_dir = "reports/02_disparity_fusion"  # figures go here
+out_dir = "runs/notebooks/02_disparity_fusion"  # figures go here (git-ignored; `lift reports` writes reports/02_disparity_fusion/)
 views = "all"  # structure tensor: "all" view rows/columns, or the reference's centre "cross"
 inner_sigma = 0.75  # pre-smoothing σ of the EPIs (px, views)
 outer_sigma = 2.0  # structure-tensor window σ (px, views)

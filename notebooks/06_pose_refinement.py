@@ -22,7 +22,7 @@
 smoke = True  # tiny procedural box (CI, well under a minute)
 seed = 0  # seeds Gaussian training and the refinement view sampling
 device = "cpu"  # Gaussian training of each frame: "cpu", "cuda" or "auto"
-out_dir = "reports/06_pose_refinement"  # figures and tables go here
+out_dir = "runs/notebooks/06_pose_refinement"  # figures go here (git-ignored; `lift reports` writes reports/06_pose_refinement/)
 path = ""  # LiFT sequence folder with object poses and depth; empty: the procedural box
 frame = 0  # sequence only: refine the motion from frame t to t + 1
 depth_source = "gt"  # sequence only: depth maps read, gt (exact depth_gt) or sensor (the simulated sensor)

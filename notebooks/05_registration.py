@@ -24,7 +24,7 @@
 smoke = True  # tiny procedural box (CI, well under a minute)
 seed = 0  # seeds Gaussian training and RANSAC
 device = "cpu"  # Gaussian training of each frame: "cpu", "cuda" or "auto"
-out_dir = "reports/05_registration"  # figures and tables go here
+out_dir = "runs/notebooks/05_registration"  # figures go here (git-ignored; `lift reports` writes reports/05_registration/)
 path = ""  # LiFT sequence folder with object poses and depth; empty: the procedural box
 frame = 1  # sequence only: source frame t, target t + 1, and t - 1 feeds the prediction
 depth_source = "gt"  # sequence only: depth maps read, gt (exact depth_gt) or sensor (the simulated sensor)

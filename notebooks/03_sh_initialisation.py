@@ -24,7 +24,7 @@
 smoke = True  # tiny procedural light field (CI)
 seed = 0  # random seed
 device = "cpu"  # the fit runs on the CPU (numpy + one batched torch solve)
-out_dir = "reports/03_sh_initialisation"  # figures go here
+out_dir = "runs/notebooks/03_sh_initialisation"  # figures go here (git-ignored; `lift reports` writes reports/03_sh_initialisation/)
 path = ""  # LiFT sequence with masks, or empty for the procedural light field
 frame = 0  # frame of a LiFT sequence
 depth_source = "gt"  # sequence only: depth maps read, gt (exact depth_gt) or sensor (the simulated sensor)

@@ -16,11 +16,11 @@
 # slope is its disparity `d` — nearer points, steeper lines. (docs/conventions.md has every convention.)
 
 # %% tags=["parameters"]
-smoke = False  # True: the tiny procedural light field (CI); False: the input given by path
+smoke = True  # True: the tiny procedural light field (seconds); False: the input given by path
 seed = 0  # random seed
 device = "cpu"  # unused here; every notebook takes it
-out_dir = "reports/00_lightfield_explorer"  # figures go here (relative to the repository root)
-path = "../shared/data/real/hci_4d_lf_benchmark/cotton"  # LiFT sequence, HCI scene or NAME_RR_CC.png folder
+out_dir = "runs/notebooks/00_lightfield_explorer"  # figures go here (git-ignored; `lift reports` writes reports/00_lightfield_explorer/)
+path = "data/real/hci/cotton"  # LiFT sequence, HCI scene or NAME_RR_CC.png folder (`lift data fetch hci/cotton`)
 frame = 0  # frame of a LiFT sequence
 run = ""  # a lift track run folder for the tracking viewer; empty makes a tiny one here
 interactive = None  # None: widgets in JupyterLab, saved figures under papermill and CI
@@ -43,12 +43,12 @@ out = nb.setup(out_dir, interactive=interactive, seed=seed)  # also moves to the
 # Relative paths are from the repository root, wherever the kernel started.
 
 # %%
-if smoke or not path or not Path(path).exists():
-    if not smoke and path:
-        print(f"{path} not found: using the procedural light field")
-    lf = procedural_lightfield()
-else:
+if not smoke and path and Path(path).exists():
     lf = lift_nb.load_lightfield(path, frame=frame)
+else:
+    lf = procedural_lightfield()
+    print("smoke run: the tiny procedural light field; set smoke = False for the input at `path`" if smoke else
+          f"{path} is not here, so this is the procedural light field; `lift data fetch hci/cotton` fetches the real scene")
 print(f"{lf.S}x{lf.T} views of {lf.W}x{lf.H} px, f = {lf.focal:.1f} px, baseline = {lf.baseline * 1000:.2f} mm"
       f" ({lf.meta.get('format')}: {lf.meta.get('scene', lf.meta.get('path', 'procedural'))})")
 gt_disparity = lightfield_plots.ground_truth_disparity(lf)

@@ -23,7 +23,7 @@
 smoke = True  # procedural light field, few steps (CI)
 seed = 0  # random seed (view sampling)
 device = "cpu"  # "cpu", "cuda" or "auto"
-out_dir = "reports/04_gaussian_training"  # figures and the PLY go here
+out_dir = "runs/notebooks/04_gaussian_training"  # figures go here (git-ignored; `lift reports` writes reports/04_gaussian_training/)
 path = ""  # LiFT sequence with masks, or empty for the procedural light field
 frame = 0  # frame of a LiFT sequence
 depth_source = "gt"  # sequence only: depth maps read, gt (exact depth_gt) or sensor (the simulated sensor)

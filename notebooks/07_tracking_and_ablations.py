@@ -23,9 +23,9 @@
 smoke = True  # tiny procedural sequence and few steps (CI)
 seed = 0  # seeds segmentation, training, RANSAC and refinement
 device = "cpu"  # the rasterizer picks CUDA by itself when tensors live there
-out_dir = "reports/07_tracking_and_ablations"  # figures and tables
+out_dir = "runs/notebooks/07_tracking_and_ablations"  # figures go here (git-ignored; `lift reports` writes reports/07_tracking_and_ablations/)
 sequence = "data/synthetic/jug_glossy_tilt"  # LiFT sequence for the full run
-runs_dir = "reports/bench/runs/sensor"  # lift bench run folders METHOD/SEQUENCE; finished runs are reused
+runs_dir = "runs/notebooks/07_tracking_and_ablations/runs"  # run folders METHOD/SEQUENCE; finished runs are reused (make bench: reports/bench/runs/sensor)
 modes = ["full", "no-online-training", "no-sh-init", "icp-only"]  # modes to compare
 depth = "lightfield"  # lightfield (no depth sensor) or sensor
 preset = "fast"  # fast (CPU) or paper

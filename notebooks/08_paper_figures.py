@@ -15,7 +15,7 @@
 smoke = True  # run a tiny bench on procedural sequences first (CI)
 seed = 0  # unused: this notebook only reads results
 device = "cpu"  # unused here
-out_dir = "reports/08_paper_figures"  # figures and tables
+out_dir = "runs/notebooks/08_paper_figures"  # figures go here (git-ignored; `lift reports` writes reports/08_paper_figures/)
 bench_dir = "reports/bench"  # what lift bench wrote
 suite_dir = "data/synthetic"  # the sequences (for the qualitative figure)
 depth_sources = ["sensor", "gt"]  # bench tables drawn; the first also gives Table 3 and the qualitative figure

@@ -21,9 +21,9 @@
 smoke = True  # tiny procedural revisit sequence and few steps (CI)
 seed = 0  # the root seed of the method
 device = "cpu"  # the rasterizer picks CUDA by itself when tensors live there
-out_dir = "reports/09_keyframes_and_drift"  # figures and tables
+out_dir = "runs/notebooks/09_keyframes_and_drift"  # figures go here (git-ignored; `lift reports` writes reports/09_keyframes_and_drift/)
 sequences = ["data/synthetic/box_diffuse_revisit", "data/synthetic/teabox_diffuse_long"]  # LiFT sequences
-runs_dir = "reports/09_keyframes_and_drift/runs"  # run folders (resumable; finished runs are reused)
+runs_dir = "runs/notebooks/09_keyframes_and_drift/runs"  # run folders (resumable; finished runs are reused; make bench: reports/bench/drift)
 depth = "lightfield"  # lightfield (no depth sensor) or sensor
 preset = "fast"  # fast (CPU) or paper
 

@@ -24,7 +24,7 @@
 smoke = True  # tiny procedural light field (CI, well under a minute)
 seed = 0  # random seed
 device = "cpu"  # foundation backend only: "cpu", "cuda" or "auto"
-out_dir = "reports/01_segmentation"  # figures go here
+out_dir = "runs/notebooks/01_segmentation"  # figures go here (git-ignored; `lift reports` writes reports/01_segmentation/)
 path = ""  # LiFT sequence (or HCI scene); empty: data/synthetic/* if present, else procedural
 frame = 0  # frame to segment
 box = None  # [x0, y0, x1, y1] in the centre view, or None for the automatic prompt
