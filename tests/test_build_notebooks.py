@@ -77,15 +77,18 @@ def test_an_edit_saved_in_lab_lands_in_the_source_and_passes_the_check(copy, too
     cm.save(model, f"notebooks/{stem}.py")
     text = (copy / "notebooks" / f"{stem}.py").read_text()
     assert "print('saved from Lab')" in text and "ran\n" not in text
-    assert "jupytext" not in text.split("\n# %%")[0]  # no metadata header
+    assert "jupytext" not in text.split("\n# %%")[0] and "language_info" not in text  # only the kernel
     assert tool.main(["--check", "--folder", str(copy / "notebooks")]) == 0
 
 
 def test_a_source_out_of_form_is_named_and_rewritten_keeping_its_cells(copy, tool, capsys):
     src = copy / "notebooks" / "00_lightfield_explorer.py"
     original = src.read_text()
-    # a jupytext header and a kernelspec, as an unfiltered jupytext or another editor writes them
-    src.write_text("# ---\n# jupyter:\n#   kernelspec:\n#     display_name: Python 3\n#     language: python\n#     name: python3\n# ---\n\n" + original)
+    # the header an unfiltered jupytext writes: language_info and a jupytext block beside the kernel
+    assert original.startswith("# ---\n# jupyter:\n")
+    src.write_text(original.replace("# jupyter:\n", "# jupyter:\n#   jupytext:\n#     text_representation:\n"
+                                    "#       extension: .py\n#       format_name: percent\n"
+                                    "#   language_info:\n#     name: python\n", 1))
     assert tool.main(["--check", "--folder", str(copy / "notebooks")]) == 1
     err = capsys.readouterr().err
     assert "00_lightfield_explorer.py is not in the form a JupyterLab save writes" in err

@@ -57,6 +57,8 @@ def rule_problems(src: Path) -> list[str]:
         return ['its first code cell is not tagged "parameters" (write it as `# %% tags=["parameters"]`)']
     missing = [n for n in REQUIRED_PARAMETERS if f"{n} =" not in first.source]
     out = [f"its parameters cell lacks {', '.join(missing)}"] if missing else []
+    if nb.metadata.get("kernelspec", {}).get("name") != "python3":
+        out.append("names no python3 kernel in its header (Lab would ask for one on every open)")
     if not any("lift_nb" in c.source for c in code):
         out.append("never imports lift_nb")
     return out

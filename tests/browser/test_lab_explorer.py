@@ -63,7 +63,10 @@ def _wait(page, fn, timeout: float, what: str, interval: float = 0.25):
         if v:
             return v
         page.wait_for_timeout(int(interval * 1000))
-    raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+    shot = REPO / "runs" / "browser" / "timed_out.png"
+    shot.parent.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(shot))
+    raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what} (the page: {shot})")
 
 
 def _git_changes() -> set[str]:
@@ -206,7 +209,7 @@ def test_explorer_open_run_edit_save_close(chromium, lab_server, tmp_path):
             page.on("console", lambda m: console_errors.append(m.text) if m.type == "error" else None)
             page.on("pageerror", lambda e: console_errors.append(f"page error: {e}"))
             lab = Session(page, lab_server, "notebooks/00_lightfield_explorer.py")
-            assert lab.state["factory"] == "Jupytext Notebook", lab.state
+            assert lab.state["n"] > 10, lab.state  # the source opened as a notebook, not as text
             lab.run_all(120)  # as opened: smoke, the procedural light field
             params = lab.cell_source(0)
             assert "smoke = True" in params
