@@ -102,6 +102,12 @@ def check_inputs(notebooks: list[Path], params_dir: Path, root: Path = ROOT) -> 
     raise LiftDataError(f"{len(missing)} input(s) of the full run are missing, first {path} (notebook {nb}): {fix}")
 
 
+def _drop_dash_comm(record) -> bool:
+    # `import open3d` imports dash (open3d.visualization.draw_plotly), which opens a comm to a
+    # 'dash' frontend extension no headless run has: papermill's warning about it says nothing
+    return "comm target 'dash'" not in record.getMessage()
+
+
 def execute_notebook(nb_path: Path, out_dir: Path, parameters: dict, timeout: int = 3600) -> Path:
     """Execute one notebook (a `.py` source or an `.ipynb`) with papermill into out_dir: its executed
     copy, with outputs, is out_dir/<stem>.ipynb.
@@ -111,8 +117,13 @@ def execute_notebook(nb_path: Path, out_dir: Path, parameters: dict, timeout: in
     """
     import papermill
 
+    import logging
+
     from .notebook_sources import write_ipynb
 
+    papermill_log = logging.getLogger("papermill")
+    if _drop_dash_comm not in papermill_log.filters:
+        papermill_log.addFilter(_drop_dash_comm)
     out_dir.mkdir(parents=True, exist_ok=True)
     params = {**parameters, "out_dir": str(out_dir)}
     # papermill reads .ipynb only: the source's executable copy, executed in place

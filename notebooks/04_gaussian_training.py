@@ -109,7 +109,7 @@ nb.savefig(fig, "training_curves", caption="Training loss and masked PSNR on the
 # %%
 ply = save_ply(out / "frame.ply", result.gaussians)
 back = load_ply(ply)
-print(ply, f"{ply.stat().st_size / 1e3:.0f} kB,", len(back), "Gaussians, SH degree", back.sh_degree,
+print(ply.name, f"{ply.stat().st_size / 1e3:.0f} kB,", len(back), "Gaussians, SH degree", back.sh_degree,
       "| max |means diff|", float((back.means - result.gaussians.means).abs().max()))
 
 # %% [markdown]
@@ -118,7 +118,7 @@ print(ply, f"{ply.stat().st_size / 1e3:.0f} kB,", len(back), "Gaussians, SH degr
 
 # %%
 png, how = plots.gaussians_3d_image(result.gaussians, out / "gaussians_3d.png")
-print("3D view rendered with", how, "->", png)
+print("3D view rendered with", how, "->", png.name)
 nb.caption(png, f"Gaussian means coloured by their DC colour ({how})")
 if nb.is_interactive():  # in JupyterLab: orbit the Gaussians with sliders (lift_nb.lightfield_plots)
     from lift_nb.lightfield_plots import point_cloud_widget

@@ -93,8 +93,8 @@ def test_notebook_runs_as_opened(nb_path, tmp_path):
     assert not missing, f"figures/tables without a caption: {missing}"
     assert all(text.strip() for text in captions.values()), "an empty caption"
     outputs = json.dumps([c.get("outputs", []) for c in json.loads(executed.read_text())["cells"]])
-    for noise in ("PosixPath(", "Open3D WebVisualizer", "[Open3D INFO]"):
-        assert noise not in outputs, f"a cell output shows {noise!r}"
+    for noise in ("PosixPath(", "Open3D WebVisualizer", "[Open3D INFO]", str(REPO)):
+        assert noise not in outputs, f"a cell output shows {noise!r}"  # absolute paths included
 
 
 def test_lift_reports_writes_where_it_is_told(tmp_path):

@@ -45,7 +45,9 @@ JS_CELLS = """() => {
     if (o.output_type === 'error') errors.push(o.ename + ': ' + o.evalue);
   return {ready: true, status: kernel ? kernel.status : 'none', n: cells.length, path: nb.context.path,
           factory: nb.context.factoryName || '', dirty: nb.context.model.dirty,
-          done: cells.filter(c => c.model.executionCount !== null).length, errors};
+          done: cells.filter(c => c.model.executionCount !== null).length, errors,
+          first: Math.min(...cells.map(c => c.model.executionCount === null ? -1 : c.model.executionCount)),
+          last: Math.max(...cells.map(c => c.model.executionCount === null ? -1 : c.model.executionCount))};
 }"""
 
 JS_CELL_SOURCE = """(args) => {
@@ -57,6 +59,7 @@ JS_CELL_SOURCE = """(args) => {
 
 
 def _wait(page, fn, timeout: float, what: str, interval: float = 0.25):
+    print(f"[browser test] waiting for {what}", flush=True)
     t0 = time.time()
     while time.time() - t0 < timeout:
         v = fn()
@@ -97,12 +100,11 @@ class Session:
             page.evaluate(JS_CELLS)), 90, f"{path} to open as a notebook with its kernel")
 
     def run_all(self, timeout: float) -> dict:
-        page = self.page
-        page.evaluate("() => window.jupyterapp.commands.execute('notebook:restart-run-all', {})"
-                      if self.state["done"] else "() => window.jupyterapp.commands.execute('notebook:run-all-cells')")
-        page.wait_for_timeout(500)
-        _dismiss_dialog(page)
-        state = _wait(page, lambda: (lambda s: s if (s["done"] == s["n"] and s["status"] == "idle") or s["errors"]
+        """Run → Run All Cells (again in the same kernel when it ran before, as a person does after
+        an edit); waits until every code cell has run in this round."""
+        page, last = self.page, self.state["last"]
+        page.evaluate("() => { window.jupyterapp.commands.execute('notebook:run-all-cells'); return true; }")
+        state = _wait(page, lambda: (lambda s: s if (s["first"] > last and s["status"] == "idle") or s["errors"]
                                      else None)(page.evaluate(JS_CELLS)), timeout, f"all cells of {self.path} to run")
         assert not state["errors"], f"cells of {self.path} failed: {state['errors']}"
         self.state = state
@@ -113,7 +115,7 @@ class Session:
 
     def save_and_close(self) -> None:
         page = self.page
-        page.evaluate("() => window.jupyterapp.commands.execute('docmanager:save')")
+        page.evaluate("() => { window.jupyterapp.commands.execute('docmanager:save'); return true; }")
         _wait(page, lambda: not page.evaluate(JS_CELLS)["dirty"], 30, f"{self.path} to be saved")
         page.evaluate("() => window.jupyterapp.shell.currentWidget.close()")
         _dismiss_dialog(page)
