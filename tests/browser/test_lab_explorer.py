@@ -34,17 +34,18 @@ pytestmark = [pytest.mark.slow, pytest.mark.browser,
 # Console lines that are not errors of the page (Chromium's own, headless-only noise).
 BENIGN = ("favicon.ico", "Failed to load resource: the server responded with a status of 404 (Not Found)")
 
-JS_CELLS = """() => {
-  const nb = window.jupyterapp.shell.currentWidget;
+JS_CELLS = """(path) => {
+  const nb = Array.from(window.jupyterapp.shell.widgets('main')).find(w => w.context && w.context.path === path);
   if (!nb || !nb.content || !nb.content.widgets || !nb.sessionContext || !nb.sessionContext.session)
     return {ready: false};
+  if (window.jupyterapp.shell.currentWidget !== nb) window.jupyterapp.shell.activateById(nb.id);
   const cells = nb.content.widgets.filter(c => c.model.type === 'code');
   const kernel = nb.sessionContext.session.kernel;
   const errors = [];
   for (const c of cells) for (const o of c.model.outputs.toJSON())
     if (o.output_type === 'error') errors.push(o.ename + ': ' + o.evalue);
   return {ready: true, status: kernel ? kernel.status : 'none', n: cells.length, path: nb.context.path,
-          factory: nb.context.factoryName || '', dirty: nb.context.model.dirty,
+          dirty: nb.context.model.dirty, current: window.jupyterapp.shell.currentWidget === nb,
           done: cells.filter(c => c.model.executionCount !== null).length, errors,
           first: Math.min(...cells.map(c => c.model.executionCount === null ? -1 : c.model.executionCount)),
           last: Math.max(...cells.map(c => c.model.executionCount === null ? -1 : c.model.executionCount))};
@@ -94,29 +95,37 @@ class Session:
 
     def __init__(self, page, lab_server, path: str):
         self.page, self.path = page, path
-        page.goto(f"{lab_server['url']}/lab/tree/{path}?token={lab_server['token']}")
+        # ?reset: a fresh workspace, so an earlier test's tabs are not restored around this one
+        page.goto(f"{lab_server['url']}/lab/tree/{path}?reset&token={lab_server['token']}")
         _wait(page, lambda: page.evaluate("() => !!window.jupyterapp"), 60, "JupyterLab to load")
-        self.state = _wait(page, lambda: (lambda s: s if s.get("ready") and s["status"] == "idle" else None)(
-            page.evaluate(JS_CELLS)), 90, f"{path} to open as a notebook with its kernel")
+        self.state = _wait(page, lambda: (lambda s: s if s.get("ready") and s["status"] == "idle" and s["current"]
+                                          else None)(self.cells()), 90, f"{path} to open as a notebook with its kernel")
+
+    def cells(self) -> dict:
+        """The notebook's state (JS_CELLS), found by its path and made the current tab."""
+        return self.page.evaluate(JS_CELLS, self.path)
 
     def run_all(self, timeout: float) -> dict:
         """Run → Run All Cells (again in the same kernel when it ran before, as a person does after
         an edit); waits until every code cell has run in this round."""
         page, last = self.page, self.state["last"]
         page.evaluate("() => { window.jupyterapp.commands.execute('notebook:run-all-cells'); return true; }")
-        state = _wait(page, lambda: (lambda s: s if (s["first"] > last and s["status"] == "idle") or s["errors"]
-                                     else None)(page.evaluate(JS_CELLS)), timeout, f"all cells of {self.path} to run")
+        state = _wait(page, lambda: (lambda s: s if s.get("ready") and ((s["first"] > last and s["status"] == "idle")
+                                                                    or s["errors"]) else None)(self.cells()),
+                      timeout, f"all cells of {self.path} to run")
         assert not state["errors"], f"cells of {self.path} failed: {state['errors']}"
         self.state = state
         return state
 
     def cell_source(self, index: int, cell_type: str = "code", source: str | None = None) -> str:
+        assert self.cells()["current"]
         return self.page.evaluate(JS_CELL_SOURCE, {"type": cell_type, "index": index, "source": source})
 
     def save_and_close(self) -> None:
         page = self.page
         page.evaluate("() => { window.jupyterapp.commands.execute('docmanager:save'); return true; }")
-        _wait(page, lambda: not page.evaluate(JS_CELLS)["dirty"], 30, f"{self.path} to be saved")
+        assert self.cells()["current"]
+        _wait(page, lambda: not self.cells().get("dirty", True), 30, f"{self.path} to be saved")
         page.evaluate("() => window.jupyterapp.shell.currentWidget.close()")
         _dismiss_dialog(page)
         _wait(page, lambda: page.evaluate(
