@@ -45,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     spec = SequenceSpec.preset(DEMO_SCENE, "default", frames=args.frames, size=tuple(args.size))
     print(f"[demo] generating {DEMO_SCENE} ({args.size[0]}x{args.size[1]}, 9x9 views, {args.frames} frames) "
           f"in {seq_dir} (reused when up to date) ...")
-    generate_sequence(spec, seq_dir, progress=lambda i, n, s: print(f"[demo]   frame {i + 1}/{n} in {s:.1f} s"),
+    generate_sequence(spec, seq_dir, progress=lambda e: print(f"[demo]   {e.detail}") if e.stage == "render" else None,
                       replace_stale=True)  # a scratch folder: other settings are replaced
     print(format_info(describe(seq_dir)))
 

@@ -154,6 +154,15 @@ def progress(iterable=None, **kwargs):
     return tqdm(iterable, **kwargs)
 
 
+def run_progress(label: str):
+    """A progress callback for the package's long calls (`track_sequence(..., progress=...)`,
+    `run_bench`, `generate_sequence`): an ipywidgets bar with a label in Lab, nothing headless (the
+    events are kept: its `last` is the latest)."""
+    from .progress import WidgetProgress
+
+    return WidgetProgress(label, display_widget=is_interactive())
+
+
 def show(widget_or_figure) -> None:
     """Display a widget (or figure) when interactive; headless runs only save figures."""
     if widget_or_figure is not None and is_interactive():

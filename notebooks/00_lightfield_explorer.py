@@ -159,10 +159,8 @@ if run:
 else:
     scratch = out / "_tmp"
     write_procedural_sequence(scratch / "sequence", n_frames=4, scene=ProceduralScene(size=(96, 72), views=(5, 5)))
-    bar = nb.progress(total=4, desc="tracking (icp)")
     track_sequence(scratch / "sequence", scratch / "run", "icp", {}, overwrite=True,
-                   log=lambda line: bar.update(1) if line.startswith("frame") else None)
-    bar.close()
+                   progress=nb.run_progress("tracking (icp)"))
     run_dir = scratch / "run"
 view = RunView(run_dir)
 fig = tracking_viewer_figure(view)

@@ -80,7 +80,7 @@ def run_folder(mode):
 results = {}
 for mode in modes:
     method, folder = run_folder(mode)
-    r = track_sequence(sequence, folder, method, options, log=print if not smoke else None)
+    r = track_sequence(sequence, folder, method, options, log=print, progress=nb.run_progress(mode))
     results[mode] = r
     m = r.metrics
     print(f"{mode:>20}: ADD AUC {m['ADD_AUC']:.3f}  ADD-S AUC {m['ADDS_AUC']:.3f}  "

@@ -53,8 +53,8 @@ if smoke:
     tiny = {"points.source": "sensor", "gaussians.train.steps": 8, "refine.steps": 3,
             "gaussians.init.max_gaussians": 500}
     run_bench(suite_dir, ["lift", "lift-icp-only", "icp", "colored-icp"], bench_dir, "sensor",
-              options={"lift": tiny, "lift-icp-only": tiny})
-    run_bench(suite_dir, ["lift", "icp"], bench_dir, "gt", options={"lift": tiny})
+              options={"lift": tiny, "lift-icp-only": tiny}, progress=nb.run_progress("bench (sensor)"))
+    run_bench(suite_dir, ["lift", "icp"], bench_dir, "gt", options={"lift": tiny}, progress=nb.run_progress("bench (gt)"))
     qualitative_sequence = "slide"
 
 # %%

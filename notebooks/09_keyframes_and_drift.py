@@ -79,7 +79,8 @@ results = {}
 for s in sequences:
     for label, extra in settings.items():
         folder = Path(runs_dir) / ("f2f" if extra else "keyframes") / Path(s).name
-        r = track_sequence(s, folder, "lift", {**options, **extra}, restart_on_change=True)
+        r = track_sequence(s, folder, "lift", {**options, **extra}, restart_on_change=True,
+                           progress=nb.run_progress(f"{Path(s).name}: {label}"))
         frames = [json.loads(line) for line in (folder / "frames.jsonl").read_text().splitlines()]
         keyframes = [rec["frame"] for rec in frames if (rec.get("info") or {}).get("keyframe")]
         results[(Path(s).name, label)] = (r.metrics, keyframes)

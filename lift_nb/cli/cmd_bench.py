@@ -40,38 +40,32 @@ def engine_from_args(args):
 def run(args) -> int:
     from ..errors import LiftDataError
     from ..harness import default_method
-    from ..harness.bench import BenchFailed, find_sequences, run_bench
+    from ..harness.bench import BenchFailed, run_bench
     from .cmd_track import bench_options
-    from .progress import FrameLog, bar, say
+    from ..progress import TqdmProgress
 
     methods = [m.strip() for m in (args.methods or default_method()).split(",") if m.strip()]
     if not methods:
         raise LiftDataError("--methods is empty")
     seqs = [s.strip() for s in args.only.split(",")] if args.only else None
     engine = engine_from_args(args)
-    n_seq = len(seqs) if seqs else len(find_sequences(args.suite))
-    runs = bar(n_seq * len(methods), "bench", unit="run", quiet=args.quiet)
+    runs = TqdmProgress("bench", quiet=args.quiet)  # one line per run comes through log
 
-    def line(s: str) -> None:
-        say(s, runs)
-        if runs is not None and s.startswith("[bench]"):
-            runs.update(1)
-
-    track_log = None
+    track_progress = None
     if engine.kind == "serial":
-        def track_log(seq, method):
-            return FrameLog(f"  {method} {seq}", quiet=args.quiet, leave=False)
+        def track_progress(seq, method):
+            return TqdmProgress(f"  {method} {seq}", quiet=args.quiet, leave=False)
 
     failed = None
     try:
         res = run_bench(args.suite, methods, args.out, depth_source=args.depth_source, sequences=seqs,
-                        options=bench_options(methods, args), max_frames=args.max_frames, log=line,
-                        track_log=track_log, engine=engine, tables_only=args.tables_only)
+                        options=bench_options(methods, args), max_frames=args.max_frames,
+                        log=runs.write, progress=runs,
+                        track_progress=track_progress, engine=engine, tables_only=args.tables_only)
     except BenchFailed as exc:
         res, failed = exc.result, exc
     finally:
-        if runs is not None:
-            runs.close()
+        runs.close()
     print(res.markdown)
     print(f"wrote {res.md_path} and {res.csv_path}")
     if failed is not None:

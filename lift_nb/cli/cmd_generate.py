@@ -57,26 +57,22 @@ def run_generate(args) -> int:
     spec = SequenceSpec.preset(args.scene, args.preset, size=args.size, frames=args.frames, views=args.views,
                                seed=args.seed, baseline=args.baseline, y_spacing=args.y_spacing,
                                hidden=parse_frames(args.hide, "--hide") if args.hide else None)
-    from .progress import bar, say
+    from ..progress import TqdmProgress
+    from .progress import say
 
     t0 = time.perf_counter()
-    frames = bar(spec.frames, f"generate {spec.scene}", quiet=args.quiet)
-    if frames is not None:  # the set and room are built and the empty set rendered before frame 0
-        frames.set_postfix_str("building the set, rendering the background", refresh=True)
-
+    bars = TqdmProgress(f"generate {spec.scene}", quiet=args.quiet)  # a set-up spinner, then the frames
     made = []
 
-    def progress(i, n, sec):
-        made.append(i)
-        if frames is not None:
-            frames.set_postfix_str(f"last frame {sec:.1f} s", refresh=False)
-            frames.update(1)
+    def progress(event):
+        if event.stage == "render":
+            made.append(event.done)
+        bars(event)
 
     try:
         st = generate_sequence(spec, args.out, overwrite=args.overwrite, progress=progress)
     finally:
-        if frames is not None:
-            frames.close()
+        bars.close()
     sm = st["summary"]
     what = "wrote" if made else "already complete (reused; --overwrite regenerates):"
     by, bx = spec.spacing

@@ -85,21 +85,20 @@ def run(args) -> int:
         from ..io.results import read_poses
 
         init = read_poses(args.init_pose)[0]
-    from .progress import FrameLog
-
     from ..harness import make_method
+    from ..progress import TqdmProgress
     from .progress import bar
 
-    log = FrameLog(f"{args.method} {Path(args.seq).name}", quiet=args.quiet)
+    bars = TqdmProgress(f"{args.method} {Path(args.seq).name}", quiet=args.quiet)
     method = make_method(args.method, method_options(args.method, args))
     if args.verbose and not args.quiet and hasattr(method, "step_bar"):
         method.step_bar = lambda desc, total: bar(total, desc, unit="step", leave=False, position=1)
     try:
         res = track_sequence(args.seq, args.out, method,
                              depth_source=args.depth_source, init_pose=init, max_frames=args.max_frames,
-                             overwrite=args.overwrite, log=log)
+                             overwrite=args.overwrite, log=bars.write, progress=bars)
     finally:
-        log.close()
+        bars.close()
     done = len(res.records)
     print(f"{args.method}: {done} frames logged ({res.computed} computed now) in {res.out}")
     if res.metrics is not None:

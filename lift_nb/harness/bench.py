@@ -134,12 +134,13 @@ def _one_line(text: str, limit: int = 300) -> str:
 
 
 def bench_run(seq: str, run_dir: str, method: str, options: dict | None, depth_source: str,
-              max_frames: int | None, log=None) -> dict:
+              max_frames: int | None, log=None, progress=None) -> dict:
     """One bench task: track_sequence of one method on one sequence into its run folder (resumes an
     interrupted run, reuses a finished one). What it returns is small, so a worker sends it back cheaply."""
     from .run import track_sequence
 
-    res = track_sequence(seq, run_dir, method, options, depth_source=depth_source, max_frames=max_frames, log=log)
+    res = track_sequence(seq, run_dir, method, options, depth_source=depth_source, max_frames=max_frames, log=log,
+                         progress=progress)
     return {"metrics": res.metrics, "computed": res.computed, "untracked": list(res.untracked),
             "complete": res.complete}
 
@@ -170,13 +171,15 @@ def run_is_finished(seq, run_dir, method: str, options: dict | None, depth_sourc
 
 def run_bench(suite_dir, methods: list[str], out, depth_source: str = "sensor", sequences: list[str] | None = None,
               options: dict | None = None, max_frames: int | None = None, note: str = "", log=None,
-              track_log=None, engine: Engine | None = None, raise_on_failure: bool = True,
-              tables_only: bool = False) -> BenchResult:
+              track_progress=None, engine: Engine | None = None, raise_on_failure: bool = True,
+              tables_only: bool = False, progress=None) -> BenchResult:
     """Run (or resume) every method on every sequence and write the tables (see the module docstring).
 
-    log: optional callable(str) for one line per run (and one about the engine); track_log: optional
-    callable(sequence name, method) giving the `log` of that run's track_sequence (e.g. a progress
-    bar), which is closed afterwards when it has a close() (serial runs only: a worker has no console).
+    log: optional callable(str) for one line per run (and one about the engine). progress: optional
+    lift_nb.progress callback, a "bench" event as each run ends (its detail that line). track_progress:
+    optional callable(sequence name, method) giving the progress callback of that run's track_sequence
+    (e.g. a frame bar; its `write`, when it has one, takes the run's messages), closed afterwards when
+    it has a close() (serial runs only: a worker has no console).
     engine: where the runs go (default: serial, in this process). raise_on_failure: raise BenchFailed
     after writing the tables when a run failed (else the failures are in the result's `failed`).
     tables_only: compute nothing; tabulate the runs that are finished (e.g. while a long bench is
@@ -205,19 +208,27 @@ def run_bench(suite_dir, methods: list[str], out, depth_source: str = "sensor", 
 
     here = f"{socket.gethostname()}:{os.getpid()}"
 
+    from ..progress import emit
+
+    finished = []
+
     def report(o: Outcome) -> None:
+        finished.append(o.key)
         seq, method = where[o.key]
+        line = _report_line(o, seq, method)
+        say(line)
+        emit(progress, "bench", len(finished), len(tasks), line)
+
+    def _report_line(o: Outcome, seq: str, method: str) -> str:
         on = f" on {o.where}" if o.where and o.where != here else ""  # a worker's host:pid
         if not o.ok:
-            say(f"[bench] {seq} / {method}: FAILED after {o.seconds:.1f} s{on}: {_one_line(o.error)}")
-            return
+            return f"[bench] {seq} / {method}: FAILED after {o.seconds:.1f} s{on}: {_one_line(o.error)}"
         res = o.value
         if res["metrics"] is None:
-            say(f"[bench] {seq} / {method}: no metrics (incomplete run or no ground truth)")
-            return
+            return f"[bench] {seq} / {method}: no metrics (incomplete run or no ground truth)"
         lost = f"; {len(res['untracked'])} frames NOT TRACKED: {res['untracked']}" if res["untracked"] else ""
-        say(f"[bench] {seq} / {method}: ADD AUC {res['metrics']['ADD_AUC']:.3f} "
-            f"({res['computed']} frames computed, {o.seconds:.1f} s{on}{lost})")
+        return (f"[bench] {seq} / {method}: ADD AUC {res['metrics']['ADD_AUC']:.3f} "
+                f"({res['computed']} frames computed, {o.seconds:.1f} s{on}{lost})")
 
     outcomes: dict[str, Outcome] = {}
 
@@ -245,12 +256,12 @@ def run_bench(suite_dir, methods: list[str], out, depth_source: str = "sensor", 
     elif engine.kind == "serial":
         for t in tasks:
             seq, method = where[t.key]
-            tlog = track_log(seq, method) if track_log is not None else None
+            tp = track_progress(seq, method) if track_progress is not None else None
             try:
-                o = call(t.fn, t.args, {"log": tlog}, engine.task_threads, t.key)
+                o = call(t.fn, t.args, {"log": getattr(tp, "write", None), "progress": tp}, engine.task_threads, t.key)
             finally:
-                if hasattr(tlog, "close"):
-                    tlog.close()
+                if hasattr(tp, "close"):
+                    tp.close()
             outcomes[t.key] = o
             report(o)
     else:

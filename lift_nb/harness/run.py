@@ -146,7 +146,8 @@ def _drop_states(out: Path, keep: int | None) -> None:
 
 def track_sequence(seq_path, out, method: str | Method = "icp", options: dict | None = None,
                    depth_source: str = "sensor", init_pose: np.ndarray | None = None, max_frames: int | None = None,
-                   overwrite: bool = False, restart_on_change: bool = False, log=None) -> RunResult:
+                   overwrite: bool = False, restart_on_change: bool = False, log=None,
+                   progress=None) -> RunResult:
     """Track a LiFT sequence with a registered method (see the module docstring).
 
     Args:
@@ -160,7 +161,9 @@ def track_sequence(seq_path, out, method: str | Method = "icp", options: dict | 
         restart_on_change: discard an existing run only when its settings differ (e.g. a scratch
             folder such as the demo's, after the method gained an option); a finished run with the
             same settings is still reused. Without it (and without overwrite) other settings raise.
-        log: optional callable(str) for progress lines.
+        log: optional callable(str) for the run's messages (resumes, repairs, frames not tracked).
+        progress: optional lift_nb.progress callback: a "set-up" event, then a "track" event per
+            frame (its detail the frame's line; with a callback, frame lines are not also logged).
 
     Raises:
         LiftDataError: bad input, a bad `out`, another writer holding `out`, or other settings there.
@@ -180,12 +183,18 @@ def track_sequence(seq_path, out, method: str | Method = "icp", options: dict | 
     out = prepare_run_folder(out)
     with RunLock(out):
         return _track_locked(seq, out, m, depth_source, init_pose, max_frames, overwrite, restart_on_change,
-                             log or (lambda s: None))
+                             log or (lambda s: None), progress)
 
 
 def _track_locked(seq, out: Path, m: Method, depth_source: str, init_pose, max_frames, overwrite: bool,
-                  restart_on_change: bool, say) -> RunResult:
+                  restart_on_change: bool, say, progress=None) -> RunResult:
     from ..io.results import FrameLog, settings_hash, to_json_data, write_json
+    from ..progress import emit
+
+    def frame_line(line: str, done: int, notable: bool = False) -> None:
+        emit(progress, "track", done, n, line, notable)
+        if progress is None:
+            say(line)
 
     settings = _settings(m, seq, depth_source)
     digest = settings_hash(settings)
@@ -257,6 +266,7 @@ def _track_locked(seq, out: Path, m: Method, depth_source: str, init_pose, max_f
     try:  # Ctrl-C ends with one line saying where (the CLI prints it); the state on disk resumes
         if k < stop:
             # a depth PNG or a pose in another unit is plausible on its own: compare them with the light field
+            emit(progress, "set-up", 0, None, f"checking {seq.root.name} (depth, poses, scale)")
             seq.check_scales(0, sources=(depth_source,) if with_depth else ())
             if k == 0:
                 fr, t_load = load(0)
@@ -275,13 +285,14 @@ def _track_locked(seq, out: Path, m: Method, depth_source: str, init_pose, max_f
                 records.append(rec)
                 computed += 1
                 k = 1
-                say(f"frame 0/{n}: init in {dt:.2f} s")
+                frame_line(f"frame 0/{n}: init in {dt:.2f} s", 1)
             else:
                 how = _resume(out, m, load(k - 1)[0], records[-1])
                 resumes.append({"after_frame": k - 1, "how": how, "time": time.time()})
                 write_json(run_json, {**settings, "settings_hash": digest, "state": "running", "updated": time.time(),
                                       "resumes": resumes}, "run.json")
                 say(f"resuming after frame {k - 1} ({how})")
+                emit(progress, "track", k, n, f"resumed after frame {k - 1}")
             for i in range(k, stop):
                 fr, t_load = load(i)
                 t0, c0 = time.perf_counter(), time.process_time()
@@ -299,8 +310,9 @@ def _track_locked(seq, out: Path, m: Method, depth_source: str, init_pose, max_f
                 computed += 1
                 why = untracked_reasons(info)
                 flags = [f for f in (info or {}).get("flags") or [] if f not in why]
-                say(f"frame {i}/{n}: {dt:.2f} s" + (f"  NOT TRACKED ({', '.join(why)}): kept the prediction" if why else "")
-                    + (f"  flags: {', '.join(map(str, flags))}" if flags else ""))
+                frame_line(f"frame {i}/{n}: {dt:.2f} s" + (f"  NOT TRACKED ({', '.join(why)}): kept the prediction"
+                                                           if why else "")
+                           + (f"  flags: {', '.join(map(str, flags))}" if flags else ""), i + 1, bool(why or flags))
     except KeyboardInterrupt:
         saved = f"frames 0-{len(records) - 1} are saved in {out}" if records else "no frame was saved yet"
         raise Interrupted(f"at frame {len(records)} of {n} ({saved})") from None

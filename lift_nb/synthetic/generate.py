@@ -325,7 +325,8 @@ def generate_sequence(spec: SequenceSpec, out: str | Path, overwrite: bool = Fal
     interrupted generation of the same spec is redone.
 
     Args:
-        progress: optional callable(frame_index, n_frames, seconds) called after each frame.
+        progress: optional lift_nb.progress callback: "set-up" events while the set is built and its
+            background rendered, then a "render" event after each frame.
     """
     from ..io.lift_sequence import LiftSequenceWriter
     from .objects import make_object
@@ -334,11 +335,15 @@ def generate_sequence(spec: SequenceSpec, out: str | Path, overwrite: bool = Fal
     if not overwrite and _is_complete(out, spec):
         return json.loads((out / "generation.json").read_text())
     _clear_output(out, spec, overwrite, replace_stale)
+    from ..progress import emit
+
     obj_name, material, motion = parse_scene(spec.scene)
+    emit(progress, "set-up", 0, None, "building the set")
     t_start = time.perf_counter()
     c_start = time.process_time()
     renderer, sensor = _CACHE.get(spec, CAMERA_TARGETS.get(motion, CAMERA_TARGET))
     t_bg0 = time.perf_counter()
+    emit(progress, "set-up", 0, None, "rendering the empty set")
     renderer.background()
     t_background = time.perf_counter() - t_bg0
     obj = make_object(obj_name, material, np.random.default_rng([spec.seed, _OBJECT_SEEDS[obj_name]]))
@@ -369,8 +374,7 @@ def generate_sequence(spec: SequenceSpec, out: str | Path, overwrite: bool = Fal
         t3 = time.perf_counter()
         frames.append(_frame_stats(i, lf, meas["depth"], base_to_cam @ P, renderer.size,
                                    {"render_s": t1 - t0, "sensor_s": t2 - t1, "write_s": t3 - t2}))
-        if progress is not None:
-            progress(i, len(poses), t3 - t0)
+        emit(progress, "render", i + 1, len(poses), f"frame {i}/{len(poses)} in {t3 - t0:.1f} s")
     stats = {
         "spec": spec.key(),
         "wall_s": time.perf_counter() - t_start,

@@ -49,9 +49,9 @@ def _one(job) -> tuple[str, dict, bool]:
         print(f"[suite] {name}: {spec.size[0]}x{spec.size[1]}, {spec.views[0]}x{spec.views[1]} views, "
               f"{spec.frames} frames{' (already complete)' if reused else ''}", flush=True)
 
-    def progress(i, n, sec):
-        if not quiet:
-            print(f"[suite]   {name} frame {i + 1}/{n} in {sec:.1f} s", flush=True)
+    def progress(event):
+        if not quiet and event.stage == "render":
+            print(f"[suite]   {name} {event.detail}", flush=True)
 
     # the suite's folder is regenerated when the spec or the generator changed (replace_stale)
     st = generate_sequence(spec, Path(out) / name, overwrite=overwrite, progress=progress, replace_stale=True)

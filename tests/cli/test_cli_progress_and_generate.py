@@ -1,5 +1,5 @@
 """`lift generate` never leaves a stale sequence behind; the long commands show tqdm bars on stderr
-(with an ETA) that --quiet turns off."""
+(with an ETA) that --quiet turns off, driven by progress events (lift_nb.progress), not by their log lines."""
 
 from __future__ import annotations
 
@@ -85,20 +85,59 @@ def test_generate_bench_and_reports_have_bars(tiny_sequence, tmp_path):
     assert bq.returncode == 0 and bq.stderr.strip() == ""
 
 
-def test_frame_log_feeds_the_bar(capsys):
-    from lift_nb.cli.progress import FrameLog
+def test_events_drive_the_bars(capsys):
+    """TqdmProgress from events alone: a set-up spinner, then a counted bar that starts when its stage
+    does (so set-up time is not in the ETA), notable details printed above it, the rest hidden."""
+    from lift_nb.progress import Progress, TqdmProgress
 
-    log = FrameLog("t")
-    log("frame 0/3: init in 0.10 s")
-    log("frame 1/3: 0.20 s")
-    log("frame 2/3: 0.20 s  NOT TRACKED (too_few_points): kept the prediction")
-    log("something else")
-    assert log.bar.n == 3 and log.bar.total == 3
-    log.close()
+    bars = TqdmProgress("t")
+    bars(Progress("set-up", 0, None, "building the set"))
+    assert bars.stage == "set-up" and bars.bar.total is None
+    bars(Progress("track", 1, 3, "frame 0/3: init in 0.10 s"))
+    spinner_gone, track_bar = bars.stage == "track", bars.bar
+    bars(Progress("track", 2, 3, "frame 1/3: 0.20 s"))
+    bars(Progress("track", 3, 3, "frame 2/3: 0.20 s  NOT TRACKED (too_few_points): kept the prediction", True))
+    assert spinner_gone and bars.bar is track_bar and track_bar.n == 3 and track_bar.total == 3
+    bars.write("something else")
+    bars.close()
     out = capsys.readouterr().out
     assert "NOT TRACKED" in out and "something else" in out and "frame 1/3" not in out
-    quiet = FrameLog("t", quiet=True)
-    quiet("frame 0/3: init")
-    quiet("frame 1/3: 0.2 s  flags: x")
+    quiet = TqdmProgress("t", quiet=True)
+    quiet(Progress("track", 1, 3, "frame 0/3: init"))
+    quiet(Progress("track", 2, 3, "frame 1/3: 0.2 s  flags: x", True))
     assert quiet.bar is None
     assert capsys.readouterr().out.strip() == "frame 1/3: 0.2 s  flags: x"
+
+
+def test_the_run_loop_and_the_generator_report_events(tiny_sequence, tmp_path):
+    """track_sequence: a set-up event, then one track event per frame counting up to n (a resume
+    starts the count where it stopped); generate_sequence: set-up events before every render event."""
+    from lift_nb.harness import track_sequence
+    from lift_nb.synthetic import SequenceSpec, generate_sequence
+
+    events, lines = [], []
+    track_sequence(tiny_sequence, tmp_path / "run", "icp", max_frames=2, log=lines.append, progress=events.append)
+    assert events[0].stage == "set-up" and events[0].total is None
+    assert [(e.stage, e.done, e.total) for e in events[1:]] == [("track", 1, 3), ("track", 2, 3)]
+    assert not any(ln.startswith("frame ") for ln in lines)  # frames come as events, not log lines
+    events.clear()
+    track_sequence(tiny_sequence, tmp_path / "run", "icp", log=lines.append, progress=events.append)
+    assert [(e.stage, e.done) for e in events if e.stage == "track"] == [("track", 2), ("track", 3)]
+    events.clear()
+    spec = SequenceSpec.preset("box_diffuse_slide", size=(32, 24), frames=2, views=(1, 1))
+    generate_sequence(spec, tmp_path / "g", progress=events.append)
+    stages = [e.stage for e in events]
+    assert stages[0] == "set-up" and set(stages[: stages.index("render")]) == {"set-up"}
+    assert [(e.done, e.total) for e in events if e.stage == "render"] == [(1, 2), (2, 2)]
+
+
+def test_a_notebook_progress_widget_follows_the_events():
+    from lift_nb.progress import Progress, WidgetProgress
+
+    w = WidgetProgress("tracking", display_widget=True)
+    w(Progress("set-up", 0, None, "opening"))
+    assert w.bar.bar_style == "info" and "opening" in w.text.value
+    w(Progress("track", 2, 5, "frame 1/5: 0.3 s"))
+    assert (w.bar.value, w.bar.max) == (2, 5) and "2/5" in w.text.value
+    w(Progress("track", 5, 5))
+    assert w.bar.bar_style == "success"
