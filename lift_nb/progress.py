@@ -62,12 +62,12 @@ class TqdmProgress:
 
         self.close()
         counted = event.total is not None
-        desc = self.label if counted and event.stage in ("track", "render", "bench") else \
+        self.desc = self.label if counted and event.stage in ("track", "render", "bench") else \
             f"{self.label} · {event.stage}"
-        self.bar = tqdm(total=event.total, desc=desc, unit="frame" if event.stage != "bench" else "task",
+        self.bar = tqdm(total=event.total, desc=self.desc, unit="run" if event.stage == "bench" else "frame",
                         file=sys.stderr, dynamic_ncols=True, leave=self.leave and counted,
                         mininterval=0.5 if sys.stderr.isatty() else 5.0,
-                        bar_format=None if counted else "{desc}: {postfix} [{elapsed}]")
+                        bar_format=None if counted else "{desc} [{elapsed}]")
         self.stage = event.stage
 
     def __call__(self, event: Progress) -> None:
@@ -77,8 +77,8 @@ class TqdmProgress:
             if event.total is not None:
                 self.bar.total = event.total
                 self.bar.update(event.done - self.bar.n)
-            elif event.detail:
-                self.bar.set_postfix_str(event.detail, refresh=True)
+            elif event.detail:  # a spinner: its label says what is being done
+                self.bar.set_description_str(f"{self.desc}: {event.detail}", refresh=True)
         if event.total is not None and event.detail and (event.notable or self.echo):
             self.write(event.detail)
 

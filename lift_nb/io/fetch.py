@@ -93,7 +93,7 @@ def _download(remote: RemoteFile, part: Path, timeout: float) -> None:
 def fetch(name: str, dest: str | Path = "data/real", mirror: str | None = None, timeout: float = 60.0,
           log=print) -> Path:
     """Download dataset `name` into `dest`/`name`, verified file by file, then checked as a light field.
-    Returns the folder. Already there: checked again, nothing downloaded."""
+    Returns the folder. Already there (a completed fetch): returned as it is, nothing downloaded."""
     from .. import load_lightfield
 
     files = dataset_files(name, mirror)
