@@ -55,7 +55,7 @@ class TqdmProgress:
 
     def __init__(self, label: str, quiet: bool = False, echo: bool = False, leave: bool = True):
         self.label, self.quiet, self.echo, self.leave = label, quiet, echo, leave
-        self.stage, self.bar = None, None
+        self.stage, self.bar, self.desc = None, None, label
 
     def _open(self, event: Progress) -> None:
         from tqdm import tqdm

@@ -31,7 +31,13 @@ def _defaults(nb_path: Path) -> dict:
 
 def test_the_notebooks_are_their_sources():
     """The committed notebooks are notebooks/NN_name.py, none is an .ipynb (nothing to drift)."""
-    assert len(NOTEBOOKS) == 10 and all(p.suffix == ".py" for p in NOTEBOOKS)
+    import subprocess
+
+    tracked = subprocess.run(["git", "ls-files", "notebooks"], cwd=REPO, capture_output=True, text=True,
+                             check=True).stdout.split()
+    assert NOTEBOOKS and all(p.suffix == ".py" for p in NOTEBOOKS)
+    assert not [t for t in tracked if t.endswith(".ipynb")], "an .ipynb is committed under notebooks/"
+    assert sorted(f"notebooks/{p.name}" for p in NOTEBOOKS) == sorted(t for t in tracked if t.endswith(".py"))
 
 
 @pytest.mark.parametrize("nb_path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])

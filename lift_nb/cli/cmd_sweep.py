@@ -6,7 +6,7 @@ a papermill parameter sweep of one notebook over a grid, each point a task of li
 
 The parameters of a point: reports/params/<notebook>.yaml (as `lift reports`), `smoke`, the --set
 values, then the point's grid values (each value read as YAML: 3 is a number, true a boolean). Each
-point runs into its own folder OUT/<key>=<value>__.../ (default OUT: reports/sweeps/<notebook>/): the
+point runs into its own folder OUT/<key>=<value>__.../ (default OUT: runs/sweeps/<notebook>/, git-ignored): the
 executed notebook, what the notebook wrote to its out_dir, and sweep.json (its parameters). It is
 built in .<name>.running/ and moved there only when the notebook succeeded; a failed point keeps its
 executed copy (with the failing cell) in .<name>.failed/ and does not stop the others. A rerun skips
@@ -121,7 +121,7 @@ def run_sweep(notebook, grid: list[tuple[str, list]], out=None, fixed: dict | No
     base = load_params(params_dir or ROOT / "reports" / "params", nb.stem)
     base["smoke"] = bool(smoke)
     base.update(fixed or {})
-    out = Path(out) if out is not None else ROOT / "reports" / "sweeps" / nb.stem
+    out = Path(out) if out is not None else ROOT / "runs" / "sweeps" / nb.stem
     out = (out if out.is_absolute() else Path.cwd() / out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     points = grid_points(grid)
@@ -232,7 +232,7 @@ def register(sub) -> None:
     p.add_argument("--grid", action="append", metavar="KEY=V1,V2", help="a parameter and its values (repeatable)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="a parameter for every point (repeatable)")
     p.add_argument("--smoke", action="store_true", help="the notebook's tiny-data mode (smoke = True)")
-    p.add_argument("--out", default=None, help="output folder (default reports/sweeps/<notebook>/)")
+    p.add_argument("--out", default=None, help="output folder (default runs/sweeps/<notebook>/)")
     p.add_argument("--timeout", type=int, default=3600, help="seconds one cell may run (default 3600)")
     add_quiet_argument(p)
     add_engine_arguments(p)

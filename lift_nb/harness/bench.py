@@ -169,6 +169,19 @@ def run_is_finished(seq, run_dir, method: str, options: dict | None, depth_sourc
     return info.get("settings_hash") == digest
 
 
+def _run_line(o: Outcome, seq: str, method: str, here: str) -> str:
+    """The one line a finished bench run gets ("[bench] SEQ / METHOD: ADD AUC ...")."""
+    on = f" on {o.where}" if o.where and o.where != here else ""  # a worker's host:pid
+    if not o.ok:
+        return f"[bench] {seq} / {method}: FAILED after {o.seconds:.1f} s{on}: {_one_line(o.error)}"
+    res = o.value
+    if res["metrics"] is None:
+        return f"[bench] {seq} / {method}: no metrics (incomplete run or no ground truth)"
+    lost = f"; {len(res['untracked'])} frames NOT TRACKED: {res['untracked']}" if res["untracked"] else ""
+    return (f"[bench] {seq} / {method}: ADD AUC {res['metrics']['ADD_AUC']:.3f} "
+            f"({res['computed']} frames computed, {o.seconds:.1f} s{on}{lost})")
+
+
 def run_bench(suite_dir, methods: list[str], out, depth_source: str = "sensor", sequences: list[str] | None = None,
               options: dict | None = None, max_frames: int | None = None, note: str = "", log=None,
               track_progress=None, engine: Engine | None = None, raise_on_failure: bool = True,
@@ -185,6 +198,7 @@ def run_bench(suite_dir, methods: list[str], out, depth_source: str = "sensor", 
     tables_only: compute nothing; tabulate the runs that are finished (e.g. while a long bench is
     still going) and list the others, left out, in the table's note.
     The suite, the sequence names and the method names are checked first (LiftDataError)."""
+    from ..progress import emit
     from . import get_method
 
     say = log or (lambda s: None)
@@ -208,27 +222,13 @@ def run_bench(suite_dir, methods: list[str], out, depth_source: str = "sensor", 
 
     here = f"{socket.gethostname()}:{os.getpid()}"
 
-    from ..progress import emit
-
     finished = []
 
     def report(o: Outcome) -> None:
         finished.append(o.key)
-        seq, method = where[o.key]
-        line = _report_line(o, seq, method)
+        line = _run_line(o, *where[o.key], here)
         say(line)
         emit(progress, "bench", len(finished), len(tasks), line)
-
-    def _report_line(o: Outcome, seq: str, method: str) -> str:
-        on = f" on {o.where}" if o.where and o.where != here else ""  # a worker's host:pid
-        if not o.ok:
-            return f"[bench] {seq} / {method}: FAILED after {o.seconds:.1f} s{on}: {_one_line(o.error)}"
-        res = o.value
-        if res["metrics"] is None:
-            return f"[bench] {seq} / {method}: no metrics (incomplete run or no ground truth)"
-        lost = f"; {len(res['untracked'])} frames NOT TRACKED: {res['untracked']}" if res["untracked"] else ""
-        return (f"[bench] {seq} / {method}: ADD AUC {res['metrics']['ADD_AUC']:.3f} "
-                f"({res['computed']} frames computed, {o.seconds:.1f} s{on}{lost})")
 
     outcomes: dict[str, Outcome] = {}
 

@@ -90,7 +90,7 @@ def _read_checked(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray 
     return V, T, colors
 
 
-# A mesh is read whole (Open3D) to score ADD on its vertices: larger ones are refused before any
+# A mesh is read whole to score ADD on its vertices: larger ones are refused before any
 # allocation (100 M vertices would be 2.4 GB of float64 alone; the suite's meshes have < 10 k).
 MAX_MESH_VERTICES = 20_000_000
 
