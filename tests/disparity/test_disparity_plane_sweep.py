@@ -27,6 +27,15 @@ def test_views_cross_and_no_aggregation_still_work(make_plane):
         assert abs(np.median(r.disparity[6:-6, 6:-6]) + 0.8) < 0.02
 
 
+@pytest.mark.parametrize("rows_cols", [(3, 3), (3, 5)])
+def test_a_light_field_smaller_than_the_view_stride_uses_every_view(make_plane, rows_cols):
+    """At the default stride 2 a 3×3 rig would keep only the centre; the sweep then compares every view
+    (a 3×3 capture is a valid light field, not an error) and still finds the plane."""
+    S, T = rows_cols
+    r = plane_sweep_disparity(make_plane(0.9, S=S, T=T), PlaneSweepConfig(view_stride=2))
+    assert abs(np.median(r.disparity[6:-6, 6:-6]) - 0.9) < 0.02
+
+
 def test_occluding_square_boundary_with_halves(make_plane_views):
     """A nearer square pasted over a plane: 'halves' keeps the background right next to the square."""
     S = T = 9
