@@ -277,6 +277,18 @@ def _thread_env(engine: Engine) -> dict:
     return {var: str(n) for var in THREAD_VARS}
 
 
+def worker_environment(threads: int = 1) -> dict[str, str]:
+    """The environment a `dask worker` of ours starts with (a Slurm job exports it; the loopback
+    cluster sets it; export it yourself before `dask worker` on your machines, README "On a
+    cluster"): the thread variables at `threads`; glibc's own malloc thresholds at their ceiling,
+    which an exported value makes win over the nanny's MALLOC_TRIM_THRESHOLD_=65536 (that value
+    turns off the dynamic mmap threshold: measured 25x the page faults, +10 % CPU on a lift run);
+    and the workers' statistical profiler off (a task is one long call). reports/engine.md measures
+    workers started with it against workers started with Dask's defaults, on the same runs."""
+    return {**{var: str(threads) for var in THREAD_VARS}, "MALLOC_TRIM_THRESHOLD_": str(64 << 20),
+            "MALLOC_MMAP_THRESHOLD_": str(32 << 20), "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "False"}
+
+
 def local_cluster(engine: Engine):
     """A LocalCluster of single-threaded worker processes (no dashboard: no port to clash on a shared machine)."""
     import logging
@@ -302,10 +314,6 @@ def slurm_cluster(engine: Engine):
     if not cfg.get("memory"):
         kw["memory"] = "8GiB"
     prologue = list(cfg.get("job-script-prologue") or [])
-    # The nanny would set MALLOC_TRIM_THRESHOLD_=65536 (see open_client); an exported value wins, and
-    # with the mmap threshold these are glibc's own dynamic thresholds at their ceiling.
-    # The workers' profiler off too (open_client), through dask's environment configuration.
-    extra = {"MALLOC_TRIM_THRESHOLD_": str(64 << 20), "MALLOC_MMAP_THRESHOLD_": str(32 << 20),
-             "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "False"}
-    kw["job_script_prologue"] = prologue + [f"export {k}={v}" for k, v in {**_thread_env(engine), **extra}.items()]
+    env = worker_environment(engine.task_threads or 1)
+    kw["job_script_prologue"] = prologue + [f"export {k}={v}" for k, v in env.items()]
     return SLURMCluster(**kw)

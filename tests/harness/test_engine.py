@@ -158,6 +158,74 @@ def test_lift_bench_joins_a_running_cluster(suite, tmp_path, capsys):
     assert (out / "runs" / "gt" / "cv-odometry" / "slide" / "poses.npy").is_file()
 
 
+def _same_run(a, b):
+    for name in ("poses.npy", "poses.txt"):
+        assert (a / name).read_bytes() == (b / name).read_bytes(), (a, name)
+    assert _metrics(a / "metrics.json") == _metrics(b / "metrics.json")
+    fa = [json.loads(ln)["pose"] for ln in (a / "frames.jsonl").read_text().splitlines()]
+    assert fa == [json.loads(ln)["pose"] for ln in (b / "frames.jsonl").read_text().splitlines()]
+
+
+def test_lift_bench_on_a_dask_scheduler_and_two_dask_worker_processes_equals_the_serial_run(suite, tmp_path):
+    """The multi-machine path for real, on loopback: `dask scheduler` and two `dask worker` processes
+    started from the command line, `lift bench --scheduler FILE` run as a user runs it (a subprocess),
+    and every run (lift and a peer) equal to the serial run bit for bit."""
+    import subprocess
+    import sys
+
+    from lift_nb.harness.loopback import loopback_cluster
+
+    serial, dist = tmp_path / "serial", tmp_path / "cluster_out"
+    run_bench(suite, ["lift", "icp"], serial, depth_source="gt", sequences=["slide", "depth"])
+    with loopback_cluster(2, tmp_path / "cluster") as cluster:
+        assert cluster.address.startswith("tcp://127.0.0.1:") and len(set(cluster.worker_pids)) == 2
+        r = subprocess.run([sys.executable, "-m", "lift_nb", "bench", str(suite), "--methods", "lift,icp",
+                            "--only", "slide,depth", "--depth-source", "gt", "--out", str(dist),
+                            "--scheduler", str(cluster.scheduler_file), "--quiet"],
+                           capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    lines = r.stdout.splitlines()
+    assert any(f"[engine] the Dask cluster at {cluster.scheduler_file}" in s and "2 worker(s)" in s for s in lines)
+    ran = [s for s in lines if s.startswith("[bench]")]
+    assert len(ran) == 4 and all("ADD AUC" in s for s in ran)
+    assert {int(re.search(r" s on [^:]+:(\d+)", s).group(1)) for s in ran} <= set(cluster.worker_pids)
+    for method in ("lift", "icp"):
+        for seq in ("slide", "depth"):
+            _same_run(serial / "runs" / "gt" / method / seq, dist / "runs" / "gt" / method / seq)
+    assert _csv(serial / "bench_gt.csv") == _csv(dist / "bench_gt.csv")
+
+
+def test_lift_worker_joins_a_scheduler_with_the_worker_environment(tmp_path, capsys):
+    """`lift worker FILE` becomes a `dask worker` that joins the scheduler with one thread and the
+    environment of engine.worker_environment; a missing scheduler file is one line."""
+    import subprocess
+    import sys
+
+    from distributed import Client
+
+    from lift_nb.cli import main
+    from lift_nb.harness.engine import worker_environment
+    from lift_nb.harness.loopback import loopback_cluster
+
+    with loopback_cluster(0, tmp_path / "cluster") as cluster:
+        proc = subprocess.Popen([sys.executable, "-m", "lift_nb", "worker", str(cluster.scheduler_file)],
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        try:
+            with Client(cluster.address, timeout="30s") as client:
+                client.wait_for_workers(1, timeout=120)
+                info = client.scheduler_info(n_workers=-1)["workers"]
+                seen = client.run(lambda: {k: os.environ.get(k) for k in worker_environment(1)})
+        finally:
+            proc.terminate()
+            out = proc.communicate(timeout=60)[0]
+    assert [w["nthreads"] for w in info.values()] == [1]
+    assert list(seen.values()) == [worker_environment(1)]
+    assert out.splitlines()[0].startswith("lift worker: dask worker --scheduler-file ")
+    assert main(["worker", str(tmp_path / "nowhere.json")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "nowhere.json: no such scheduler file" in err[0]
+
+
 def test_tables_only_tabulates_the_finished_runs_and_computes_nothing(suite, tmp_path, capsys):
     from lift_nb.cli import main
 
