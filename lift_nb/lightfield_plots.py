@@ -3,9 +3,9 @@
 Beside `lightfield.py`, whose `LightField` they draw. Pure functions first (:func:`refocus`,
 :func:`epi_slope_disparity`, :func:`scene_points`), then static matplotlib figures (saved by headless
 runs), then the ipywidgets explorers for JupyterLab (subviews, EPIs picked by row/column or by a
-click, synthetic refocus with an aperture, a 3D view of the point cloud). Widget images are PNGs
-drawn off screen (matplotlib's Agg canvas, pyvista's off-screen renderer), so they never depend on
-the notebook's matplotlib backend.
+click, synthetic refocus with an aperture). Widget images are PNGs drawn off screen (matplotlib's
+Agg canvas), so they never depend on the notebook's matplotlib backend. The 3D view of
+:func:`scene_points` is a :class:`lift_nb.view3d.View3D`.
 """
 
 from __future__ import annotations
@@ -324,58 +324,6 @@ def image_figure(image: np.ndarray, title: str = ""):
     return fig
 
 
-def point_cloud_image(points: np.ndarray, colours: np.ndarray, azimuth: float = 30.0, elevation: float = 20.0,
-                      size: tuple[int, int] = (560, 420), point_size: float = 3.0) -> tuple[np.ndarray, str]:
-    """A 3D view of a coloured point cloud (camera frame, metres) as an (H, W, 3) uint8 image.
-
-    pyvista renders it off screen (EGL, no display) when that works, else matplotlib's 3D scatter.
-    The view orbits the cloud's centre: azimuth about the camera's vertical axis, elevation above
-    the horizon; azimuth = elevation = 0 looks from the rig.
-
-    Returns:
-        (image, "pyvista" or "matplotlib").
-    """
-    pts = np.asarray(points, dtype=np.float64) * np.array([1.0, -1.0, -1.0])  # OpenCV axes -> y up, z to the viewer
-    cols = np.clip(np.asarray(colours, dtype=np.float32), 0, 1)
-    az, el = np.radians(azimuth), np.radians(elevation)
-    direction = np.array([np.sin(az) * np.cos(el), np.sin(el), np.cos(az) * np.cos(el)])
-    try:
-        import os
-        import sys
-
-        if "vtkmodules" not in sys.modules:
-            os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
-        import pyvista as pv
-
-        plotter = pv.Plotter(off_screen=True, window_size=size)
-        if len(pts):
-            cloud = pv.PolyData(pts)
-            cloud["rgb"] = (cols * 255).astype(np.uint8)
-            plotter.add_points(cloud, scalars="rgb", rgb=True, point_size=point_size)
-        plotter.set_background("white")
-        plotter.view_vector(direction, viewup=(0.0, 1.0, 0.0))
-        plotter.reset_camera()
-        plotter.camera.zoom(1.3)
-        img = np.asarray(plotter.screenshot(return_img=True))[..., :3].copy()
-        plotter.close()
-        return img, "pyvista"
-    except Exception:  # noqa: BLE001 - any pyvista/VTK/EGL failure falls back to matplotlib
-        pass
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(size[0] / 100, size[1] / 100), dpi=100)
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot(projection="3d")
-    ax.scatter(pts[:, 0], pts[:, 2], pts[:, 1], c=cols, s=point_size, depthshade=False)
-    ax.view_init(elev=elevation, azim=-90 + azimuth)
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("−z (m)")
-    ax.set_zlabel("−y (m)")
-    fig.canvas.draw()
-    return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy(), "matplotlib"
-
-
 # --- widgets (JupyterLab) --------------------------------------------------------------------------
 def png_bytes(image: np.ndarray) -> bytes:
     """PNG of an (H, W, 3) image (float in [0, 1] or uint8)."""
@@ -575,38 +523,3 @@ def refocus_widget(lf: LightField, width: str = "512px"):
     a_slider.observe(draw, "value")
     draw()
     return widgets.VBox([widgets.HBox([d_slider, a_slider]), info, image])
-
-
-def point_cloud_widget(points: np.ndarray, colours: np.ndarray, width: str = "560px"):
-    """A 3D view of a point cloud: pyvista's interactive Jupyter backend when it has one here (trame),
-    else azimuth / elevation sliders over off-screen renders (:func:`point_cloud_image`)."""
-    widgets = _widgets()
-    if widgets is None:
-        return None
-    az = _slider(widgets, "azimuth (°)", 30, -180, 180, name="cloud-azimuth")
-    el = _slider(widgets, "elevation (°)", 20, -80, 80, name="cloud-elevation")
-    img, how = point_cloud_image(points, colours, 30, 20)
-    image = _image_widget(widgets, png_bytes(img), width, "cloud-image")
-    note = widgets.HTML(f"{len(points)} points; rendered by {how}")
-
-    def draw(*_):
-        image.value = png_bytes(point_cloud_image(points, colours, az.value, el.value)[0])
-
-    az.observe(draw, "value")
-    el.observe(draw, "value")
-    return widgets.VBox([widgets.HBox([az, el]), note, image])
-
-
-def interactive_point_cloud(points: np.ndarray, colours: np.ndarray):
-    """pyvista's own Jupyter viewer (rotate with the mouse) when its trame backend is installed, else
-    None (then use :func:`point_cloud_widget`)."""
-    try:
-        import trame  # noqa: F401 (pyvista's Jupyter backends need it)
-        import pyvista as pv
-    except ImportError:
-        return None
-    pl = pv.Plotter(notebook=True)
-    cloud = pv.PolyData(np.asarray(points) * np.array([1.0, -1.0, -1.0]))
-    cloud["rgb"] = (np.clip(colours, 0, 1) * 255).astype(np.uint8)
-    pl.add_points(cloud, scalars="rgb", rgb=True, point_size=3)
-    return pl.show(jupyter_backend="client", return_viewer=True)

@@ -171,6 +171,30 @@ def show(widget_or_figure) -> None:
         display(widget_or_figure)
 
 
+def show3d(view, name: str, caption: str | None = None, azimuth: float = 20.0, elevation: float = 18.0) -> SavedPath:
+    """A :class:`lift_nb.view3d.View3D`: its still saved as out_dir/name.png (with `caption` for the
+    reports index) in every mode; then, in JupyterLab, the WebGL view you turn with the mouse, and
+    headless (papermill, `lift reports`) the still itself, so the executed notebook shows it too."""
+    import cv2
+    import numpy as np
+
+    img, how = view.still(azimuth=azimuth, elevation=elevation)
+    path = out_dir() / (name if name.endswith(".png") else name + ".png")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(path), np.ascontiguousarray(img[..., ::-1]))
+    _record_caption(path.name, caption and f"{caption} (3D, rendered by {how})")
+    if _kernel() is not None:
+        from IPython.display import Image, display
+
+        if is_interactive():
+            import plotly.io
+
+            plotly.io.show(view.figure(), renderer="plotly_mimetype")
+        else:
+            display(Image(filename=str(path)))
+    return SavedPath(path)
+
+
 def _record_caption(filename: str, caption: str | None) -> None:
     """Keep out_dir/captions.json ({file: one-line description}) for the reports index."""
     import json

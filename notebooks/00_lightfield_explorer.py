@@ -42,6 +42,7 @@ import lift_nb
 import lift_nb.notebook as nb
 from lift_nb import lightfield_plots
 from lift_nb.synthetic.procedural import procedural_lightfield
+from lift_nb.view3d import View3D
 
 out = nb.setup(out_dir, interactive=interactive, seed=seed)  # also moves to the repository root
 
@@ -126,21 +127,16 @@ nb.show(lightfield_plots.refocus_widget(lf))
 
 # %% [markdown]
 # ## 3D
-# The centre view lifted into 3D with its depth (the object only, when there are masks). In Lab,
-# pyvista's interactive viewer when its Jupyter backend is installed, else orbit sliders over
-# off-screen renders.
+# The centre view lifted into 3D with its depth (the object only, when there are masks). In Lab
+# this is a WebGL view: drag to orbit, scroll to zoom, hover for a point's coordinates. Headless
+# (papermill, `lift reports`) the same framing is saved as a still. A few stray points do not set
+# the framing; the title counts those left outside it.
 
 # %%
 points, colours = lightfield_plots.scene_points(lf)
-img, how = lightfield_plots.point_cloud_image(points, colours, azimuth=35, elevation=20)
-fig = lightfield_plots.image_figure(img, f"{len(points)} points of the centre view in 3D ({how})")
-nb.savefig(fig, "point_cloud", caption="The centre view's points in 3D (depth of the input; the object only "
-           "when masked)")
-
-# %%
-if nb.is_interactive() and len(points):
-    nb.show(lightfield_plots.interactive_point_cloud(points, colours) or
-            lightfield_plots.point_cloud_widget(points, colours))
+view = View3D(f"{len(points)} points of the centre view").add_points("centre view", points, colours)
+nb.show3d(view, "point_cloud", caption="The centre view's points in 3D (depth of the input; the object only "
+          "when masked)")
 
 # %% [markdown]
 # ## Tracking viewer

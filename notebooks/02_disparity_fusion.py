@@ -52,6 +52,7 @@ from lift_nb import disparity as disp
 from lift_nb.disparity import plots
 from lift_nb.lightfield import LightField
 from lift_nb.method import FrameContext, build_config, frame_points
+from lift_nb.view3d import View3D
 
 out = nb.setup(out_dir, interactive=interactive, seed=seed)
 overrides = {"seed": seed, "points.source": "lightfield", "points.lightfield.prior": prior,
@@ -229,6 +230,16 @@ else:
           f"at {np.median(Z):.2f} m")
 fig = plots.point_cloud_figure(cloud, seed=seed, error_mm=error_mm, error_label=error_label)
 nb.savefig(fig, "point_cloud", caption="Object point cloud in the centre camera frame, coloured and by error")
+
+# %% [markdown]
+# The same cloud in 3D (in Lab: drag to orbit). The second layer colours it by its error; click
+# its legend entry to show it.
+
+# %%
+view = View3D(f"object point cloud, {len(cloud.points)} points").add_points("centre-view colour", cloud.points,
+                                                                            cloud.colors)
+view.add_values(error_label, cloud.points, error_mm, visible=False)
+nb.show3d(view, "point_cloud_3d", caption="The object point cloud in 3D")
 
 # %% [markdown]
 # ## What to try

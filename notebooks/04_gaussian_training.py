@@ -47,6 +47,7 @@ from lift_nb.fitting import analysis, plots, train_gaussians
 from lift_nb.gaussians import load_ply, save_ply
 from lift_nb.method import FrameContext, build_config, frame_gaussians, frame_points, segment_frame
 from lift_nb.synthetic.procedural import procedural_lightfield
+from lift_nb.view3d import View3D
 
 out = nb.setup(out_dir, seed=seed)
 lf = procedural_lightfield() if (smoke or not path) else lift_nb.load_lightfield(path, frame=frame, depth_source=depth_source)
@@ -114,16 +115,12 @@ print(ply.name, f"{ply.stat().st_size / 1e3:.0f} kB,", len(back), "Gaussians, SH
 
 # %% [markdown]
 # ## Step 4 · a 3D look
-# The Gaussian means coloured by their DC colour (pyvista off screen when it works, else matplotlib).
+# The Gaussian means coloured by their DC colour, in the centre camera's frame. In Lab: drag to
+# orbit, scroll to zoom, hover for a Gaussian's position; headless, a still of the same view.
 
 # %%
-png, how = plots.gaussians_3d_image(result.gaussians, out / "gaussians_3d.png")
-print("3D view rendered with", how, "->", png.name)
-nb.caption(png, f"Gaussian means coloured by their DC colour ({how})")
-if nb.is_interactive():  # in JupyterLab: orbit the Gaussians with sliders (lift_nb.lightfield_plots)
-    from lift_nb.lightfield_plots import point_cloud_widget
-
-    nb.show(point_cloud_widget(result.gaussians.means.detach().cpu().numpy(), plots.gaussian_colors(result.gaussians)))
+view = View3D("the frame's Gaussians").add_gaussians("Gaussians", result.gaussians)
+nb.show3d(view, "gaussians_3d", caption="Gaussian means coloured by their DC colour")
 
 # %% [markdown]
 # ## Step 5 · the reference model against the object's mesh

@@ -47,6 +47,7 @@ from lift_nb.harness import plots as harness_plots
 from lift_nb.harness.run import track_sequence
 from lift_nb.io import LiftSequence
 from lift_nb.synthetic.procedural import ProceduralScene, default_pose, write_procedural_sequence
+from lift_nb.view3d import View3D
 
 out = nb.setup(out_dir, seed=seed)
 options = {"preset": preset, "points.source": depth, "seed": seed}
@@ -75,7 +76,7 @@ print("\n".join(f"{Path(s).name}: {len(LiftSequence(s))} frames" for s in sequen
 
 # %%
 settings = {"frame to frame": {"tracking.keyframes": False, "tracking.mode": "frame"}, "keyframes + model": {}}
-results = {}
+results, trajectories = {}, {}
 for s in sequences:
     for label, extra in settings.items():
         folder = Path(runs_dir) / ("f2f" if extra else "keyframes") / Path(s).name
@@ -84,6 +85,7 @@ for s in sequences:
         frames = [json.loads(line) for line in (folder / "frames.jsonl").read_text().splitlines()]
         keyframes = [rec["frame"] for rec in frames if (rec.get("info") or {}).get("keyframe")]
         results[(Path(s).name, label)] = (r.metrics, keyframes)
+        trajectories[(Path(s).name, label)] = r.poses
         print(f"{Path(s).name:>28} {label:>18}: ADD AUC {r.metrics['ADD_AUC']:.3f}, "
               f"{len(keyframes)} keyframes")
 
@@ -95,6 +97,26 @@ for s in sequences:
     name = Path(s).name
     fig = harness_plots.drift_figure({label: results[(name, label)] for label in settings}, title=name)
     nb.savefig(fig, f"drift_{name}", caption=f"{name}: absolute errors per frame, frame to frame against keyframes")
+
+# %% [markdown]
+# ## The trajectories in 3D
+# The object's origin in the camera frame: ground truth, frame to frame, and with keyframes, with
+# the keyframes' estimated poses as triads (x red, y green, z blue; 1 cm). In Lab: drag to orbit,
+# hover a point for its frame; click a legend entry to hide a trajectory.
+
+# %%
+for s in sequences:
+    name = Path(s).name
+    gt = LiftSequence(s).obj_to_cam
+    view = View3D(f"{name}: the object's path")
+    if gt is not None:
+        view.add_trajectory("ground truth", gt[:, :3, 3], colour="#222222")
+    for label, colour in zip(settings, ("#ff7f0e", "#1f77b4")):
+        view.add_trajectory(label, trajectories[(name, label)][:, :3, 3], colour=colour)
+    keyframes = results[(name, "keyframes + model")][1]
+    if keyframes:
+        view.add_poses("keyframes", trajectories[(name, "keyframes + model")][keyframes], length=0.01)
+    nb.show3d(view, f"trajectories_{name}", caption=f"{name}: the object's path, estimated and true, and the keyframes")
 
 # %% [markdown]
 # ## The numbers the issue asks for

@@ -163,11 +163,8 @@ def test_figures_and_widgets_build(tmp_path):
     lf = procedural_lightfield(ProceduralScene(size=(48, 36), views=(5, 5)))
     for fig in (lp.refocus_figure(lf), lp.epi_pick_figure(lf, 20, 18, 0.5, 0.4)):
         fig.savefig(tmp_path / "f.png")
-    img, how = lp.point_cloud_image(*lp.scene_points(lf), size=(160, 120))
-    assert img.shape == (120, 160, 3) and how in ("pyvista", "matplotlib") and img.std() > 0
     pytest.importorskip("ipywidgets")
-    for w in (lp.subview_widget(lf), lp.epi_widget(lf), lp.refocus_widget(lf),
-              lp.point_cloud_widget(*lp.scene_points(lf))):
+    for w in (lp.subview_widget(lf), lp.epi_widget(lf), lp.refocus_widget(lf)):
         assert w is not None and w.children
     # a slider move redraws the image
     w = lp.subview_widget(lf)

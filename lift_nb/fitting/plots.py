@@ -1,8 +1,7 @@
-"""Figures of the splat stage for notebooks 03/04 (matplotlib, imported lazily; pyvista optional)."""
+"""Figures of the splat stage for notebooks 03/04 (matplotlib, imported lazily; the 3D view is lift_nb.view3d)."""
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 
@@ -121,56 +120,6 @@ def training_curves_figure(history: dict, title: str = ""):
 def gaussian_colors(gaussians: Gaussians) -> np.ndarray:
     """(N, 3) DC colour of every Gaussian, clipped to [0, 1]."""
     return np.clip((0.5 + C0 * gaussians.sh[:, 0]).detach().cpu().numpy(), 0, 1)
-
-
-def gaussians_3d_image(gaussians: Gaussians, path: str | Path, use_pyvista: bool = True) -> tuple[Path, str]:
-    """A static 3D view of the Gaussian means coloured by their DC colour, saved as a PNG.
-
-    pyvista renders off screen (EGL) when it works; otherwise a matplotlib 3D scatter is saved.
-
-    Returns:
-        (path, which renderer made it: "pyvista" or "matplotlib").
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    pts = gaussians.means.detach().cpu().numpy().astype(np.float64)
-    # OpenCV camera axes (y down, z forward) -> plotting axes with y up.
-    pts = pts * np.array([1.0, -1.0, -1.0])
-    cols = gaussian_colors(gaussians)
-    if use_pyvista:
-        try:
-            import os
-            import sys
-
-            if "vtkmodules" not in sys.modules:  # headless: EGL, not an X window (as the Makefile sets)
-                os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
-            import pyvista as pv
-
-            pv.OFF_SCREEN = True
-            cloud = pv.PolyData(pts)
-            cloud["rgb"] = (cols * 255).astype(np.uint8)
-            plotter = pv.Plotter(off_screen=True, window_size=(640, 480))
-            plotter.add_points(cloud, scalars="rgb", rgb=True, point_size=6, render_points_as_spheres=True)
-            plotter.set_background("white")
-            plotter.view_vector((1.0, 0.4, 0.6), viewup=(0.0, 1.0, 0.0))  # oblique, from the rig's right
-            plotter.reset_camera()
-            plotter.screenshot(str(path))
-            plotter.close()
-            return path, "pyvista"
-        except Exception:  # noqa: BLE001 - any pyvista/VTK/EGL failure falls back to matplotlib
-            pass
-    import matplotlib.pyplot as plt
-
-    fig = plt.figure(figsize=(5, 4))
-    ax = fig.add_subplot(projection="3d")
-    ax.scatter(pts[:, 0], pts[:, 2], pts[:, 1], c=cols, s=4, depthshade=False)
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("−z (m)")
-    ax.set_zlabel("−y (m)")
-    ax.view_init(elev=20, azim=-60)
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    return path, "matplotlib"
 
 
 def reference_model_figure(renders: dict, crop: bool = True, title: str = ""):

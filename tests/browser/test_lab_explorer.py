@@ -22,6 +22,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
@@ -169,7 +170,9 @@ CAPTIONS = {
     "browser_epi_click.png": "Browser test: the EPI explorer after clicking a point in the centre view",
     "browser_refocus_disparity.png": "Browser test: synthetic refocus after moving the focus-disparity slider",
     "browser_refocus_aperture.png": "Browser test: synthetic refocus after narrowing the aperture",
-    "browser_3d_azimuth.png": "Browser test: the 3D view after moving the azimuth slider",
+    "browser_3d_before_drag.png": "Browser test: the WebGL 3D view of the centre view's points as it opens",
+    "browser_3d_drag.png": "Browser test: the WebGL 3D view after a mouse drag (orbited)",
+    "browser_04_3d_drag.png": "Browser test: notebook 04's Gaussians in the WebGL 3D view after a mouse drag",
     "browser_tracking_frame.png": "Browser test: the tracking viewer after moving the frame slider",
     "browser_04_after_run_all.png": "JupyterLab in headless Chromium after running notebook 04 as opened "
                                     "(browser test)",
@@ -232,6 +235,7 @@ def test_explorer_open_run_edit_save_close(chromium, lab_server, tmp_path):
             page.locator(".lift-subview-image").first.scroll_into_view_if_needed()
             page.screenshot(path=str(tmp_path / "browser_after_run_all.png"))
             changed = _move_every_widget(page, tmp_path)
+            drag = _drag_3d_view(page, tmp_path, "browser_3d_before_drag", "browser_3d_drag")
             lab.save_and_close()
             browser.close()
         assert source.read_text() != original
@@ -243,6 +247,7 @@ def test_explorer_open_run_edit_save_close(chromium, lab_server, tmp_path):
     _publish_shots(tmp_path, "00_lightfield_explorer")
     errors = [e for e in console_errors if not any(b in e for b in BENIGN)]
     assert all(changed.values()), f"image did not change after moving: {[k for k, v in changed.items() if not v]}"
+    assert drag["camera_moved"] and drag["pixels_changed"] > 0.01, f"the 3D view did not turn: {drag}"
     assert not errors, f"browser console errors: {errors}"
     print(f"browser test 00: {time.time() - t_start:.0f} s after the server was up")
 
@@ -255,7 +260,6 @@ def _move_every_widget(page, shots: Path) -> dict:
         ("epi-x", "epi-image", "browser_epi_column"),
         ("refocus-d", "refocus-image", "browser_refocus_disparity"),
         ("refocus-aperture", "refocus-image", "browser_refocus_aperture"),
-        ("cloud-azimuth", "cloud-image", "browser_3d_azimuth"),
         ("track-frame", "track-image", "browser_tracking_frame"),
     ]
     changed = {}
@@ -264,7 +268,7 @@ def _move_every_widget(page, shots: Path) -> dict:
         before = _image_bytes(page, sel)
         src0 = page.locator(sel).first.get_attribute("src")
         key = "ArrowLeft" if slider in ("refocus-aperture",) else "ArrowRight"
-        _move_slider(page, slider, presses=8 if slider.startswith(("epi", "cloud", "refocus-d")) else 2, key=key)
+        _move_slider(page, slider, presses=8 if slider.startswith(("epi", "refocus-d")) else 2, key=key)
         _wait(page, lambda: page.locator(sel).first.get_attribute("src") != src0, 30,
               f"the image of {slider} to update")
         page.wait_for_timeout(300)
@@ -290,6 +294,44 @@ def _move_every_widget(page, shots: Path) -> dict:
     return changed
 
 
+JS_CAMERA = """() => { const gd = document.querySelector('.js-plotly-plot');
+  const cam = gd && gd._fullLayout && gd._fullLayout.scene && gd._fullLayout.scene._scene &&
+              gd._fullLayout.scene._scene.getCamera();
+  return cam ? JSON.stringify(cam.eye) : null; }"""
+
+
+def _drag_3d_view(page, shots: Path, before_name: str | None, after_name: str) -> dict:
+    """Drag across the notebook's WebGL 3D view (lift_nb.view3d, a plotly scene): the canvas must
+    change and the scene's camera must have moved."""
+    plot = page.locator(".js-plotly-plot").first
+    _wait(page, lambda: plot.count() and plot.locator("canvas").count(), 30, "the WebGL 3D view to render")
+    plot.scroll_into_view_if_needed()
+    page.wait_for_timeout(800)  # the first WebGL frame
+    assert not page.locator(".js-plotly-plot .no-webgl").count(), "the browser has no WebGL for the 3D view"
+    before, eye0 = plot.screenshot(), page.evaluate(JS_CAMERA)
+    if before_name:
+        plot.screenshot(path=str(shots / f"{before_name}.png"))
+    box = plot.bounding_box()
+    x, y = box["x"] + box["width"] * 0.5, box["y"] + box["height"] * 0.55
+    page.mouse.move(x, y)
+    page.mouse.down()
+    page.mouse.move(x + 140, y + 40, steps=14)
+    page.mouse.up()
+    page.wait_for_timeout(800)
+    after, eye1 = plot.screenshot(), page.evaluate(JS_CAMERA)
+    plot.screenshot(path=str(shots / f"{after_name}.png"))
+    a = np.asarray(_png_pixels(before), np.int16)
+    b = np.asarray(_png_pixels(after), np.int16)
+    share = float((np.abs(a - b).max(-1) > 24).mean()) if a.shape == b.shape else 1.0
+    return {"pixels_changed": share, "camera_moved": eye0 is not None and eye1 != eye0}
+
+
+def _png_pixels(png: bytes) -> np.ndarray:
+    import cv2
+
+    return cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
+
+
 def test_training_notebook_open_run_edit_save_close(chromium, lab_server, tmp_path):
     from playwright.sync_api import sync_playwright
 
@@ -304,6 +346,7 @@ def test_training_notebook_open_run_edit_save_close(chromium, lab_server, tmp_pa
             lab = Session(page, lab_server, "notebooks/04_gaussian_training.py")
             lab.run_all(240)
             page.screenshot(path=str(tmp_path / "browser_04_after_run_all.png"))
+            drag = _drag_3d_view(page, tmp_path, None, "browser_04_3d_drag")
             text = lab.cell_source(0, cell_type="markdown")
             lab.cell_source(0, cell_type="markdown", source=text + "\n\n" + note)
             lab.save_and_close()
@@ -314,3 +357,4 @@ def test_training_notebook_open_run_edit_save_close(chromium, lab_server, tmp_pa
     finally:
         source.write_text(original)
     _publish_shots(tmp_path, "04_gaussian_training")
+    assert drag["camera_moved"] and drag["pixels_changed"] > 0.01, f"the 3D view did not turn: {drag}"

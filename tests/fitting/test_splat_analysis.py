@@ -45,10 +45,9 @@ def test_ridge_sweep_trends(rays):
     assert ours[2]["cond"] < ours[1]["cond"] < ours[0]["cond"]
 
 
-def test_snapshot_recorder_and_3d_image(tmp_path):
+def test_snapshot_recorder(tmp_path):
     from lift_nb.testing import small_procedural_lightfield
     from lift_nb.fitting import build_gaussians
-    from lift_nb.fitting.plots import gaussians_3d_image
 
     lf = small_procedural_lightfield(size=(48, 36), views=(3, 3))
     g = build_gaussians(lf, config=SHInitConfig(point_source="depth"))
@@ -61,7 +60,5 @@ def test_snapshot_recorder_and_3d_image(tmp_path):
     # The object is drawn where the mask is.
     m = rec.views.masks[0].numpy()
     assert frame[0][m].mean() > 5 * frame[0][~m].mean()
-    png, how = gaussians_3d_image(g, tmp_path / "g.png", use_pyvista=False)
-    assert how == "matplotlib" and png.stat().st_size > 1000
     pix, _ = project_to_views(g.means.double().numpy(), lf.poses.reshape(-1, 4, 4)[:1], lf.K)
     assert torch.isfinite(torch.as_tensor(pix)).all()
