@@ -185,7 +185,9 @@ class View3D:
         return out, outside, centre, half
 
     def _title(self, outside: int) -> str:
-        return self.title + (f" ({outside} outlying points outside the frame)" if outside else "")
+        if not outside:
+            return self.title
+        return self.title + f" ({outside} outlying point{'s' if outside > 1 else ''} outside the frame)"
 
     # --- drawing -------------------------------------------------------------------------------
     def figure(self, height: int = 520):
