@@ -61,7 +61,8 @@ def run(args) -> int:
         res = run_bench(args.suite, methods, args.out, depth_source=args.depth_source, sequences=seqs,
                         options=bench_options(methods, args), max_frames=args.max_frames,
                         log=runs.write, progress=runs,
-                        track_progress=track_progress, engine=engine, tables_only=args.tables_only)
+                        track_progress=track_progress, engine=engine, tables_only=args.tables_only,
+                        noise_seeds=args.noise_seeds)
     except BenchFailed as exc:
         res, failed = exc.result, exc
     finally:
@@ -85,6 +86,9 @@ def register(sub) -> None:
     p.add_argument("--depth-source", default="sensor", choices=["sensor", "gt"])
     p.add_argument("--only", default=None, help="comma-separated subset of sequence names")
     p.add_argument("--max-frames", type=int, default=None, help="track only the first N frames of each sequence")
+    p.add_argument("--noise-seeds", type=int, default=0, metavar="M",
+                   help="track every sequence M times, perturbed by noise seeds 1..M as a real rig would record "
+                        "it (lift track --noise-seed); tables show mean ± std over the seeds (default 0: as stored)")
     p.add_argument("--tables-only", action="store_true",
                    help="compute nothing: tabulate the finished runs, list the unfinished ones as left out")
     add_set_argument(p)

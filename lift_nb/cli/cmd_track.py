@@ -96,7 +96,7 @@ def run(args) -> int:
     try:
         res = track_sequence(args.seq, args.out, method,
                              depth_source=args.depth_source, init_pose=init, max_frames=args.max_frames,
-                             overwrite=args.overwrite, log=bars.write, progress=bars)
+                             overwrite=args.overwrite, log=bars.write, progress=bars, perturb=args.noise_seed)
     finally:
         bars.close()
     done = len(res.records)
@@ -122,6 +122,10 @@ def register(sub) -> None:
     p.add_argument("--init-pose", default=None, help="poses file whose first pose starts the run (default: GT)")
     p.add_argument("--max-frames", type=int, default=None, help="stop after this many frames (resumable)")
     p.add_argument("--overwrite", action="store_true", help="discard a run with other settings in --out")
+    p.add_argument("--noise-seed", type=int, default=None, metavar="N",
+                   help="track the sequence as a real rig would record it: calibration error, per-view gain, "
+                        "vignetting, defocus, shot and read noise drawn by seed N (lift_nb.synthetic.perturb); "
+                        "the ground truth is unchanged")
     add_set_argument(p)
     add_quiet_argument(p)
     p.add_argument("--verbose", "-v", action="store_true",

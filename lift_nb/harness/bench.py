@@ -102,6 +102,68 @@ def _mean_rows(rows: list, methods: list) -> list:
     return out
 
 
+def aggregate_rows(runs: list, methods: list) -> list:
+    """Per (sequence, method) over its noise seeds: each metric's mean, and `<key>_std` (sample
+    standard deviation, ddof = 1; 0 for one seed), `<key>_min`, `<key>_max`, `n_seeds`. Then per
+    method a "mean" row: the suite mean of each seed, averaged, with the spread of those suite means
+    over the seeds (a seed missing on some sequence is left out of that row)."""
+    def stats(vals: list, row: dict, key: str) -> None:
+        a = np.asarray([v for v in vals if v is not None], dtype=np.float64)
+        row[key] = float(a.mean()) if len(a) else None
+        row[f"{key}_std"] = float(a.std(ddof=1)) if len(a) > 1 else (0.0 if len(a) else None)
+        row[f"{key}_min"] = float(a.min()) if len(a) else None
+        row[f"{key}_max"] = float(a.max()) if len(a) else None
+
+    out = []
+    groups: dict = {}
+    for r in runs:
+        groups.setdefault((r["sequence"], r["method"]), []).append(r)
+    for (seq, method), rs in groups.items():
+        row = {"sequence": seq, "method": method, "frames": rs[0]["frames"], "n_seeds": len(rs)}
+        for key, *_ in COLUMNS:
+            stats([r[key] for r in rs], row, key)
+        out.append(row)
+    for method in methods:
+        mine = [r for r in runs if r["method"] == method]
+        if not mine:
+            continue
+        seqs = sorted({r["sequence"] for r in mine})
+        by_seed: dict = {}
+        for r in mine:
+            by_seed.setdefault(r.get("noise_seed"), {})[r["sequence"]] = r
+        full = {k: v for k, v in by_seed.items() if len(v) == len(seqs)}
+        row = {"sequence": "mean", "method": method, "frames": int(sum(r["frames"] or 0 for r in out
+                                                                          if r["method"] == method)),
+               "n_seeds": len(full)}
+        for key, *_ in COLUMNS:
+            means = []
+            for per_seq in full.values():
+                vals = [per_seq[s][key] for s in seqs if per_seq[s][key] is not None]
+                means.append(float(np.mean(vals)) if vals else None)
+            stats(means, row, key)
+        out.append(row)
+    return out
+
+
+def write_run_rows(runs: list, out, depth_source: str) -> Path:
+    """bench_<depth>_runs.csv: one row per run (sequence, method, noise seed and its metrics)."""
+    import io
+
+    from ..io.files import atomic_path
+
+    path = Path(out) / f"bench_{depth_source}_runs.csv"
+    buf = io.StringIO(newline="")
+    w = csv.writer(buf)
+    w.writerow(["sequence", "method", "noise_seed", "frames"] + [c[0] for c in COLUMNS])
+    for r in runs:
+        w.writerow([r["sequence"], r["method"], r.get("noise_seed", ""), r["frames"]]
+                   + ["" if r[c[0]] is None else f"{r[c[0]]:.6g}" for c in COLUMNS])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path, "bench runs table") as tmp:
+        tmp.write_text(buf.getvalue(), newline="")
+    return path
+
+
 def format_table(rows: list, depth_source: str, note: str = "", failed: list | None = None) -> str:
     """Markdown table of bench rows (per-sequence rows, then the means)."""
     head = ["Sequence", "Method"] + [c[1] for c in COLUMNS]
@@ -117,8 +179,8 @@ def format_table(rows: list, depth_source: str, note: str = "", failed: list | N
     for r in rows:
         cells = [("**mean**" if r["sequence"] == "mean" else r["sequence"]), r["method"]]
         for key, _, _, _, fmt in COLUMNS:
-            v = r[key]
-            cells.append("n/a" if v is None else fmt.format(v))
+            v, sd = r[key], r.get(f"{key}_std")
+            cells.append("n/a" if v is None else fmt.format(v) + ("" if sd is None else " ± " + fmt.format(sd)))
         lines.append("| " + " | ".join(cells) + " |")
     if failed:
         head_line = (f"**{len(failed)} run(s) failed** (not in the table; tracebacks in "
@@ -134,26 +196,27 @@ def _one_line(text: str, limit: int = 300) -> str:
 
 
 def bench_run(seq: str, run_dir: str, method: str, options: dict | None, depth_source: str,
-              max_frames: int | None, log=None, progress=None) -> dict:
-    """One bench task: track_sequence of one method on one sequence into its run folder (resumes an
-    interrupted run, reuses a finished one). What it returns is small, so a worker sends it back cheaply."""
+              max_frames: int | None, noise_seed: int | None = None, log=None, progress=None) -> dict:
+    """One bench task: track_sequence of one method on one sequence (perturbed by noise_seed when
+    given) into its run folder (resumes an interrupted run, reuses a finished one). What it returns
+    is small, so a worker sends it back cheaply."""
     from .run import track_sequence
 
     res = track_sequence(seq, run_dir, method, options, depth_source=depth_source, max_frames=max_frames, log=log,
-                         progress=progress)
+                         progress=progress, perturb=noise_seed)
     return {"metrics": res.metrics, "computed": res.computed, "untracked": list(res.untracked),
             "complete": res.complete}
 
 
-def run_is_finished(seq, run_dir, method: str, options: dict | None, depth_source: str) -> bool:
+def run_is_finished(seq, run_dir, method: str, options: dict | None, depth_source: str,
+                    noise_seed: int | None = None) -> bool:
     """Whether run_dir holds a complete run of exactly these settings (run.json "complete", the same
     settings hash, poses and metrics written): track_sequence would compute nothing there."""
     import json
 
-    from ..io import LiftSequence
     from ..io.results import settings_hash
     from .registry import make_method
-    from .run import _settings
+    from .run import _settings, open_sequence
 
     run_dir = Path(run_dir)
     try:
@@ -162,7 +225,7 @@ def run_is_finished(seq, run_dir, method: str, options: dict | None, depth_sourc
             return False
         if not all((run_dir / f).is_file() for f in ("poses.npy", "metrics.json", "frames.jsonl")):
             return False
-        digest = settings_hash(_settings(make_method(method, options), LiftSequence(seq, depth_source=depth_source),
+        digest = settings_hash(_settings(make_method(method, options), open_sequence(seq, depth_source, noise_seed),
                                          depth_source))
     except (OSError, ValueError):  # unreadable, or a broken sequence (LiftDataError): the task will say why
         return False
@@ -185,7 +248,7 @@ def _run_line(o: Outcome, seq: str, method: str, here: str) -> str:
 def run_bench(suite_dir, methods: list[str], out, depth_source: str = "sensor", sequences: list[str] | None = None,
               options: dict | None = None, max_frames: int | None = None, note: str = "", log=None,
               track_progress=None, engine: Engine | None = None, raise_on_failure: bool = True,
-              tables_only: bool = False, progress=None) -> BenchResult:
+              tables_only: bool = False, progress=None, noise_seeds: int = 0) -> BenchResult:
     """Run (or resume) every method on every sequence and write the tables (see the module docstring).
 
     log: optional callable(str) for one line per run (and one about the engine). progress: optional
@@ -197,6 +260,10 @@ def run_bench(suite_dir, methods: list[str], out, depth_source: str = "sensor", 
     after writing the tables when a run failed (else the failures are in the result's `failed`).
     tables_only: compute nothing; tabulate the runs that are finished (e.g. while a long bench is
     still going) and list the others, left out, in the table's note.
+    noise_seeds: 0 tracks the sequences as stored; M ≥ 1 tracks each one M times, perturbed by noise
+    seeds 1…M (lift_nb.synthetic.perturb, what a real rig adds) into ``<run folder>/noise<k>/``; the
+    table then holds per (sequence, method) the mean ± standard deviation over the seeds, with min,
+    max and n in the CSV, and every run's row in ``bench_<depth>_runs.csv`` (:func:`aggregate_rows`).
     The suite, the sequence names and the method names are checked first (LiftDataError)."""
     from ..progress import emit
     from . import get_method
@@ -213,12 +280,16 @@ def run_bench(suite_dir, methods: list[str], out, depth_source: str = "sensor", 
             raise LiftDataError(f"sequences {bad} not in the suite ({sorted(names)})", suite_dir)
         seqs = [p for p in seqs if p.name in sequences]
     out = Path(out)
-    plan = [(seq, method, out / "runs" / depth_source / method / seq.name) for seq in seqs for method in methods]
-    tasks = [Task(f"{depth_source}/{method}/{seq.name}", bench_run,
+    if isinstance(noise_seeds, bool) or int(noise_seeds) != noise_seeds or noise_seeds < 0:
+        raise LiftDataError(f"--noise-seeds must be a whole number >= 0, got {noise_seeds}")
+    seeds = list(range(1, int(noise_seeds) + 1)) or [None]
+    plan = [(seq, method, out / "runs" / depth_source / method / seq.name / (f"noise{k}" if k else ""), k)
+            for seq in seqs for method in methods for k in seeds]
+    tasks = [Task(f"{depth_source}/{method}/{seq.name}" + (f"/noise{k}" if k else ""), bench_run,
                   (str(seq.absolute()), str(run_dir.absolute()), method, (options or {}).get(method), depth_source,
-                   max_frames))  # absolute: a remote worker's working folder is not ours
-             for seq, method, run_dir in plan]
-    where = {t.key: (seq.name, method) for t, (seq, method, _) in zip(tasks, plan)}
+                   max_frames, k))  # absolute: a remote worker's working folder is not ours
+             for seq, method, run_dir, k in plan]
+    where = {t.key: (seq.name + (f" noise {k}" if k else ""), method) for t, (seq, method, _, k) in zip(tasks, plan)}
 
     here = f"{socket.gethostname()}:{os.getpid()}"
 
@@ -236,7 +307,7 @@ def run_bench(suite_dir, methods: list[str], out, depth_source: str = "sensor", 
         """Read the finished runs here (nothing to compute, no cluster for them); the rest back."""
         rest = []
         for t in todo:
-            if run_is_finished(t.args[0], t.args[1], t.args[2], t.args[3], depth_source):
+            if run_is_finished(t.args[0], t.args[1], t.args[2], t.args[3], depth_source, t.args[6]):
                 outcomes[t.key] = call(t.fn, t.args, t.kwargs, None, t.key)
                 report(outcomes[t.key])
             else:
@@ -268,14 +339,22 @@ def run_bench(suite_dir, methods: list[str], out, depth_source: str = "sensor", 
         for o in run_tasks(read_finished(tasks), engine, on_done=report, log=say):
             outcomes[o.key] = o
     rows, failed = [], []
-    for t, (seq, method, run_dir) in zip(tasks, plan):
+    for t, (seq, method, run_dir, k) in zip(tasks, plan):
         o = outcomes[t.key]
         if not o.ok:
-            failed.append({"sequence": seq.name, "method": method, "run_dir": str(run_dir), "error": o.error,
+            failed.append({"sequence": where[t.key][0], "method": method, "run_dir": str(run_dir), "error": o.error,
                            "traceback": o.traceback, "where": o.where})
         elif o.value["metrics"] is not None:
-            rows.append(_row(seq.name, method, o.value["metrics"]))
-    rows += _mean_rows(rows, methods)
+            rows.append({**_row(seq.name, method, o.value["metrics"]), **({"noise_seed": k} if k else {})})
+    if noise_seeds:
+        write_run_rows(rows, out, depth_source)
+        rows = aggregate_rows(rows, methods)
+        note = (note + "\n\n" if note else "") + (
+            f"Each row: mean ± standard deviation over {noise_seeds} noise seed(s) (the sequence as a real rig "
+            "would record it: lift_nb.synthetic.perturb); the **mean** row's spread is that of the suite mean "
+            f"over the seeds. Every run's row: `bench_{depth_source}_runs.csv`.")
+    else:
+        rows += _mean_rows(rows, methods)
     result = write_tables(rows, out, depth_source, note, failed)
     if failed and raise_on_failure:
         raise BenchFailed(result)
@@ -295,10 +374,19 @@ def write_tables(rows: list, out, depth_source: str, note: str = "", failed: lis
     fail_path = out / f"bench_{depth_source}.failed.txt"
     buf = io.StringIO(newline="")
     w = csv.writer(buf)
-    w.writerow(["sequence", "method", "frames", "depth_source", "auc_variant"] + [c[0] for c in COLUMNS])
+    spread = any("n_seeds" in r for r in rows)
+    keys = [c[0] for c in COLUMNS]
+    if spread:  # the aggregates of a noise-seed bench: each metric's mean, then its spread
+        keys += [f"{k}_{s}" for k in (c[0] for c in COLUMNS) for s in ("std", "min", "max")]
+    w.writerow(["sequence", "method", "frames", "depth_source", "auc_variant"] + (["n_seeds"] if spread else [])
+               + keys)
+
+    def num(v):
+        return "" if v is None else f"{v:.6g}"
+
     for r in rows:
         w.writerow([r["sequence"], r["method"], r["frames"], depth_source, HEADLINE_VARIANT]
-                   + ["" if r[c[0]] is None else f"{r[c[0]]:.6g}" for c in COLUMNS])
+                   + ([r.get("n_seeds", "")] if spread else []) + [num(r.get(k)) for k in keys])
     with atomic_path(md_path, "bench table") as tmp:
         tmp.write_text(md)
     with atomic_path(csv_path, "bench table") as tmp:

@@ -62,8 +62,28 @@ class RunResult:
 
 
 def _settings(method: Method, seq, depth_source: str) -> dict:
-    return {"version": RUN_VERSION, **method.describe(), "depth_source": depth_source,
-            "sequence": str(Path(seq.root).resolve()), "n_frames": len(seq)}
+    out = {"version": RUN_VERSION, **method.describe(), "depth_source": depth_source,
+           "sequence": str(Path(seq.root).resolve()), "n_frames": len(seq)}
+    perturb = getattr(seq, "perturb", None)
+    if perturb is not None:  # only then: a clean run keeps the settings (and the hash) it always had
+        out["perturb"] = perturb.to_dict()
+    return out
+
+
+def open_sequence(seq_path, depth_source: str = "sensor", perturb=None):
+    """The LiftSequence at seq_path, or, with `perturb` (a PerturbConfig, or an int: the noise seed
+    of the default perturbation), that sequence as a real rig would have recorded it
+    (lift_nb.synthetic.perturb: calibration error, per-view response, vignetting, defocus, noise)."""
+    from ..io import LiftSequence
+
+    seq = LiftSequence(seq_path, depth_source=depth_source)
+    if perturb is None:
+        return seq
+    from ..synthetic.perturb import PerturbConfig, PerturbedSequence
+
+    if isinstance(perturb, bool) or not isinstance(perturb, (int, PerturbConfig)):
+        raise LiftDataError(f"perturb must be a noise seed (int) or a PerturbConfig, got {perturb!r}")
+    return PerturbedSequence(seq, perturb if isinstance(perturb, PerturbConfig) else PerturbConfig(seed=int(perturb)))
 
 
 def _pose16(P: np.ndarray) -> list:
@@ -147,7 +167,7 @@ def _drop_states(out: Path, keep: int | None) -> None:
 def track_sequence(seq_path, out, method: str | Method = "icp", options: dict | None = None,
                    depth_source: str = "sensor", init_pose: np.ndarray | None = None, max_frames: int | None = None,
                    overwrite: bool = False, restart_on_change: bool = False, log=None,
-                   progress=None) -> RunResult:
+                   progress=None, perturb=None) -> RunResult:
     """Track a LiFT sequence with a registered method (see the module docstring).
 
     Args:
@@ -164,18 +184,20 @@ def track_sequence(seq_path, out, method: str | Method = "icp", options: dict | 
         log: optional callable(str) for the run's messages (resumes, repairs, frames not tracked).
         progress: optional lift_nb.progress callback: a "set-up" event, then a "track" event per
             frame (its detail the frame's line; with a callback, frame lines are not also logged).
+        perturb: None (the sequence as stored), a noise seed, or a PerturbConfig: track what a real
+            rig would have recorded (:func:`open_sequence`); the ground truth is unchanged, and the
+            perturbation is part of the run's settings (another seed is another run).
 
     Raises:
         LiftDataError: bad input, a bad `out`, another writer holding `out`, or other settings there.
     """
-    from ..io import LiftSequence
     from ..io.results import RunLock, prepare_run_folder
 
     if depth_source not in ("sensor", "gt"):
         raise LiftDataError(f"--depth-source must be 'sensor' or 'gt', got {depth_source!r}")
     if max_frames is not None and (isinstance(max_frames, bool) or int(max_frames) != max_frames or max_frames < 1):
         raise LiftDataError(f"--max-frames must be a whole number >= 1, got {max_frames}")
-    seq = LiftSequence(seq_path, depth_source=depth_source)
+    seq = open_sequence(seq_path, depth_source, perturb)
     if _inside(Path(out), seq.root):
         raise LiftDataError(f"--out {out} is inside the sequence folder {seq.root}: run files would mix with the "
                             "data; choose a folder outside it", out)
