@@ -98,7 +98,11 @@ def test_notebook_runs_as_opened(nb_path, tmp_path):
     missing = sorted(p.name for p in out_dir.iterdir() if p.suffix in (".png", ".md") and p.name not in captions)
     assert not missing, f"figures/tables without a caption: {missing}"
     assert all(text.strip() for text in captions.values()), "an empty caption"
-    outputs = json.dumps([c.get("outputs", []) for c in json.loads(executed.read_text())["cells"]])
+    cells = json.loads(executed.read_text())["cells"]
+    outputs = json.dumps([c.get("outputs", []) for c in cells])
+    # a 3D view (nb.show3d) shows its still headless: the executed copy carries it as a PNG output
+    for cell in (c for c in cells if c["cell_type"] == "code" and "nb.show3d(" in "".join(c["source"])):
+        assert any("image/png" in o.get("data", {}) for o in cell.get("outputs", [])), "a 3D view without its still"
     for noise in ("PosixPath(", "Open3D WebVisualizer", "[Open3D INFO]", str(REPO)):
         assert noise not in outputs, f"a cell output shows {noise!r}"  # absolute paths included
 
