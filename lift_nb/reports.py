@@ -13,6 +13,7 @@ table from the captions the notebooks record (`lift_nb.notebook.savefig(..., cap
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import time
@@ -129,8 +130,21 @@ def execute_notebook(nb_path: Path, out_dir: Path, parameters: dict, timeout: in
     # papermill reads .ipynb only: the source's executable copy, executed in place
     executed = write_ipynb(nb_path, out_dir / f"{Path(nb_path).stem}.ipynb")
     papermill.execute_notebook(str(executed), str(executed), parameters=params, cwd=str(ROOT),
-                               kernel_name="python3", progress_bar=False, execution_timeout=timeout)
+                               kernel_name="python3", progress_bar=False, execution_timeout=timeout,
+                               config=local_kernel_config())
     return executed
+
+
+def local_kernel_config():
+    """Kernels we start for papermill talk to us over IPC sockets (files in Jupyter's runtime
+    folder), not loopback TCP: nothing to eavesdrop on, and ipykernel ≥ 7.4 no longer prints its
+    'running over TCP without encryption' warning once per notebook."""
+    from traitlets.config import Config
+
+    cfg = Config()
+    if os.name == "posix":
+        cfg.KernelManager.transport = "ipc"
+    return cfg
 
 
 def _describe_failure(exc) -> str:

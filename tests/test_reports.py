@@ -102,3 +102,29 @@ def test_replacing_a_report_folder_keeps_the_browser_screenshots(tmp_path):
     _keep_browser_shots(old, new)
     assert (new / "browser_x.png").read_bytes() == b"png" and not (new / "stale.png").exists()
     assert json.loads((new / "captions.json").read_text()) == {"browser_x.png": "a shot", "fig.png": "new figure"}
+
+
+def test_report_kernels_talk_over_ipc_and_print_no_tcp_warning(tmp_path):
+    """The kernels papermill starts for `lift reports` / `lift sweep` use IPC sockets: the kernel runs
+    code, its connection says ipc, and ipykernel's 'running over TCP without encryption' warning
+    does not appear on its stderr."""
+    import os
+    import subprocess
+    import sys
+
+    if os.name != "posix":
+        pytest.skip("IPC transport is POSIX only")
+    nbf = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(
+        "from ipykernel.kernelapp import IPKernelApp\n"
+        "print(IPKernelApp.instance().transport, 6 * 7)")])
+    nbf.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    path = tmp_path / "k.ipynb"
+    nbformat.write(nbf, path)
+    script = ("import papermill, sys\nfrom lift_nb.reports import local_kernel_config\n"
+              f"papermill.execute_notebook({str(path)!r}, {str(path)!r}, kernel_name='python3', progress_bar=False, "
+              "config=local_kernel_config())\n")
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = nbformat.read(path, as_version=4).cells[0].outputs[0]["text"]
+    assert out.split() == ["ipc", "42"]
+    assert "without encryption" not in r.stderr + r.stdout
