@@ -239,7 +239,9 @@ def write_report(out: Path, args, runs: dict, compared: dict, when: str) -> str:
         "",
         (f"`benchmarks/engine.py`: {os.cpu_count()} CPU cores, lift_nb {lift_nb.__version__}, torch "
          f"{torch.__version__}, Python {sys.version.split()[0]}; measured {when}, each "
-         f"command started once the 1-minute load average was below {args.idle_load} (an idle machine)."),
+         f"command started once the 1-minute load average was below {args.idle_load} or after 10 minutes of "
+         "waiting (the load at each start is in the table). One run of each command: on this machine wall "
+         "times of the same command differ by 10–20 % between runs, so compare the ratios, not the seconds."),
         "",
         (f"Bench: {len(SEQUENCES)} synthetic sequences ({', '.join(SEQUENCES)}; {args.size[0]}×{args.size[1]}, "
          f"{args.views[0]}×{args.views[1]} views, {args.frames} frames) × {len(methods)} methods "

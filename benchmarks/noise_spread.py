@@ -1,7 +1,7 @@
 """How far one lift run is from the next when only the capture noise changes: the clean render and
 M perturbed copies (lift_nb.synthetic.perturb) of a small synthetic suite, lift and two peers.
 
-    python benchmarks/noise_spread.py [--work /tmp/lift_noise_spread] [--seeds 3] [--workers 2]
+    python benchmarks/noise_spread.py [--work /tmp/lift_engine_bench] [--seeds 3] [--workers 2]
         [--size 160 120] [--views 5 5] [--frames 8] [--methods lift,icp,colored-icp] [--out reports/noise_spread.md]
 
 Runs `lift bench` twice on the same suite (as stored, and with `--noise-seeds M`), on a LocalCluster

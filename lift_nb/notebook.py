@@ -181,7 +181,10 @@ def show3d(view, name: str, caption: str | None = None, azimuth: float = 20.0, e
     img, how = view.still(azimuth=azimuth, elevation=elevation)
     path = out_dir() / (name if name.endswith(".png") else name + ".png")
     path.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(path), np.ascontiguousarray(img[..., ::-1]))
+    if not cv2.imwrite(str(path), np.ascontiguousarray(img[..., ::-1])):
+        from .errors import LiftDataError
+
+        raise LiftDataError("could not write the 3D view's still", path)
     _record_caption(path.name, caption and f"{caption} (3D, rendered by {how})")
     if _kernel() is not None:
         from IPython.display import Image, display

@@ -136,14 +136,23 @@ def execute_notebook(nb_path: Path, out_dir: Path, parameters: dict, timeout: in
 
 
 def local_kernel_config():
-    """Kernels we start for papermill talk to us over IPC sockets (files in Jupyter's runtime
-    folder), not loopback TCP: nothing to eavesdrop on, and ipykernel ≥ 7.4 no longer prints its
-    'running over TCP without encryption' warning once per notebook."""
+    """Kernels we start for papermill talk to us over IPC sockets, not loopback TCP: nothing to
+    eavesdrop on, and ipykernel ≥ 7.4 no longer prints its 'running over TCP without encryption'
+    warning once per notebook. The sockets are files under Jupyter's runtime folder with a name of
+    their own per call (jupyter_client's default, `kernel-ipc-N` in the working folder, would be
+    shared by two reports started together: their kernels would bind the same sockets)."""
+    import uuid
+
     from traitlets.config import Config
 
     cfg = Config()
     if os.name == "posix":
+        from jupyter_core.paths import jupyter_runtime_dir
+
+        runtime = Path(jupyter_runtime_dir())
+        runtime.mkdir(parents=True, exist_ok=True)
         cfg.KernelManager.transport = "ipc"
+        cfg.KernelManager.ip = str(runtime / f"lift-{uuid.uuid4().hex[:12]}-ipc")
     return cfg
 
 

@@ -13,8 +13,8 @@ two ways from the same layers and the same framing:
 Displayed axes: x to the right, z (depth) away from the rig, −y up, so "up" on screen is up in
 the scene and a turntable drag turns the object about the vertical. The framing is robust to
 outliers (:func:`robust_box`): a few stray points (a reflection's virtual depth, a mis-matched
-pixel) neither shrink the object to a corner nor pull the camera away; points outside the frame
-are counted in the title, not silently dropped.
+pixel) neither shrink the object to a corner nor pull the camera away; points (and trajectory or
+triad vertices) outside the frame are counted in the title, not silently dropped.
 
     view = View3D("frame 0")
     view.add_points("object", xyz, rgb)
@@ -95,7 +95,7 @@ class View3D:
     """A 3D scene of layers in the centre camera frame (see the module docstring).
 
     max_points: a points layer with more points is drawn from a fixed random subset (the WebGL
-    figure stays a few MB at most); the title says so.
+    figure stays a few MB at most); the layer's name (its legend entry) says so.
     """
 
     title: str = ""
@@ -126,6 +126,7 @@ class View3D:
         v = np.asarray(values, dtype=np.float64).reshape(-1)
         top = float(np.nanpercentile(v, 95)) if vmax is None and np.isfinite(v).any() else (vmax or 1.0)
         rgb = colormaps[cmap](np.clip(np.nan_to_num(v) / max(top, 1e-12), 0, 1))[:, :3]
+        rgb[~np.isfinite(v)] = 0.6  # no value: grey, not the colour of 0
         return self.add_points(f"{name} (0 … {top:.3g})", xyz, rgb, size=size, visible=visible)
 
     def add_gaussians(self, name: str, gaussians, min_opacity: float = 0.05, size: float = 3.0,
@@ -179,7 +180,7 @@ class View3D:
             inside = np.isfinite(d).all(1) & (np.abs(d - centre) <= half).all(1)
             if L.kind == "segments":  # keep or drop whole segments
                 inside = np.repeat(inside.reshape(-1, 2).all(1), 2)
-            if L.visible and L.kind == "points":
+            if L.visible:  # points, and trajectory / triad vertices: none leaves the frame uncounted
                 outside += int((~inside).sum())
             out.append((L, d, inside))
         return out, outside, centre, half

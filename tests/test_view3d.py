@@ -49,6 +49,9 @@ def test_figure_uses_the_display_axes_and_counts_what_it_leaves_out():
         assert axis.range == pytest.approx((c - half, c + half))
     assert fig.layout.scene.aspectmode == "cube" and fig.layout.scene.camera.up.z == 1
     assert trace.marker.color[0] == "#{:02x}{:02x}{:02x}".format(*(np.round(cols[0] * 255).astype(int)))
+    # a trajectory vertex far out is counted too, not dropped silently
+    view.add_trajectory("path", np.concatenate([pts[:3], [[0.0, 0.0, 40.0]]]))
+    assert "3 outlying points outside the frame" in view.figure().layout.title.text
 
 
 def test_layers_subsample_hide_and_carry_poses_and_trajectories():
@@ -62,7 +65,8 @@ def test_layers_subsample_hide_and_carry_poses_and_trajectories():
     P[:3, :3], P[:3, 3] = R, [0.01, 0.0, 0.45]
     view.add_poses("pose", P[None], length=0.02)
     view.add_trajectory("path", np.array([[0.0, 0, 0.44], [0.01, 0, 0.45], [0.02, 0, 0.46]]))
-    view.add_values("error", pts[:10], np.arange(10.0), visible=False)
+    view.add_values("error", pts[:10], np.r_[np.arange(9.0), np.nan], visible=False)
+    assert np.allclose(view.layers[-1].colours[-1], 0.6)  # no value is grey, not "no error"
     fig = view.figure()
     names = [t.name for t in fig.data]
     assert names[0].startswith("dense") and names[-2] == "path" and names[-1].startswith("error")
@@ -115,9 +119,15 @@ def test_still_keeps_the_object_in_view_despite_outliers(renderer, monkeypatch):
     cols[:] = [0.1, 0.2, 0.8]
     outliers = np.array([[4.0, 0.0, 9.0], [-2.0, 1.0, 0.1]])
     view = View3D().add_points("object", np.concatenate([pts, outliers]), np.concatenate([cols, cols[:2]]))
+    if renderer == "pyvista":  # a bug in our pyvista path must fail here, not fall back quietly
+        try:
+            import pyvista as pv
+
+            pv.Plotter(off_screen=True, window_size=(8, 8)).close()
+        except Exception as exc:  # noqa: BLE001
+            pytest.skip(f"VTK cannot open an off-screen context here ({exc}); the matplotlib case covers it")
+        monkeypatch.setattr(v3, "_still_matplotlib", lambda *a, **k: pytest.fail("fell back to matplotlib"))
     img, how = view.still(size=(320, 240))
-    if renderer == "pyvista" and how != "pyvista":
-        pytest.skip("VTK cannot open an off-screen context here (the matplotlib case covers the fallback)")
     assert how == renderer and img.shape == (240, 320, 3) and img.dtype == np.uint8
     blue = (img[..., 2] > 150) & (img[..., 0] < 100)  # the object's colour
     ys, xs = np.nonzero(blue)

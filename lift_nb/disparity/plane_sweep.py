@@ -222,7 +222,7 @@ def _features(view: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
 def _selected_views(S: int, T: int, views: str, stride: int) -> list[tuple[int, int]]:
     """The views the sweep compares with the centre: every stride-th row and column through the
     centre (all of them, or the centre's row and column for "cross"). A stride that leaves only the
-    centre (a 3×3 light field at stride 2) falls back to every view rather than failing."""
+    centre (a 3×3 light field at stride 2) falls back to stride 1 rather than failing."""
     sc, tc = S // 2, T // 2
     if stride > 1 and all(k // 2 < stride and (k - 1) - k // 2 < stride for k in (S, T)):
         stride = 1

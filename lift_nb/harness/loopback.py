@@ -86,11 +86,14 @@ def loopback_cluster(n_workers: int, folder: str | os.PathLike, *, env: dict | N
                   "--scheduler-file", str(sched_file)),
             stdout=log, stderr=subprocess.STDOUT, env=base, cwd=folder))
         deadline = time.monotonic() + timeout
-        while not sched_file.is_file() or not sched_file.read_text().strip():
-            if procs[0].poll() is not None or time.monotonic() > deadline:
-                raise LiftDataError(f"dask scheduler did not start; see {folder / 'scheduler.log'}")
-            time.sleep(0.2)
-        address = json.loads(sched_file.read_text())["address"]
+        address = None
+        while address is None:
+            try:  # the scheduler writes its file in place: it may be there and still half written
+                address = json.loads(sched_file.read_text())["address"]
+            except (OSError, ValueError, KeyError):
+                if procs[0].poll() is not None or time.monotonic() > deadline:
+                    raise LiftDataError(f"dask scheduler did not start; see {folder / 'scheduler.log'}") from None
+                time.sleep(0.2)
         for i in range(n_workers):
             log = open(folder / f"worker{i}.log", "w")
             logs.append(log)

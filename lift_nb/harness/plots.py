@@ -120,8 +120,15 @@ class RunView:
         self.settings = json.loads(run_json.read_text())
         self.method = self.settings.get("method", "?")
         seq_path = seq if seq is not None else self.settings.get("sequence")
-        self.seq = seq_path if isinstance(seq_path, LiftSequence) else LiftSequence(
-            seq_path, depth_source=self.settings.get("depth_source", "sensor"))
+        if isinstance(seq_path, LiftSequence) or hasattr(seq_path, "perturb"):
+            self.seq = seq_path
+        else:  # a noise-seed run shows the frames the tracker saw: the same perturbation
+            from ..synthetic.perturb import PerturbConfig
+            from .run import open_sequence
+
+            perturb = self.settings.get("perturb")
+            self.seq = open_sequence(seq_path, self.settings.get("depth_source", "sensor"),
+                                     None if perturb is None else PerturbConfig.from_dict(perturb))
         self.records = FrameLog(self.run_dir).read()
         if not self.records:
             raise LiftDataError("the run has no logged frame yet (frames.jsonl is empty)", self.run_dir)

@@ -10,9 +10,10 @@ exact:
    small rigid motion E_k (translation N(0, σ_t²) per axis, rotation N(0, σ_r²) per axis). The
    centre view is the reference frame of the calibration, so E = I there. The image moves by the
    homography the error induces on a fronto-parallel plane at the object's depth (the frame's ground
-   truth object depth, else `reference_depth`), H_k = K (R_e + t_e nᵀ / Z) K⁻¹; off that plane the
-   residual is below a hundredth of a pixel for these magnitudes (a 0.1 mm error at 0.5 m is
-   0.06 px at f = 300 px).
+   truth object depth, else `reference_depth`), H_k = K (R_e + t_e nᵀ / Z) K⁻¹. Off that plane the
+   translation's parallax is not modelled: the object spans a few centimetres of depth, where that
+   is below a hundredth of a pixel, but a background at 0.8 m behind an object at 0.5 m is off by
+   about 0.05 px per σ at f = 600 px.
 2. **Per-view photometric response**: gain per view and channel (1 + N(0, σ_g²)) and a black level
    per view (N(0, σ_b²), display units), fixed for the sequence like a sensor's.
 3. **Vignetting**: the linear intensity falls off as 1 − v·(r / r_corner)², v per view around
@@ -210,6 +211,8 @@ def perturb_depth(depth: np.ndarray, frame: int, cfg: PerturbConfig) -> np.ndarr
 class PerturbedSequence:
     """A LiftSequence whose frames come back perturbed (module docstring); everything else —
     calibration, ground-truth poses, masks, mesh, metadata — is the wrapped sequence's, unchanged.
+    The masks stay the ideal render's (not moved with a view's sub-pixel calibration error), and
+    the wrapped sequence's own checks (`check`, `check_scales`) look at the stored, clean files.
 
         seq = PerturbedSequence(LiftSequence("data/synthetic/box_diffuse_slide"), PerturbConfig(seed=1))
         lf = seq.load(0)
@@ -221,6 +224,9 @@ class PerturbedSequence:
         self.rig_errors = draw_rig_errors(sequence.S, sequence.T, cfg)
 
     def __getattr__(self, name):
+        # copy and pickle look up dunders (and _sequence) before __init__ has run: no delegation loop
+        if name == "_sequence" or (name.startswith("__") and name.endswith("__")):
+            raise AttributeError(name)
         return getattr(self._sequence, name)
 
     def __len__(self) -> int:
@@ -254,7 +260,9 @@ class PerturbedSequence:
     def load(self, i: int, depth: bool = True):
         from ..lightfield import LightField
 
-        lf = self._sequence.load(i, depth=False)
-        meta = {**lf.meta, "perturb_seed": int(self.perturb.seed)}
-        return LightField(images=self.read_views(i), K=lf.K, baseline=lf.baseline, poses=lf.poses, masks=lf.masks,
-                          depth=self.read_depth(i) if depth else None, meta=meta)
+        seq = self._sequence
+        i = seq._check_index(i)
+        return LightField(images=self.read_views(i), K=seq.K, baseline=seq.baseline, poses=seq.rig_poses,
+                          masks=seq.read_masks(i), depth=self.read_depth(i) if depth else None,
+                          meta={"format": "lift", "path": str(seq.frames[i].folder), "frame": i,
+                                "perturb_seed": int(self.perturb.seed)})

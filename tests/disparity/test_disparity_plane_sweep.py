@@ -28,9 +28,10 @@ def test_views_cross_and_no_aggregation_still_work(make_plane):
 
 
 @pytest.mark.parametrize("rows_cols", [(3, 3), (3, 5)])
-def test_a_light_field_smaller_than_the_view_stride_uses_every_view(make_plane, rows_cols):
-    """At the default stride 2 a 3×3 rig would keep only the centre; the sweep then compares every view
-    (a 3×3 capture is a valid light field, not an error) and still finds the plane."""
+def test_a_light_field_smaller_than_the_view_stride_still_finds_the_plane(make_plane, rows_cols):
+    """At the default stride 2 a 3×3 rig would keep only the centre: the sweep then compares every view
+    (a 3×3 capture is a valid light field, not an error). A 3×5 rig keeps views at stride 2 along
+    its rows (the centre row's outer views) and must still find the plane."""
     S, T = rows_cols
     r = plane_sweep_disparity(make_plane(0.9, S=S, T=T), PlaneSweepConfig(view_stride=2))
     assert abs(np.median(r.disparity[6:-6, 6:-6]) - 0.9) < 0.02

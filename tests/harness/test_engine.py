@@ -217,7 +217,11 @@ def test_lift_worker_joins_a_scheduler_with_the_worker_environment(tmp_path, cap
                 seen = client.run(lambda: {k: os.environ.get(k) for k in worker_environment(1)})
         finally:
             proc.terminate()
-            out = proc.communicate(timeout=60)[0]
+            try:
+                out = proc.communicate(timeout=60)[0]
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                out = proc.communicate()[0]
     assert [w["nthreads"] for w in info.values()] == [1]
     assert list(seen.values()) == [worker_environment(1)]
     assert out.splitlines()[0].startswith("lift worker: dask worker --scheduler-file ")

@@ -95,3 +95,14 @@ def test_a_perturbed_run_is_its_own_setting_reproducible_and_resumable(suite, tm
     assert not np.array_equal(clean.poses, whole.poses)
     with pytest.raises(LiftDataError, match="noise seed"):
         track_sequence(seq, tmp_path / "bad", "icp", depth_source="gt", perturb="loud")
+
+
+def test_the_tracking_viewer_shows_a_noise_run_the_frames_it_tracked(suite, tmp_path):
+    from lift_nb.harness.plots import RunView
+    from lift_nb.harness.run import open_sequence
+
+    track_sequence(suite / "slide", tmp_path / "run", "icp", depth_source="gt", perturb=2, max_frames=2)
+    view = RunView(tmp_path / "run")
+    seen = view.seq.read_view(1, view.seq.centre_index)
+    assert np.array_equal(seen, open_sequence(suite / "slide", "gt", 2).read_view(1, view.seq.centre_index))
+    assert not np.array_equal(seen, open_sequence(suite / "slide", "gt").read_view(1, view.seq.centre_index))

@@ -51,6 +51,11 @@ def test_reproducible_by_seed_and_by_frame_whatever_the_order(sequence):
     # one view read alone is that view of the whole frame (Frame.from_sequence reads only the centre)
     assert np.array_equal(a.read_view(2, 4), a.load(2).images[1, 1])
     assert np.array_equal(a.read_view(2, 0), a.load(2).images[0, 0])
+    import copy
+    import pickle
+
+    for clone in (copy.copy(a), copy.deepcopy(a), pickle.loads(pickle.dumps(a))):  # no delegation loop
+        assert np.array_equal(clone.load(2).images, late_first[0])
     other = PerturbedSequence(sequence, PerturbConfig(seed=6)).load(0).images
     assert not np.array_equal(other, late_first[1])
     # frames differ in their noise, not in their rig
