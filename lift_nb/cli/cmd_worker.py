@@ -25,11 +25,14 @@ def worker_command(scheduler: str, nworkers: int = 1, threads: int = 1, extra=()
 
     if nworkers < 1 or threads < 1:
         raise LiftDataError(f"--nworkers and --threads-per-task must be >= 1, got {nworkers} and {threads}")
-    target = (["--scheduler-file", str(Path(scheduler).expanduser())]
-              if "://" not in scheduler else [scheduler])
-    if "://" not in scheduler and not Path(scheduler).expanduser().is_file():
-        raise LiftDataError(f"{scheduler}: no such scheduler file (give tcp://HOST:PORT or the file that "
-                            "`dask scheduler --scheduler-file` wrote)")
+    if "://" in scheduler:
+        target = [scheduler]
+    else:
+        path = Path(scheduler).expanduser()
+        if not path.is_file():
+            raise LiftDataError(f"{scheduler}: no such scheduler file (give tcp://HOST:PORT or the file that "
+                                "`dask scheduler --scheduler-file` wrote)")
+        target = ["--scheduler-file", str(path)]
     argv = [sys.executable, "-m", "dask", "worker", *target, "--nworkers", str(nworkers), "--nthreads", "1",
             *extra]
     return argv, {**os.environ, **worker_environment(threads)}

@@ -53,6 +53,7 @@ frames and views are read in (a resumed run sees what an uninterrupted one saw).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -141,13 +142,20 @@ def calibration_homography(K: np.ndarray, error: np.ndarray, depth: float) -> np
 
 
 def _vignette(H: int, W: int, K: np.ndarray) -> np.ndarray:
-    """(H, W) (r / r_corner)² about the principal point."""
+    """(H, W) float32 (r / r_corner)² about the principal point (the same for every view of a rig:
+    computed once per image size and principal point)."""
+    return _vignette_cached(int(H), int(W), float(K[0, 2]), float(K[1, 2]))
+
+
+@lru_cache(maxsize=8)
+def _vignette_cached(H: int, W: int, cx: float, cy: float) -> np.ndarray:
     y, x = np.mgrid[0:H, 0:W].astype(np.float64)
-    cx, cy = K[0, 2], K[1, 2]
     r2 = (x - cx) ** 2 + (y - cy) ** 2
     corner = max((cx ** 2 + cy ** 2), ((W - 1 - cx) ** 2 + cy ** 2), (cx ** 2 + (H - 1 - cy) ** 2),
                  ((W - 1 - cx) ** 2 + (H - 1 - cy) ** 2))
-    return r2 / corner
+    out = (r2 / corner).astype(np.float32)
+    out.flags.writeable = False  # shared between calls
+    return out
 
 
 def perturb_view(image: np.ndarray, K: np.ndarray, s: int, t: int, frame: int, cfg: PerturbConfig, rig: RigErrors,
@@ -174,7 +182,7 @@ def perturb_view(image: np.ndarray, K: np.ndarray, s: int, t: int, frame: int, c
     if cfg.defocus_px > 0:
         img = cv2.GaussianBlur(img, (0, 0), cfg.defocus_px, borderType=cv2.BORDER_REFLECT)
     lin = srgb_to_linear(img) * rig.gains[s, t].astype(np.float32)
-    lin = lin * (1.0 - rig.vignetting[s, t] * _vignette(H, W, K).astype(np.float32))[..., None]
+    lin = lin * (1.0 - rig.vignetting[s, t] * _vignette(H, W, K))[..., None]
     if cfg.full_well_e > 0:
         rng = np.random.default_rng([int(cfg.seed), 1, int(frame), int(s), int(t)])
         electrons = np.clip(lin, 0, None) * cfg.full_well_e
