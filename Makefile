@@ -12,7 +12,7 @@ export TRANSFORMERS_OFFLINE := 1
 export VTK_DEFAULT_OPENGL_WINDOW := vtkEGLRenderWindow
 export PYTHONWARNINGS := ignore::DeprecationWarning
 
-.PHONY: demo test lab browser screenshots data bench reports reports-smoke notebooks benchmarks clean-venv syslibs
+.PHONY: demo test lab browser screenshots data bench bench-quick reports reports-smoke notebooks benchmarks clean-venv syslibs
 
 $(STAMP): requirements.txt pyproject.toml
 	@$(MAKE) --no-print-directory syslibs
@@ -74,9 +74,15 @@ data: $(STAMP)
 
 # The lift bench runs that notebooks 07 and 08 read (reports/bench/runs/, not committed; needs
 # `make data`; resumable: rerun after an interruption). Commands as in reports/bench/README.md.
+# Every row over NOISE_SEEDS noisy copies of each sequence (mean ± std, targets judged beyond the
+# spread); `make bench-quick` (NOISE_SEEDS=0): each sequence once, as stored, for development.
+NOISE_SEEDS ?= 3
 bench: $(STAMP)
-	LIFT=$(VENV)/bin/lift PY=$(PY) benchmarks/bench_lift_suite.sh data/synthetic reports/bench
+	NOISE_SEEDS=$(NOISE_SEEDS) LIFT=$(VENV)/bin/lift PY=$(PY) benchmarks/bench_lift_suite.sh data/synthetic reports/bench
 	$(PY) benchmarks/lift_targets.py --bench reports/bench --drift reports/bench/drift
+
+bench-quick:
+	$(MAKE) bench NOISE_SEEDS=0
 
 # Full run regenerates the committed reports/ from data/ and the bench runs (on a clean clone it stops
 # in one line naming `make data` / `make bench`); SMOKE=1 (or reports-smoke) runs tiny data into reports/_smoke/.

@@ -34,6 +34,24 @@ def _read(path: Path) -> dict:
     return out
 
 
+def _v(row: dict, key: str, digits: int = 3) -> str:
+    """A cell: the value, with "± std" when the table is a noise-seed bench's aggregate."""
+    v, sd = row.get(key), row.get(f"{key}_std")
+    if v is None or v == "":
+        return "n/a"
+    return f"{v:.{digits}f}" + ("" if sd in (None, "") else f" ± {sd:.{digits}f}")
+
+
+def _diff(a: dict, b: dict, key: str) -> str:
+    """a − b of the means, with the combined standard deviation when both carry one (an upper bound
+    on the paired difference's: both tables saw the same noise seeds)."""
+    d = a[key] - b[key]
+    sa, sb = a.get(f"{key}_std"), b.get(f"{key}_std")
+    if sa in (None, "") or sb in (None, ""):
+        return f"{d:+.3f}"
+    return f"{d:+.3f} ± {(sa ** 2 + sb ** 2) ** 0.5:.3f}"
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--bench", default=str(REPO / "reports" / "bench"))
@@ -47,14 +65,16 @@ def main(argv=None) -> int:
     methods = sorted({m for (_, m) in tabs["gt"]})
     L = ["# Peer benchmark summary", "",
          "ADD / ADD-S AUC: `fp101` (0–0.1 m). Means over the suite's sequences; from bench_sensor.csv "
-         "and bench_gt.csv. Δ = sensor − exact.", "",
+         "and bench_gt.csv. Δ = sensor − exact. In a noise-seed bench (`lift bench --noise-seeds M`) each "
+         "number is mean ± standard deviation over the seeds, and a difference carries the two spreads "
+         "combined (an upper bound: the two tables saw the same noisy copies).", "",
          "## Sensor depth vs exact depth", "",
          "| Method | ADD AUC sensor | ADD AUC exact | Δ | ADD-S AUC sensor | ADD-S AUC exact | ΔR_rel sensor (°) | "
          "ΔR_rel exact (°) | s/frame (sensor) |", "|---|---|---|---|---|---|---|---|---|"]
     for m in methods:
         s, g = tabs["sensor"][("mean", m)], tabs["gt"][("mean", m)]
-        L.append(f"| {m} | {s['add_auc']:.3f} | {g['add_auc']:.3f} | {s['add_auc'] - g['add_auc']:+.3f} | "
-                 f"{s['adds_auc']:.3f} | {g['adds_auc']:.3f} | {s['r_rel_deg']:.2f} | {g['r_rel_deg']:.2f} | "
+        L.append(f"| {m} | {_v(s, 'add_auc')} | {_v(g, 'add_auc')} | {_diff(s, g, 'add_auc')} | "
+                 f"{_v(s, 'adds_auc')} | {_v(g, 'adds_auc')} | {_v(s, 'r_rel_deg', 2)} | {_v(g, 'r_rel_deg', 2)} | "
                  f"{s['s_per_frame']:.3f} |")
     L += ["", "## What the material costs: shiny sequence − its diffuse twin (ADD AUC)", "",
           "| Pair | Method | sensor: shiny / diffuse | Δ sensor | exact: shiny / diffuse | Δ exact |",
@@ -62,12 +82,13 @@ def main(argv=None) -> int:
     for shiny, diffuse in PAIRS:
         for m in methods:
             try:
-                ss, sd = tabs["sensor"][(shiny, m)]["add_auc"], tabs["sensor"][(diffuse, m)]["add_auc"]
-                gs, gd = tabs["gt"][(shiny, m)]["add_auc"], tabs["gt"][(diffuse, m)]["add_auc"]
+                ss, sd = tabs["sensor"][(shiny, m)], tabs["sensor"][(diffuse, m)]
+                gs, gd = tabs["gt"][(shiny, m)], tabs["gt"][(diffuse, m)]
             except KeyError:
                 continue
-            L.append(f"| {shiny.split('_')[0]} {shiny.split('_')[2]} | {m} | {ss:.3f} / {sd:.3f} | {ss - sd:+.3f} | "
-                     f"{gs:.3f} / {gd:.3f} | {gs - gd:+.3f} |")
+            L.append(f"| {shiny.split('_')[0]} {shiny.split('_')[2]} | {m} | {_v(ss, 'add_auc')} / {_v(sd, 'add_auc')} | "
+                     f"{_diff(ss, sd, 'add_auc')} | {_v(gs, 'add_auc')} / {_v(gd, 'add_auc')} | "
+                     f"{_diff(gs, gd, 'add_auc')} |")
     gens = []
     for d in sorted(suite.iterdir()) if suite.is_dir() else []:
         g = d / "generation.json"

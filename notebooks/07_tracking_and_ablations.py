@@ -37,6 +37,7 @@ runs_dir = "runs/notebooks/07_tracking_and_ablations/runs"  # run folders METHOD
 modes = ["full", "no-online-training", "no-sh-init", "icp-only"]  # modes to compare
 depth = "lightfield"  # lightfield (no depth sensor) or sensor
 preset = "fast"  # fast (CPU) or paper
+noise_seeds = 3  # each mode again on this many noisy copies (lift_nb.synthetic.perturb): the spread of one run
 
 # %%
 from pathlib import Path
@@ -60,6 +61,7 @@ if smoke:
                                   procedural_trajectory(3, step_t=(0.003, 0.0, 0.0), step_rotvec=(0.0, 0.03, 0.0)))
     options.update({"points.source": "sensor", "gaussians.train.steps": 10, "refine.steps": 4,
                     "gaussians.init.max_gaussians": 600})
+    noise_seeds = min(noise_seeds, 2)
 seq = LiftSequence(sequence)
 print(f"{Path(sequence).name}: {len(seq)} frames of {seq.S}x{seq.T} views")
 
@@ -94,6 +96,31 @@ rows = [{"mode": mode, "ADD_AUC": r.metrics["ADD_AUC"], "ADDS_AUC": r.metrics["A
 nb.save_table(rows, "ablations", caption=f"Ablations on {Path(sequence).name} (AUC variant fp101, 0-0.1 m)")
 
 # %% [markdown]
+# ## One run is one draw: the same modes on noisy copies
+# A real rig adds calibration error, gains, vignetting, defocus, shot and read noise
+# (`lift_nb.synthetic.perturb`, applied on load by a seed; the ground truth stays exact). Each mode
+# runs again on `noise_seeds` such copies, into `noise<k>/` beside its run (where `lift bench
+# --noise-seeds` puts them, so the bench's runs are reused). Two modes differ only when the gap
+# between them is larger than this spread (`benchmarks/lift_targets.py` judges on twice the
+# standard error of the per-seed difference).
+
+# %%
+spread = {}
+for mode in modes:
+    method, folder = run_folder(mode)
+    spread[mode] = [track_sequence(sequence, folder / f"noise{k}", method, options, perturb=k,
+                                   progress=nb.run_progress(f"{mode}, noise {k}")).metrics["ADD_AUC"]
+                    for k in range(1, noise_seeds + 1)]
+rows = [{"mode": mode, "ADD_AUC_clean": results[mode].metrics["ADD_AUC"], "ADD_AUC_noisy_mean": float(np.mean(v)),
+         "ADD_AUC_noisy_std": float(np.std(v, ddof=1)) if len(v) > 1 else 0.0, "seeds": len(v)}
+        for mode, v in spread.items()]
+nb.save_table(rows, "ablations_noise", caption=f"ADD AUC of each mode on {noise_seeds} noisy copies of "
+              f"{Path(sequence).name}: mean and standard deviation (ddof 1), beside the clean run")
+fig = harness_plots.spread_figure(spread, title=f"{Path(sequence).name}: ADD AUC over {noise_seeds} noise seeds")
+nb.savefig(fig, "ablations_noise", caption="ADD AUC per mode: mean ± one standard deviation over the noise seeds, "
+           "each seed a dot")
+
+# %% [markdown]
 # ## Errors frame by frame, and the trajectories
 
 # %%
@@ -117,6 +144,7 @@ nb.savefig(fig, "pose_overlays", caption="Ground-truth and estimated boxes on th
 
 # %% [markdown]
 # ## What to try
+# * `noise_seeds = 5`: is the gap between `full` and an ablation larger than the dots' spread?
 # * `depth = "sensor"` with the sequence's `depth_gt/` (the paper's protocol for synthetic data) to
 #   separate tracking errors from depth errors.
 # * A shiny sequence (`data/synthetic/box_shiny_slide`) against its diffuse twin.

@@ -53,7 +53,8 @@ if smoke:
     tiny = {"points.source": "sensor", "gaussians.train.steps": 8, "refine.steps": 3,
             "gaussians.init.max_gaussians": 500}
     run_bench(suite_dir, ["lift", "lift-icp-only", "icp", "colored-icp"], bench_dir, "sensor",
-              options={"lift": tiny, "lift-icp-only": tiny}, progress=nb.run_progress("bench (sensor)"))
+              options={"lift": tiny, "lift-icp-only": tiny}, progress=nb.run_progress("bench (sensor)"),
+              noise_seeds=2)
     run_bench(suite_dir, ["lift", "icp"], bench_dir, "gt", options={"lift": tiny}, progress=nb.run_progress("bench (gt)"))
     qualitative_sequence = "slide"
 
@@ -89,8 +90,9 @@ what = {"sensor": "lift on the light field only, peers on sensor depth",
 for d, t in tables.items():
     main = [m for m in dict.fromkeys(r["method"] for r in t) if not m.startswith("lift-")]
     seqs = [s for s in dict.fromkeys(r["sequence"] for r in t) if s != "mean"]
-    t1 = [{"sequence": r["sequence"], "method": r["method"], **{k: r.get(k) for k in keys}}
-          for r in t if r["method"] in main]
+    spread = [f"{k}_std" for k in keys if any(f"{k}_std" in r for r in t)]  # a noise-seed bench's spread
+    t1 = [{"sequence": r["sequence"], "method": r["method"], **{k: r.get(k) for k in keys + spread},
+           **({"n_seeds": r.get("n_seeds")} if spread else {})} for r in t if r["method"] in main]
     nb.save_table(t1, f"table1_{d}", caption=f"Table 1 style, depth {d} ({what.get(d, d)}): every method on every "
                   "sequence, AUC fp101 0-0.1 m")
 
@@ -100,23 +102,43 @@ for d, t in tables.items():
     for j, m in enumerate(main):
         for ax, key in zip(axes, ("add_auc", "adds_auc")):
             vals = [next((r[key] for r in t if r["sequence"] == s and r["method"] == m), np.nan) for s in seqs]
-            ax.bar(x + j * w, vals, w, label=m)
+            # a noise-seed bench: ± one standard deviation over the seeds
+            err = [next((r.get(f"{key}_std") for r in t if r["sequence"] == s and r["method"] == m), None) for s in seqs]
+            has_err = any(isinstance(e, float) for e in err)
+            ax.bar(x + j * w, vals, w, label=m, yerr=[e if isinstance(e, float) else 0.0 for e in err] if has_err else None,
+                   capsize=2, error_kw={"lw": 0.8})
     for ax, title in zip(axes, ("ADD AUC", "ADD-S AUC")):
         ax.set_xticks(x + w * (len(main) - 1) / 2, seqs, rotation=30, ha="right", fontsize=8)
         ax.set_ylim(0, 1)
         ax.set_title(f"{title}: {what.get(d, d)}", fontsize=9)
     axes[0].legend(fontsize=7)
     fig.tight_layout()
-    nb.savefig(fig, f"table1_auc_{d}", caption=f"ADD and ADD-S AUC per sequence and method (depth {d})")
+    nb.savefig(fig, f"table1_auc_{d}", caption=f"ADD and ADD-S AUC per sequence and method (depth {d})"
+               + ("; error bars: ± one standard deviation over the noise seeds" if spread else ""))
 
 # %% [markdown]
 # ## Table 3: ablations
 
 # %%
 if len(ablations) > 1:
-    t3 = [{"sequence": r["sequence"], "mode": r["method"], **{k: r.get(k) for k in keys}}
+    spread = [f"{k}_std" for k in keys if any(f"{k}_std" in r for r in rows)]
+    t3 = [{"sequence": r["sequence"], "mode": r["method"], **{k: r.get(k) for k in keys + spread}}
           for r in rows if r["method"] in ablations]
     nb.save_table(t3, "table3", caption="Table 3 style: the ablations per sequence and averaged")
+    runs_csv = Path(bench_dir) / f"bench_{depth_source}_runs.csv"
+    if runs_csv.is_file():  # a noise-seed bench: each seed's suite mean, per variant
+        with open(runs_csv) as fh:
+            per_run = [r for r in csv.DictReader(fh) if r["method"] in ablations and r["add_auc"]]
+        by_seed = {}
+        for r in per_run:
+            by_seed.setdefault(r["method"], {}).setdefault(r["noise_seed"], []).append(float(r["add_auc"]))
+        n_seq = {m: max(len(v) for v in seeds.values()) for m, seeds in by_seed.items()}
+        suite_means = {m: [float(np.mean(v)) for v in seeds.values() if len(v) == n_seq[m]]
+                       for m, seeds in by_seed.items()}
+        fig = harness_plots.spread_figure(suite_means, title=f"Table 3: suite-mean ADD AUC over the noise seeds "
+                                          f"(depth {depth_source})")
+        nb.savefig(fig, "table3_spread", caption="The ablations' suite-mean ADD AUC: mean ± one standard deviation "
+                   "over the noise seeds, each seed a dot (lift_targets.md judges the ordering on the paired differences)")
 else:
     print("no ablation runs in this bench (add lift-no-online-training,lift-no-sh-init,lift-icp-only)")
 
@@ -134,12 +156,15 @@ best_peer = max(peers, key=lambda m: mean[m]["adds_auc"]) if peers else None
 seq_path = Path(suite_dir) / qualitative_sequence
 if seq_path.is_dir() and best_peer is not None:
     seq = LiftSequence(seq_path)
-    est = {m: np.load(runs / m / qualitative_sequence / "poses.npy") for m in ("lift", best_peer)}
+    # a noise-seed bench keeps each seed's run in noise<k>/: the first seed's is drawn
+    folders = {m: runs / m / qualitative_sequence for m in ("lift", best_peer)}
+    folders = {m: f if (f / "poses.npy").is_file() else f / "noise1" for m, f in folders.items()}
+    est = {m: np.load(f / "poses.npy") for m, f in folders.items()}
     frames = sorted({0, len(seq) // 2, len(seq) - 1})
     fig = harness_plots.pose_overlay_figure([seq[i].centre_view() for i in frames], seq.K,
                                             read_mesh_vertices(seq.mesh_path), seq.obj_to_cam, est, frames)
     nb.savefig(fig, "qualitative", caption=f"{qualitative_sequence}: LiFT and the best peer ({best_peer}) "
-               "against the ground truth (white)")
+               "against the ground truth (white)" + (" (noise seed 1's runs)" if folders["lift"].name == "noise1" else ""))
 else:
     print(f"sequence {seq_path} not found: run make data, then lift bench")
 

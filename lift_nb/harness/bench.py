@@ -355,6 +355,8 @@ def run_bench(suite_dir, methods: list[str], out, depth_source: str = "sensor", 
             f"over the seeds. Every run's row: `bench_{depth_source}_runs.csv`.")
     else:
         rows += _mean_rows(rows, methods)
+        # an earlier noise-seed bench's per-run rows no longer describe this table (its runs stay in runs/)
+        (out / f"bench_{depth_source}_runs.csv").unlink(missing_ok=True)
     result = write_tables(rows, out, depth_source, note, failed)
     if failed and raise_on_failure:
         raise BenchFailed(result)

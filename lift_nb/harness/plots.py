@@ -275,3 +275,29 @@ def drift_figure(runs: dict[str, tuple[dict, list[int]]], title: str = ""):
         fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     return fig
+
+
+def spread_figure(samples: dict[str, list[float]], ylabel: str = "ADD AUC", title: str = ""):
+    """One bar per label at the mean of its samples (e.g. a method's ADD AUC over noise seeds), the
+    error bar ± one standard deviation (ddof 1), and every sample as a dot: how far one run is from
+    the next when only the capture noise changes.
+
+    Args:
+        samples: {label: values, one per seed}.
+        ylabel, title: axis label and figure title.
+    """
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(max(4.0, 1.1 * len(samples) + 1.5), 3.2))
+    for i, (label, vals) in enumerate(samples.items()):
+        v = np.asarray(vals, dtype=np.float64)
+        sd = float(v.std(ddof=1)) if len(v) > 1 else 0.0
+        ax.bar(i, v.mean(), 0.6, yerr=sd, capsize=4, color="C0", alpha=0.35)
+        ax.plot(np.full(len(v), i) + np.linspace(-0.12, 0.12, len(v)), v, "o", color="C0", ms=4)
+    ax.set_xticks(range(len(samples)), list(samples), rotation=20, ha="right", fontsize=8)
+    lo = min(min(v) for v in samples.values()) if samples else 0.0
+    ax.set_ylim(max(0.0, lo - 0.05), min(1.0, max(max(v) for v in samples.values()) + 0.02) if samples else 1.0)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title or f"{ylabel}: mean ± std over the seeds (dots: each seed)", fontsize=9)
+    fig.tight_layout()
+    return fig

@@ -67,6 +67,10 @@ def test_noise_seeds_give_one_run_per_seed_and_their_mean_and_spread(suite, tmp_
     again = []
     run_bench(suite, ["colored-icp"], out, depth_source="gt", noise_seeds=3, log=again.append)
     assert all("(0 frames computed" in s for s in again if s.startswith("[bench]"))
+    # a single-seed bench into the same folder: the per-run rows of the noise bench no longer
+    # describe its table and go (lift_targets.py would otherwise judge it on them)
+    run_bench(suite, ["colored-icp"], out, depth_source="gt")
+    assert not (out / "bench_gt_runs.csv").exists() and "n_seeds" not in next(csv.reader(open(out / "bench_gt.csv")))
     with pytest.raises(LiftDataError, match="noise-seeds"):
         run_bench(suite, ["icp"], tmp_path / "c", depth_source="gt", noise_seeds=-1)
 
