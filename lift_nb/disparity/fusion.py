@@ -47,6 +47,12 @@ class FusionConfig(ConfigNode):
             background), and α is meaningless.
         max_points: pixels beyond this are subsampled (evenly, seeded) for speed.
         seed: RANSAC / subsampling seed.
+        scale: "affine" fits α and β (a relative prior such as Depth Anything: the paper's eq.);
+            "offset" keeps α = 1 and fits β alone, shrunk towards 0 when the pixels are few (a
+            prior already in light-field disparity, plane sweep or sensor: the two measure the same
+            quantity, and under capture noise a fitted α is biased towards 0 by the prior's own
+            noise, errors in variables; lift_nb/disparity/design.md#fusion-under-noise); "auto":
+            "offset" for a prior in disparity units, else "affine" (lift_nb.disparity.pointcloud).
     """
 
     min_confidence: float = 0.9
@@ -61,8 +67,11 @@ class FusionConfig(ConfigNode):
     min_correlation: float = 0.5
     max_points: int = 50_000
     seed: int | None = None
+    scale: str = "auto"
 
     def check(self) -> "FusionConfig":
+        if self.scale not in ("auto", "affine", "offset"):
+            raise LiftDataError(f"FusionConfig.scale must be 'auto', 'affine' or 'offset', got {self.scale!r}")
         if self.method not in ("ransac", "huber", "ols"):
             raise LiftDataError(f"FusionConfig.method must be 'ransac', 'huber' or 'ols', got {self.method!r}")
         if not (self.inlier_threshold > 0 and self.min_points >= 2 and 0 <= self.min_inlier_share <= 1):
@@ -224,6 +233,68 @@ def fit_affine(sparse: np.ndarray, dense: np.ndarray, weights: np.ndarray | None
     return AffineFit(float(a), float(b), rms, _mad_sigma(r), share, n, int(inl.sum()), corr, flags, cfg.method)
 
 
+def fit_offset(sparse: np.ndarray, dense: np.ndarray, weights: np.ndarray | None = None,
+               config: FusionConfig | None = None) -> AffineFit:
+    """Robust fit of sparse ≈ dense + β (α = 1) on paired samples, for a prior in the same unit.
+
+    β is the Huber mean m of r = D_s − D_d (IRLS from the median; samples beyond 3·max(δ,
+    inlier_threshold) out), shrunk towards 0 as the posterior mean under a N(0, τ²) prior with
+    τ = inlier_threshold: β = m · τ² / (τ² + σ_m²), σ_m² = (1.4826·MAD)² / n_eff the Huber mean's
+    variance (n_eff the kept samples' effective count). Plentiful pixels leave m as it is; few or
+    scattered ones pull β to 0, the prior as it is, without a threshold on their count that would
+    switch the result. The flags ("too_few_points", "low_inlier_share") still say what the data
+    was like, for a caller that raises on them; the point cloud's "fallback" policy keeps this fit
+    (it is already the prior as it is when the data says nothing).
+
+    Args:
+        sparse, dense: (N,) D_s and D_d at the same pixels, px per view step.
+        weights: (N,) non-negative weights (e.g. confidence²); default 1.
+        config: parameters (min_points, huber_delta, irls_iterations, inlier_threshold).
+
+    Returns:
+        AffineFit with alpha = 1 and method "offset".
+    """
+    cfg = (config or FusionConfig()).validate()
+    s = np.asarray(sparse, dtype=np.float64).ravel()
+    d = np.asarray(dense, dtype=np.float64).ravel()
+    if s.shape != d.shape:
+        raise LiftDataError(f"sparse and dense samples differ in length ({s.size} vs {d.size})")
+    w = np.ones_like(s) if weights is None else np.asarray(weights, dtype=np.float64).ravel()
+    ok = np.isfinite(s) & np.isfinite(d) & np.isfinite(w) & (w > 0)
+    r, w = (s - d)[ok], w[ok]
+    n = int(r.size)
+    flags = [] if n >= cfg.min_points else ["too_few_points"]
+    thr = cfg.inlier_threshold
+    location = float(np.median(r)) if n else 0.0
+    for _ in range(cfg.irls_iterations if n else 0):  # the Huber mean of r, from the median
+        e = r - location
+        delta = cfg.huber_delta or max(1.345 * _mad_sigma(e), 1e-6)
+        hw = np.where(np.abs(e) <= delta, 1.0, delta / np.maximum(np.abs(e), 1e-30))
+        hw = np.where(np.abs(e) <= max(3 * thr, 3 * delta), hw, 0.0)
+        if not (w * hw).sum() > 0:
+            break
+        new = float((w * hw * r).sum() / (w * hw).sum())
+        converged = abs(new - location) < 1e-10
+        location = new
+        if converged:
+            break
+    beta = 0.0
+    if n >= 2:  # the MAP of β under a N(0, inlier_threshold²) prior and the Huber mean's own variance
+        kept = hw > 0 if cfg.irls_iterations else np.ones(n, bool)
+        wk = w[kept]
+        n_eff = float(wk.sum() ** 2 / (wk ** 2).sum()) if wk.size else 0.0
+        var_mean = _mad_sigma(r[kept] - location) ** 2 / max(n_eff, 1e-12) if n_eff else np.inf
+        beta = location * thr ** 2 / (thr ** 2 + var_mean) if np.isfinite(var_mean) else 0.0
+    e = r - beta
+    inl = np.abs(e) < thr
+    share = float((w * inl).sum() / w.sum()) if n else 0.0
+    rms = float(np.sqrt((w[inl] * e[inl] ** 2).sum() / w[inl].sum())) if inl.any() else float("nan")
+    corr = _weighted_correlation(s[ok][inl], d[ok][inl], w[inl]) if inl.sum() >= 3 else float("nan")
+    if n and share < cfg.min_inlier_share:
+        flags.append("low_inlier_share")
+    return AffineFit(1.0, beta, rms, _mad_sigma(e), share, n, int(inl.sum()), corr, flags, "offset")
+
+
 def _weighted_correlation(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> float:
     sw = w.sum()
     mx, my = (w * x).sum() / sw, (w * y).sum() / sw
@@ -255,18 +326,21 @@ def fusion_region(mask: np.ndarray, band_px: int | None = None) -> np.ndarray:
 
 
 def fuse_disparity(sparse: DisparityResult, dense: DisparityResult, region: np.ndarray | None = None,
-                   config: FusionConfig | None = None) -> tuple[DisparityResult, AffineFit]:
+                   config: FusionConfig | None = None, prior_in_disparity: bool = False
+                   ) -> tuple[DisparityResult, AffineFit]:
     """Fit D_s ≈ α·D_d + β on confident pixels of `region` and return α·D_d + β everywhere.
 
     Args:
         sparse: structure-tensor result (its confidence selects and weights the fit pixels).
         dense: dense prior (NaN pixels are skipped).
         region: (H, W) bool fit region (e.g. :func:`fusion_region` of the object mask); None = whole image.
-        config: parameters.
+        config: parameters (``scale`` "auto" resolves by `prior_in_disparity`).
+        prior_in_disparity: the prior is already light-field disparity (plane sweep, sensor).
 
     Returns:
         (fused DisparityResult — confidence 1 where D_d is finite — , the AffineFit). Failures are
-        reported in ``fit.flags``; the fused map of a failed fit is all NaN.
+        reported in ``fit.flags``; the fused map of a failed affine fit is all NaN (an offset fit's
+        map is always D_d + β: see :func:`fit_offset`).
     """
     cfg = (config or FusionConfig()).validate()
     if sparse.shape != dense.shape:
@@ -277,7 +351,9 @@ def fuse_disparity(sparse: DisparityResult, dense: DisparityResult, region: np.n
         if region.shape != sparse.shape:
             raise LiftDataError(f"fit region {region.shape} differs from the disparity maps {sparse.shape}")
         use &= region
-    fit = fit_affine(sparse.disparity[use], dense.disparity[use], sparse.confidence[use] ** 2, cfg)
-    fused = fit.apply(dense.disparity) if fit.ok else np.full(dense.shape, np.nan, np.float32)
+    scale = cfg.scale if cfg.scale != "auto" else ("offset" if prior_in_disparity else "affine")
+    fitter = fit_offset if scale == "offset" else fit_affine
+    fit = fitter(sparse.disparity[use], dense.disparity[use], sparse.confidence[use] ** 2, cfg)
+    fused = fit.apply(dense.disparity) if fit.ok or fit.method == "offset" else np.full(dense.shape, np.nan, np.float32)
     info = {"method": "fused", "prior": dense.info.get("method"), "fit": fit, "fit_pixels": use}
     return DisparityResult(fused, np.isfinite(fused).astype(np.float32), info), fit

@@ -386,11 +386,13 @@ def object_point_cloud(lf: LightField, mask=None, config: PointCloudConfig | Non
     for name, r in (("sparse", sparse), ("dense", dense)):
         if r.shape != (H, W):
             raise LiftDataError(f"{name} disparity map is {r.shape}, the light field's views are {(H, W)}")
-    fused, fit = fuse_disparity(sparse, dense, region, cfg.fusion)
+    fused, fit = fuse_disparity(sparse, dense, region, cfg.fusion, prior_in_disparity=cfg.prior in PRIORS_IN_DISPARITY)
     flags = [f for f in fit.flags if f != "subsampled"]  # informative only; it stays in fit.flags
     info = {"crop": box, "mask": m, "region": region, "sparse": sparse, "dense": dense, "fused": fused,
             "prior": cfg.prior}
-    if not fit.ok and cfg.on_bad_fit == "fallback":
+    if not fit.ok and cfg.on_bad_fit == "fallback" and fit.method == "offset":
+        pass  # D_d + β, β pulled to 0 as the data thins: already the prior as it is, without a switch
+    elif not fit.ok and cfg.on_bad_fit == "fallback":
         fused, how = _fallback_disparity(sparse, dense, cfg)
         flags.append(how)
         info["fused"] = fused

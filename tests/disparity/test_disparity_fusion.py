@@ -96,3 +96,40 @@ def test_fuse_uses_only_the_band(rng):
     assert "too_few_points" in fit_low.flags
     with pytest.raises(LiftDataError, match="differ in size"):
         fuse_disparity(S, DisparityResult(dense[:10], np.ones((10, W), np.float32)))
+
+
+def test_offset_fit_is_unbiased_where_a_noisy_prior_biases_the_affine_scale():
+    """Errors in variables: a prior with its own noise (as the plane sweep has under capture noise)
+    pulls a fitted α towards 0, var(truth) / (var(truth) + var(noise)); the offset fit of a prior in
+    the same unit (α = 1) recovers β."""
+    from lift_nb.disparity.fusion import fit_offset
+
+    rng = np.random.default_rng(0)
+    truth = rng.uniform(1.6, 2.0, 4000)  # an object spanning 0.4 px of disparity
+    sparse = truth + 0.05 + rng.normal(0, 0.02, truth.size)  # D_s, 0.05 px above the prior's unit
+    dense = truth + rng.normal(0, 0.2, truth.size)  # the prior's own noise, larger than the object's span
+    cfg = FusionConfig(inlier_threshold=0.1)
+    expected = np.var(truth) / (np.var(truth) + 0.2 ** 2)
+    affine = fit_affine(sparse, dense, config=FusionConfig(method="ols"))
+    assert abs(affine.alpha - expected) < 0.05 and affine.alpha < 0.4  # attenuated, as predicted
+    off = fit_offset(sparse, dense, config=cfg)
+    assert off.alpha == 1.0 and abs(off.beta - 0.05) < 0.02
+
+
+def test_offset_fit_goes_to_the_prior_as_the_pixels_thin_out_without_a_jump():
+    from lift_nb.disparity.fusion import fit_offset
+
+    rng = np.random.default_rng(1)
+    d = rng.uniform(1.0, 2.0, 4000)
+    s = d + 0.3 + rng.normal(0, 0.05, d.size)
+    cfg = FusionConfig(inlier_threshold=0.1, min_points=50)
+    betas = [fit_offset(s[:n], d[:n], config=cfg).beta for n in (4000, 50, 49, 1, 0)]
+    assert abs(betas[0] - 0.3) < 0.005  # plentiful pixels: the offset itself
+    assert abs(betas[1] - betas[2]) < 0.01  # no step at min_points (50 vs 49 pixels)
+    assert betas[3] == 0.0 and betas[4] == 0.0  # nothing to measure a spread on: the prior as it is
+    assert "too_few_points" in fit_offset(s[:49], d[:49], config=cfg).flags
+    # a few scattered pixels: their Huber mean is shrunk by τ² / (τ² + σ²/n), σ their robust spread
+    few_s = d[:6] + 0.3 + rng.normal(0, 0.5, 6)
+    fit = fit_offset(few_s, d[:6], config=FusionConfig(inlier_threshold=0.1, huber_delta=10.0))
+    m, sigma = float(np.mean(few_s - d[:6])), 1.4826 * np.median(np.abs(few_s - d[:6] - np.median(few_s - d[:6])))
+    assert abs(fit.beta - m * 0.01 / (0.01 + sigma ** 2 / 6)) < 1e-9 and abs(fit.beta) < abs(m)

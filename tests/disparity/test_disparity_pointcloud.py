@@ -11,6 +11,7 @@ from lift_nb.disparity import (DisparityResult, PointCloudConfig, StructureTenso
                                disparity_to_depth, object_point_cloud, remove_outliers, sensor_disparity,
                                structure_tensor_disparity, unproject)
 from lift_nb.disparity.structure_tensor import shear_views
+from lift_nb.disparity.fusion import FusionConfig
 from lift_nb.errors import LiftDataError
 from lift_nb.lightfield import LightField
 from lift_nb.synthetic.procedural import default_pose
@@ -159,10 +160,14 @@ def test_fit_with_too_few_inliers(procedural_lf, box_maps, rng):
     _, lf = procedural_lf
     junk = DisparityResult(rng.uniform(0, 3, (lf.H, lf.W)).astype(np.float32), np.ones((lf.H, lf.W), np.float32))
     # Junk matches the light field only through β on the flat background: flagged as uncorrelated.
+    affine = PointCloudConfig(fusion=FusionConfig(scale="affine"))
     with pytest.raises(LiftDataError, match="does not follow the light-field disparity"):
-        object_point_cloud(lf, sparse=box_maps, dense=junk)
-    r = object_point_cloud(lf, config=PointCloudConfig(on_bad_fit="flag"), sparse=box_maps, dense=junk)
+        object_point_cloud(lf, config=affine, sparse=box_maps, dense=junk)
+    r = object_point_cloud(lf, config=replace(affine, on_bad_fit="flag"), sparse=box_maps, dense=junk)
     assert len(r) == 0 and not r.ok and "uncorrelated_prior" in r.flags
+    # taken as a prior in disparity units (the default plane sweep: α = 1), junk has too few inliers
+    with pytest.raises(LiftDataError, match="agree with the affine model"):
+        object_point_cloud(lf, sparse=box_maps, dense=junk)
     # A prior that is right on only 40 % of the pixels: too few inliers.
     good = sensor_disparity(lf)
     wrong = rng.random(good.shape) < 0.6
@@ -184,12 +189,20 @@ def test_fallback_after_a_failed_fit(procedural_lf, box_maps, rng):
     bent = np.where(wrong, good.disparity + rng.choice([-1, 1], good.shape) * rng.uniform(0.3, 1.0, good.shape),
                     good.disparity).astype(np.float32)
     half = DisparityResult(bent, good.confidence)
-    cfg = PointCloudConfig(prior="sensor", on_bad_fit="fallback", depth_mad_k=1e9, sor_std_ratio=1e9)
+    cfg = PointCloudConfig(prior="sensor", on_bad_fit="fallback", depth_mad_k=1e9, sor_std_ratio=1e9,
+                           fusion=FusionConfig(scale="affine"))
     r = object_point_cloud(lf, config=cfg, sparse=box_maps, dense=half)
     assert not r.fit.ok and "fit_fallback_prior_as_is" in r.flags and len(r) > 0
     d_used = bent[r.pixels[:, 1], r.pixels[:, 0]]
     np.testing.assert_allclose(r.depth, lf.focal * lf.baseline / d_used, rtol=1e-5)
     assert "disparity fusion failed" in r.info["fallback_reason"]
+    # the default for a prior in disparity units (α = 1, β alone): no switch to a fallback, the
+    # robust β is kept (near 0: the bent pixels are off both ways), flags still saying why
+    r1 = object_point_cloud(lf, config=replace(cfg, fusion=FusionConfig()), sparse=box_maps, dense=half)
+    assert r1.fit.method == "offset" and "low_inlier_share" in r1.flags and abs(r1.fit.beta) < 0.05
+    assert not any(f.startswith("fit_fallback") for f in r1.flags) and len(r1) > 0
+    np.testing.assert_allclose(r1.depth, lf.focal * lf.baseline / (bent[r1.pixels[:, 1], r1.pixels[:, 0]]
+                                                                    + np.float32(r1.fit.beta)), rtol=1e-5)
 
     rel = replace(cfg, prior="depth-anything")  # a relative prior cannot be used as it is
     r2 = object_point_cloud(lf, config=rel, sparse=box_maps, dense=half)
