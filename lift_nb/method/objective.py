@@ -48,10 +48,14 @@ class ObjectiveConfig(ConfigNode):
         truncation: τ of the point-to-plane residual, as a fraction of the object size.
         max_points: reference points used for the geometric term (evenly strided; all when fewer).
         gate_refinement: the refined motion replaces the coarse one only when it lowers J.
+        consensus: how the photometric term decides among admissible candidates: "blend" weighs
+            each by how far its loss is above the best one's in units of the measured noise of that
+            difference and averages them (design.md#knife-edges); "argmin" takes the lowest loss.
     """
 
     selection_views: int = 8
     gate_refinement: bool = True
+    consensus: str = "blend"
     geometric_tolerance: float = 0.5
     truncation: float = 0.05
     max_points: int = 4000
@@ -61,6 +65,59 @@ class ObjectiveConfig(ConfigNode):
             raise LiftDataError("objective.selection_views must be >= 0 and objective.max_points >= 10")
         if self.geometric_tolerance < 0 or not self.truncation > 0:
             raise LiftDataError("objective.geometric_tolerance must be >= 0 and objective.truncation > 0")
+        if self.consensus not in CONSENSUS:
+            raise LiftDataError(f"objective.consensus must be one of {CONSENSUS}, got {self.consensus!r}")
+
+
+CONSENSUS = ("blend", "argmin")
+
+
+def blend_weights(losses: dict[str, float], per_view: dict[str, np.ndarray | None]) -> dict[str, float]:
+    """Weights of candidates by the photometric term, continuous in the inputs.
+
+    With p_c a candidate's loss, b the lowest one's and d_c,v = p_c,v − p_b,v the per-view
+    differences over V views, the difference's standard error is σ_c = std(d_c) / √V (ddof 1) and
+    w_c = exp(−½ ((p_c − p_b) / σ_c)²): the best candidate weighs 1, one the views cannot tell from
+    it weighs nearly 1, one a few standard errors worse nearly 0. A candidate whose difference has
+    no measurable spread (σ_c = 0) weighs 1 when tied and 0 otherwise.
+
+    Args:
+        losses: {name: photometric loss}.
+        per_view: {name: (V,) each view's loss, or None (no noise estimate: argmin)}.
+
+    Returns:
+        {name: weight in [0, 1]}.
+    """
+    best = min(losses, key=losses.get)
+    out = {}
+    for name, p in losses.items():
+        gap = p - losses[best]
+        a, b = per_view.get(name), per_view.get(best)
+        if name == best:
+            out[name] = 1.0
+        elif a is None or b is None or len(a) != len(b) or len(a) < 2:
+            out[name] = 1.0 if gap <= 0 else 0.0
+        else:
+            se = float(np.std(np.asarray(a) - np.asarray(b), ddof=1)) / np.sqrt(len(a))
+            out[name] = float(np.exp(-0.5 * (gap / se) ** 2)) if se > 0 else (1.0 if gap <= 0 else 0.0)
+    return out
+
+
+def blend_poses(poses: dict[str, np.ndarray], weights: dict[str, float]) -> np.ndarray:
+    """The weighted mean of (4, 4) rigid transforms: translations averaged, rotations by the chordal
+    mean (the weighted sum of the rotation matrices projected onto SO(3)). Candidates here differ by
+    a few degrees at most, where this equals the geodesic mean to second order."""
+    names = [n for n in poses if weights.get(n, 0.0) > 0]
+    if not names:
+        raise LiftDataError("no candidate with a positive weight to blend")
+    w = np.array([weights[n] for n in names], dtype=np.float64)
+    w /= w.sum()
+    T = np.stack([np.asarray(poses[n], dtype=np.float64) for n in names])
+    U, _, Vt = np.linalg.svd(np.einsum("k,kij->ij", w, T[:, :3, :3]))
+    out = np.eye(4)
+    out[:3, :3] = U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))]) @ Vt
+    out[:3, 3] = w @ T[:, :3, 3]
+    return out
 
 
 def spread_rows(n_views: int, n: int) -> np.ndarray:
@@ -92,9 +149,9 @@ class MotionObjective:
         ref_gaussians, curr_gaussians: the two frames' Gaussians, or None (no photometric term).
         selection: (reference views, current views) fixed selection views, or None.
         refine_config: the refinement settings (loss weights, supervision, backend).
-        photometric_fn: instead of the joint render of two Gaussian sets, any f(motion) -> loss
-            (e.g. the object model rendered into the frame's selection views,
-            lift_nb.refine.model_pose.model_loss), or None.
+        photometric_fn: instead of the joint render of two Gaussian sets, any f(motion) -> loss or
+            (loss, (V,) per-view losses) (e.g. the object model rendered into the frame's selection
+            views, lift_nb.refine.model_pose.model_loss), or None.
     """
 
     def __init__(self, ref_points: np.ndarray, curr_points: np.ndarray, config: ObjectiveConfig,
@@ -118,17 +175,21 @@ class MotionObjective:
         self._cache: dict = {}
 
     def terms(self, rel: np.ndarray) -> dict:
-        """{"geometric": RMS metres, "overlap": share, "photometric": loss or None} of one motion."""
+        """{"geometric": RMS metres, "overlap": share, "photometric": loss or None} of one motion
+        (and "photometric_views": (V,) each selection view's loss, when the term gives them)."""
         rel = np.asarray(rel, dtype=np.float64)
         key = rel.round(12).tobytes()
         if key not in self._cache:
             geo = point_to_plane_residual(self.source, self.surface, rel, self.tau)
-            photo = None
+            photo = views = None
             if self.photometric_fn is not None:
-                photo = float(self.photometric_fn(rel))
+                photo = self.photometric_fn(rel)
             elif self.photometric:
-                photo = joint_loss(*self.gaussians, *self.selection, rel, self.refine_config)
-            self._cache[key] = {"geometric": geo["rms"], "overlap": geo["overlap"], "photometric": photo}
+                photo = joint_loss(*self.gaussians, *self.selection, rel, self.refine_config, per_view=True)
+            if isinstance(photo, tuple):
+                photo, views = photo
+            self._cache[key] = {"geometric": geo["rms"], "overlap": geo["overlap"],
+                                "photometric": None if photo is None else float(photo), "photometric_views": views}
         return self._cache[key]
 
     def along_ray(self, rel: np.ndarray, iterations: int = 3, ray: np.ndarray | None = None) -> tuple[np.ndarray, float]:
@@ -182,14 +243,41 @@ class MotionObjective:
         if not candidates:
             raise LiftDataError("no candidate motions to rank")
         terms = {name: dict(self.terms(rel)) for name, rel in candidates.items()}
+        per_view = {name: t.pop("photometric_views") for name, t in terms.items()}
         g_min = min(t["geometric"] for t in terms.values())
         for t in terms.values():
             t["admissible"] = bool(t["geometric"] <= (1 + self.config.geometric_tolerance) * g_min + 1e-12)
         if photometric and self.photometric:
-            best = min((n for n in terms if terms[n]["admissible"]), key=lambda n: terms[n]["photometric"])
+            admissible = [n for n in terms if terms[n]["admissible"]]
+            best = min(admissible, key=lambda n: terms[n]["photometric"])
+            weights = blend_weights({n: terms[n]["photometric"] for n in admissible}, per_view)
+            for n, t in terms.items():
+                t["weight"] = weights.get(n, 0.0)
         else:
             best = min(terms, key=lambda n: terms[n]["geometric"])
         return best, terms
+
+    def decide(self, candidates: dict[str, np.ndarray], photometric: bool = True) -> tuple[np.ndarray, str, dict]:
+        """The motion the objective settles on: :meth:`rank`'s winner, or with ``consensus = "blend"``
+        and a photometric decision the admissible candidates blended by :func:`blend_weights`.
+
+        Returns:
+            ((4, 4) motion, the winner's name, every candidate's terms with its "weight").
+        """
+        best, terms = self.rank(candidates, photometric)
+        if self.config.consensus != "blend" or not all("weight" in t for t in terms.values()):
+            return np.asarray(candidates[best], dtype=np.float64), best, terms
+        weights = {n: t["weight"] for n, t in terms.items()}
+        return blend_poses(candidates, weights), best, terms
+
+    def decide_poses(self, poses: dict[str, np.ndarray], reference_pose: np.ndarray | None = None,
+                     photometric: bool = True) -> tuple[np.ndarray, str, dict]:
+        """:meth:`decide` of candidate *poses* (see :meth:`rank_poses`): (the pose, winner, terms).
+        Poses are blended as poses (object-frame rotation and camera-frame translation averaged)."""
+        best, terms = self.rank_poses(poses, reference_pose, photometric)
+        if self.config.consensus != "blend" or not all("weight" in t for t in terms.values()):
+            return np.asarray(poses[best], dtype=np.float64), best, terms
+        return blend_poses(poses, {n: t["weight"] for n, t in terms.items()}), best, terms
 
     def rank_poses(self, poses: dict[str, np.ndarray], reference_pose: np.ndarray | None = None,
                    photometric: bool = True) -> tuple[str, dict]:
@@ -203,4 +291,4 @@ class MotionObjective:
         return self.rank({name: into @ np.linalg.inv(P) for name, P in poses.items()}, photometric=photometric)
 
 
-__all__ = ["ObjectiveConfig", "MotionObjective", "split_selection", "spread_rows"]
+__all__ = ["ObjectiveConfig", "MotionObjective", "blend_poses", "blend_weights", "split_selection", "spread_rows"]

@@ -554,8 +554,8 @@ def coarse_motion(prev: FrameModel, curr: FrameModel, prediction: np.ndarray, co
     predicted_deg = rotation_angle_deg(np.asarray(prediction, dtype=np.float64)[:3, :3])
     if cfg.selection == "objective":
         obj = objective or motion_objective(prev, curr, config, views)
-        name, terms = obj.rank(candidates, photometric=predicted_deg < cfg.photometric_max_deg)
-        motion, info["chosen"], info["candidates"] = candidates[name], name, terms
+        motion, info["chosen"], info["candidates"] = obj.decide(candidates,
+                                                                photometric=predicted_deg < cfg.photometric_max_deg)
     photometric = (cfg.selection == "photometric" and prev.gaussians is not None
                    and curr.gaussians is not None and predicted_deg < cfg.photometric_max_deg)
     if photometric:

@@ -338,20 +338,25 @@ class LiftTracker:
             # a suspect pose does not choose the reference: recovery is judged against the whole model
             older = None if (w.suspect or st.lost) else self._revisited(self._frame_pose(w))
             if older is None:
-                chosen, terms = objective.rank_poses(w.candidates, photometric=photometric)
+                pose, chosen, terms = objective.decide_poses(w.candidates, photometric=photometric)
             else:
                 chosen, terms = self._rank_against_keyframe(w, st.keyframes[older])
-            pose = w.candidates[chosen]
+                pose = w.candidates[chosen]
             w.info["model"] = {"chosen": chosen, "candidates": terms,
-                               "against": "model" if older is None else f"keyframe{st.keyframes[older].frame}"}
+                               "against": "model" if older is None else f"keyframe{st.keyframes[older].frame}",
+                               "poses": {n: np.asarray(P).reshape(-1).tolist() for n, P in w.candidates.items()}}
+            decided = terms[chosen]
+            if not np.array_equal(pose, w.candidates[chosen]):  # a blend: its own terms judge it
+                decided = objective.terms(np.linalg.inv(pose))
+                w.info["model"]["blend"] = {k: decided[k] for k in ("geometric", "overlap", "photometric")}
         if w.route == "model" and st.model.gaussians is not None and w.views is not None and older is None:
             # back at a keyframe's view that keyframe is the reference (design.md#revisits): the model,
             # fused from the other keyframes at their tracked poses, would pull the pose to their drift
             pose = self._refine_against_model(w, objective, pose, photometric)
         if self.config.refine.ray_translation_scale < 1:
             pose = self._depth_from_model(w, objective, pose)
-        w.model_loss = terms[chosen]["photometric"]
-        failed = self._model_check(w, terms[chosen]["overlap"]) if tr.recover else None
+        w.model_loss = decided["photometric"]
+        failed = self._model_check(w, decided["overlap"]) if tr.recover else None
         if failed:
             w.flags.append(LOST)
             w.info["model"]["lost"] = failed
@@ -424,7 +429,8 @@ class LiftTracker:
 
         cfg, model, sel = self.config, self.state.model, (w.views or (None, None))[1]
         fn = None if sel is None else (
-            lambda rel: model_loss(model.gaussians, np.linalg.inv(rel), sel, cfg.track.mask_weight, cfg.track.backend))
+            lambda rel: model_loss(model.gaussians, np.linalg.inv(rel), sel, cfg.track.mask_weight, cfg.track.backend,
+                                   per_view=True))
         return MotionObjective(w.curr.cloud.points, model.points, cfg.objective, photometric_fn=fn)
 
     # --- 5. map ---------------------------------------------------------------------------------------

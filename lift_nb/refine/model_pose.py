@@ -34,7 +34,7 @@ from ..geometry import rotation_angle_deg
 from ..render import render
 from ..timing import timed
 from ..views import ViewSet
-from .pose import masked_l1_dice
+from .pose import masked_l1_dice, masked_l1_dice_per_view
 from .se3 import se3_exp
 
 SOLVERS = ("lm", "adam")
@@ -139,7 +139,7 @@ def render_loss(model: Gaussians, pose: torch.Tensor, views: ViewSet, mask_weigh
 
 
 def model_loss(model: Gaussians, pose: np.ndarray, views: ViewSet, mask_weight: float = 0.5,
-               backend: str = "auto") -> float:
+               backend: str = "auto", per_view: bool = False):
     """The loss of the module docstring at one pose, without gradients.
 
     Args:
@@ -148,11 +148,19 @@ def model_loss(model: Gaussians, pose: np.ndarray, views: ViewSet, mask_weight: 
         views: the frame's subviews (object crops; their masks are the frame's).
         mask_weight: weight of the coverage term.
         backend: rasterizer backend.
+        per_view: also return each view's own loss.
+
+    Returns:
+        The loss (float); with per_view, (the loss, (V,) float64 numpy: each view's loss).
     """
     pose = _check_pose(pose)
     with torch.no_grad():
-        return float(render_loss(model.detach().to(dtype=torch.float32), torch.as_tensor(pose, dtype=torch.float32),
-                                 views, mask_weight, backend))
+        out = _render(model.detach().to(dtype=torch.float32), torch.as_tensor(pose, dtype=torch.float32), views,
+                      backend)
+        loss = float(masked_l1_dice(out, views, mask_weight))
+        if per_view:
+            return loss, masked_l1_dice_per_view(out, views, mask_weight).double().numpy()
+    return loss
 
 
 def _check_pose(pose) -> np.ndarray:

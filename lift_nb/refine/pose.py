@@ -130,14 +130,29 @@ def masked_l1_dice(out, views: ViewSet, mask_weight: float) -> torch.Tensor:
     return l1 + mask_weight * dice
 
 
-def _joint_loss(fixed: Gaussians, moving: Gaussians, A: torch.Tensor, views: ViewSet, cfg: RefineConfig) -> torch.Tensor:
+def masked_l1_dice_per_view(out, views: ViewSet, mask_weight: float) -> torch.Tensor:
+    """(V,) the loss of :func:`masked_l1_dice` of each view on its own. Their spread is what the
+    objective reads as its own noise (lift_nb/method/design.md#knife-edges): the views of one frame
+    see the same pose through independent pixels, gains and calibration errors."""
+    masks = views.masks.to(out.alpha.dtype)
+    target = views.images * masks[..., None]
+    l1 = (out.rgb - target).abs().mean(dim=(1, 2, 3))
+    inter = (out.alpha * masks).sum(dim=(1, 2))
+    dice = 1 - 2 * inter / (out.alpha.sum(dim=(1, 2)) + masks.sum(dim=(1, 2)) + 1e-6)
+    return l1 + mask_weight * dice
+
+
+def _joint_loss(fixed: Gaussians, moving: Gaussians, A: torch.Tensor, views: ViewSet, cfg: RefineConfig,
+                per_view: bool = False):
     union = Gaussians.cat([fixed, transform(moving, A)])
     out = render(union, views.cam_to_centre, views.K, views.width, views.height, sh_degree=0, backend=cfg.backend)
+    if per_view:
+        return masked_l1_dice(out, views, cfg.mask_weight), masked_l1_dice_per_view(out, views, cfg.mask_weight)
     return masked_l1_dice(out, views, cfg.mask_weight)
 
 
 def joint_loss(prev: Gaussians, curr: Gaussians, views_prev: ViewSet | None, views_curr: ViewSet | None,
-               rel: np.ndarray, config: RefineConfig | None = None) -> float:
+               rel: np.ndarray, config: RefineConfig | None = None, per_view: bool = False):
     """The refinement objective at one motion, without gradients: how well G_t ∪ inv(rel)·G_{t+1}
     (and, for supervision "t+1"/"both", rel·G_t ∪ G_{t+1}) reproduce the given subviews.
 
@@ -146,7 +161,8 @@ def joint_loss(prev: Gaussians, curr: Gaussians, views_prev: ViewSet | None, vie
     every given view is used (pass a fixed subset for speed: the ranking must not depend on sampling).
 
     Returns:
-        The loss (L1 + w_mask·(1 − Dice)), summed over the supervised frames.
+        The loss (L1 + w_mask·(1 − Dice)), summed over the supervised frames; with per_view, the pair
+        (that loss, (V,) float64 numpy: each supervised view's own loss, frame t's views first).
 
     Raises:
         LiftDataError: an unknown supervision, missing views for it, or a non-finite / non-(4, 4) `rel`.
@@ -166,12 +182,13 @@ def joint_loss(prev: Gaussians, curr: Gaussians, views_prev: ViewSet | None, vie
     fixed, moving = prev.detach().to(dtype=dtype), curr.detach().to(dtype=dtype)
     A = torch.as_tensor(np.linalg.inv(rel), dtype=dtype)
     with torch.no_grad(), torch_threads(cfg.torch_threads):
-        loss = 0.0
-        if need_prev:
-            loss += float(_joint_loss(fixed, moving, A, views_prev, cfg))
-        if need_curr:
-            loss += float(_joint_loss(moving, fixed, torch.linalg.inv(A), views_curr, cfg))
-    return loss
+        parts = ([(fixed, moving, A, views_prev)] if need_prev else []) + \
+            ([(moving, fixed, torch.linalg.inv(A), views_curr)] if need_curr else [])
+        results = [_joint_loss(*part, cfg, per_view=per_view) for part in parts]
+    if not per_view:
+        return float(sum(float(r) for r in results))
+    return (float(sum(float(r[0]) for r in results)),
+            np.concatenate([r[1].double().numpy() for r in results]))
 
 
 def refine_relative_pose(prev: Gaussians, curr: Gaussians, views_prev: ViewSet, views_curr: ViewSet | None,

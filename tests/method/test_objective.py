@@ -61,3 +61,89 @@ def test_selection_views_are_spread_and_disjoint():
     assert len(sel) == 8 and len(pool) == 17 and not set(pool.idx) & set(sel.idx)
     pool, sel = split_selection(Views(np.arange(10)), 8)
     assert sel is None and len(pool) == 10
+
+
+def _rot_z(deg):
+    c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+    M = np.eye(4)
+    M[:2, :2] = [[c, -s], [s, c]]
+    return M
+
+
+def test_blend_weights_are_the_gap_in_standard_errors_of_the_per_view_difference():
+    import statistics
+
+    from lift_nb.method.objective import blend_weights
+
+    rng = np.random.default_rng(3)
+    base = rng.uniform(0.03, 0.05, 8)
+    near = base + 0.001 + rng.normal(0, 0.002, 8)  # within the views' spread of the best
+    far = base + 0.02 + rng.normal(0, 0.002, 8)  # many standard errors worse
+    losses = {"a": base.mean(), "b": near.mean(), "c": far.mean()}
+    w = blend_weights(losses, {"a": base, "b": near, "c": far})
+    for name, v in (("b", near), ("c", far)):
+        se = statistics.stdev(list(v - base)) / 8 ** 0.5
+        assert np.isclose(w[name], np.exp(-0.5 * ((v.mean() - base.mean()) / se) ** 2))
+    assert w["a"] == 1.0 and 0.05 < w["b"] <= 1.0 and w["c"] < 1e-6
+    # no per-view values: the lowest loss alone
+    assert blend_weights(losses, {"a": None, "b": None, "c": None}) == {"a": 1.0, "b": 0.0, "c": 0.0}
+
+
+def test_blend_poses_averages_rotation_and_translation_and_skips_zero_weights():
+    from lift_nb.method.objective import blend_poses
+
+    A, B, C = _rot_z(4) @ _shift([0.01, 0, 0]), _rot_z(-4) @ _shift([-0.01, 0, 0]), _rot_z(60)
+    A[:3, 3], B[:3, 3] = [0.01, 0.0, 0.5], [-0.01, 0.0, 0.5]
+    M = blend_poses({"a": A, "b": B, "c": C}, {"a": 1.0, "b": 1.0, "c": 0.0})
+    np.testing.assert_allclose(M[:3, :3], np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(M[:3, 3], [0.0, 0.0, 0.5], atol=1e-12)
+    R = blend_poses({"a": A, "b": B}, {"a": 3.0, "b": 1.0})[:3, :3]
+    np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+    angle = np.degrees(np.arctan2(R[1, 0], R[0, 0]))
+    assert 1.9 < angle < 2.1  # 3:1 between +4° and −4°: +2° (the chordal mean, to second order)
+
+
+def test_a_blended_decision_moves_continuously_where_the_lowest_loss_flips():
+    """Two candidates whose losses cross: argmin jumps from one to the other, the blend moves a little."""
+    P = _box()
+    a, b = _shift([0.0005, 0, 0]), _shift([-0.0005, 0, 0])
+    views_a = 0.04 + np.random.default_rng(0).normal(0, 0.003, 8)
+    spread = 0.001 * (np.arange(8) - 3.5)  # the views disagree on the difference: it has a standard error
+
+    def decided(eps, consensus):
+        def photometric(rel):
+            v = views_a if rel[0, 3] > 0 else views_a + eps + spread
+            return float(v.mean()), v
+
+        obj = MotionObjective(P, P, ObjectiveConfig(consensus=consensus), photometric_fn=photometric)
+        return obj.decide({"a": a, "b": b})[0][0, 3]
+
+    lo, hi = decided(-1e-5, "argmin"), decided(1e-5, "argmin")
+    assert abs(lo - hi) > 9e-4  # the winner flipped: a 1 mm jump
+    lo, hi = decided(-1e-5, "blend"), decided(1e-5, "blend")
+    assert abs(lo - hi) < 2e-5 and abs(lo) < 1e-4  # both weigh about 1: the middle, both times
+
+
+def test_per_view_losses_are_each_views_own_loss():
+    import torch
+
+    from lift_nb.refine.pose import masked_l1_dice, masked_l1_dice_per_view
+    from lift_nb.views import ViewSet
+
+    g = torch.Generator().manual_seed(0)
+    V, H, W = 3, 6, 5
+    views = ViewSet(torch.rand(V, H, W, 3, generator=g), torch.rand(V, H, W, generator=g) > 0.5,
+                    torch.eye(4).repeat(V, 1, 1), torch.eye(3), np.arange(V))
+
+    class Out:
+        rgb = torch.rand(V, H, W, 3, generator=g)
+        alpha = torch.rand(V, H, W, generator=g)
+
+    per = masked_l1_dice_per_view(Out, views, 0.5)
+    for v in range(V):
+        one = views.subset(np.array([v]))
+
+        class OutV:
+            rgb, alpha = Out.rgb[v:v + 1], Out.alpha[v:v + 1]
+
+        assert torch.isclose(per[v], masked_l1_dice(OutV, one, 0.5))
