@@ -11,6 +11,8 @@ RUNS (e.g. before and after a change) the tables stand side by side.
 
 Per (sequence, frame) the decisions logged in frames.jsonl are compared across the seeds:
 
+* fusion: whether the frame's disparity fit was used or fell back (prior as it is, sparse only),
+  with the fitted α (lift_nb/disparity/design.md#fusion-under-noise);
 * ranking: the candidate the objective preferred (info.chosen);
 * keyframe: whether the frame became a keyframe; its margin is the nearest criterion's distance to
   its threshold, relative (|value / threshold − 1|, of tracking.keyframe_deg, keyframe_coverage,
@@ -37,18 +39,20 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-DECISIONS = ("ranking", "keyframe", "gate", "reference", "route", "lost")
+DECISIONS = ("fusion", "ranking", "keyframe", "gate", "reference", "route", "lost")
 
 
 def load_runs(runs: Path, method: str) -> dict:
-    """{sequence: [(seed, frames, metrics, run)]} of the noise-seed runs of one method."""
+    """{sequence: [(seed, frames, metrics, run)]} of the noise-seed runs of one method; a sequence
+    without noise runs gives its one run as stored (seed 0: the disparity-fit table only)."""
     out: dict = {}
-    for d in sorted((runs / method).glob("*/noise*")):
-        if not (d / "metrics.json").is_file():
-            continue
-        frames = [json.loads(line) for line in (d / "frames.jsonl").read_text().splitlines() if line.strip()]
-        out.setdefault(d.parent.name, []).append((int(d.name[5:]), frames, json.loads((d / "metrics.json").read_text()),
-                                                  json.loads((d / "run.json").read_text())))
+    for seq in sorted(p for p in (runs / method).glob("*") if p.is_dir()):
+        noisy = sorted(d for d in seq.glob("noise*") if (d / "metrics.json").is_file())
+        for d in noisy or ([seq] if (seq / "metrics.json").is_file() else []):
+            frames = [json.loads(line) for line in (d / "frames.jsonl").read_text().splitlines() if line.strip()]
+            seed = int(d.name[5:]) if d.name.startswith("noise") else 0
+            out.setdefault(seq.name, []).append((seed, frames, json.loads((d / "metrics.json").read_text()),
+                                                 json.loads((d / "run.json").read_text())))
     return out
 
 
@@ -56,7 +60,10 @@ def decisions(frame: dict) -> dict:
     """The decisions of one frames.jsonl record and their margins."""
     info = frame.get("info", {})
     model = info.get("model") or {}
-    out = {"ranking": info.get("chosen"), "keyframe": bool(info.get("keyframe")),
+    points = info.get("points") or {}
+    fallback = [f for f in points.get("flags", []) if f.startswith("fit_fallback")]
+    out = {"fusion": fallback[0] if fallback else "fit", "alpha": points.get("alpha"),
+           "ranking": info.get("chosen"), "keyframe": bool(info.get("keyframe")),
            "gate": (info.get("track") or {}).get("accepted"), "reference": model.get("against"),
            "route": info.get("route"), "lost": "lost" in (info.get("flags") or [])}
     cands = {n: t for n, t in (model.get("candidates") or {}).items() if t.get("admissible")
@@ -100,14 +107,22 @@ def analyse(runs: Path, method: str) -> dict:
     from lift_nb.io.lift_sequence import LiftSequence
 
     data = load_runs(runs, method)
-    res = {"sequences": {}, "flips": {d: [0, 0] for d in DECISIONS}, "gaps_flipped": [], "gaps_kept": [],
+    res = {"sequences": {}, "flips": {d: [0, 0] for d in DECISIONS}, "gaps_flipped": [], "gaps_kept": [], "alphas": [],
+           "fallbacks": [0, 0],
            "kf_margins_flipped": [], "kf_margins_kept": [], "candidates": []}
     for seq, seeds in data.items():
+        n = min(len(fr) for _, fr, _, _ in seeds)
+        for k in range(n):  # the disparity fit of every frame, frame 0 included
+            for _, fr, _, _ in seeds:
+                dec = decisions(fr[k])
+                res["fallbacks"][0] += dec["fusion"] != "fit"
+                res["fallbacks"][1] += 1
+                if dec["alpha"] is not None:
+                    res["alphas"].append(dec["alpha"])
         if len(seeds) < 2:
             continue
         aucs = [m["ADD_AUC"] for _, _, m, _ in seeds]
         tracking = seeds[0][3]["config"]["tracking"]
-        n = min(len(fr) for _, fr, _, _ in seeds)
         first = None
         for k in range(1, n):
             per_seed = [decisions(fr[k]) for _, fr, _, _ in seeds]
@@ -170,6 +185,14 @@ def report(results: list[tuple[str, dict]], method: str) -> str:
              + " | ".join(med(r["gaps_flipped"]) for _, _, r in results) + " |")
     L.append("| ranking gap, median, on frames where it does not | "
              + " | ".join(med(r["gaps_kept"]) for _, _, r in results) + " |")
+    def alphas(v):
+        a = np.asarray([x for x in v if x is not None])
+        return f"{np.percentile(a, 5):.2f} … {np.median(a):.2f} … {np.percentile(a, 95):.2f} (n {len(a)})" if len(a) else "n/a"
+
+    L.append("| disparity fit: frames that fell back (prior as it is or sparse only) | "
+             + " | ".join(f"{r['fallbacks'][0]} / {r['fallbacks'][1]}" for _, _, r in results) + " |")
+    L.append("| disparity fit: α, 5th … median … 95th percentile | " + " | ".join(alphas(r["alphas"]) for _, _, r in results)
+             + " |")
     L.append("| keyframe margin, median, where the decision flips | "
              + " | ".join(med(r["kf_margins_flipped"]) for _, _, r in results) + " |")
     L.append("| keyframe margin, median, where it does not | "
@@ -206,7 +229,7 @@ def main(argv=None) -> int:
     if len(labels) != len(a.runs):
         raise SystemExit("--labels: one per RUNS folder")
     results = [(lab, r, analyse(Path(r), a.method)) for lab, r in zip(labels, a.runs)]
-    if not any(r["sequences"] for _, _, r in results):
+    if not any(r["sequences"] or r["alphas"] for _, _, r in results):
         print(f"no noise-seed runs of {a.method} (two or more seeds of a sequence) in {', '.join(a.runs)}: "
               "run `make bench` (3 noise seeds) or `lift bench ... --noise-seeds 3`; nothing written")
         return 0
