@@ -49,10 +49,12 @@ class FusionConfig(ConfigNode):
         seed: RANSAC / subsampling seed.
         scale: "affine" fits α and β (a relative prior such as Depth Anything: the paper's eq.);
             "offset" keeps α = 1 and fits β alone, shrunk towards 0 when the pixels are few (a
-            prior already in light-field disparity, plane sweep or sensor: the two measure the same
-            quantity, and under capture noise a fitted α is biased towards 0 by the prior's own
-            noise, errors in variables; lift_nb/disparity/design.md#fusion-under-noise); "auto":
-            "offset" for a prior in disparity units, else "affine" (lift_nb.disparity.pointcloud).
+            prior in light-field disparity from another instrument: a depth sensor); "none" takes
+            the prior as it is, α = 1, β = 0 (the plane sweep: the same views, the same geometry as
+            D_s); "auto": "none" for the plane sweep, "offset" for the sensor, "affine" for a
+            relative prior (lift_nb.disparity.pointcloud). Under capture noise a fitted α is biased
+            towards 0 by the prior's own noise (errors in variables) and a fitted β follows the few
+            confident pixels: lift_nb/disparity/design.md#fusion-under-noise.
     """
 
     min_confidence: float = 0.9
@@ -70,13 +72,18 @@ class FusionConfig(ConfigNode):
     scale: str = "auto"
 
     def check(self) -> "FusionConfig":
-        if self.scale not in ("auto", "affine", "offset"):
-            raise LiftDataError(f"FusionConfig.scale must be 'auto', 'affine' or 'offset', got {self.scale!r}")
+        if self.scale not in SCALES:
+            raise LiftDataError(f"FusionConfig.scale must be one of {SCALES}, got {self.scale!r}")
         if self.method not in ("ransac", "huber", "ols"):
             raise LiftDataError(f"FusionConfig.method must be 'ransac', 'huber' or 'ols', got {self.method!r}")
         if not (self.inlier_threshold > 0 and self.min_points >= 2 and 0 <= self.min_inlier_share <= 1):
             raise LiftDataError("FusionConfig: inlier_threshold > 0, min_points >= 2, 0 <= min_inlier_share <= 1")
         return self
+
+
+SCALES = ("auto", "affine", "offset", "none")
+AUTO_SCALE = {"plane-sweep": "none", "sensor": "offset"}  # anything else is a relative prior: affine
+NEVER_FAILS = ("offset", "none")  # fits that are the prior as it is when the data says nothing
 
 
 @dataclass
@@ -295,6 +302,28 @@ def fit_offset(sparse: np.ndarray, dense: np.ndarray, weights: np.ndarray | None
     return AffineFit(1.0, beta, rms, _mad_sigma(e), share, n, int(inl.sum()), corr, flags, "offset")
 
 
+def identity_fit(sparse: np.ndarray, dense: np.ndarray, weights: np.ndarray | None = None,
+                 config: FusionConfig | None = None) -> AffineFit:
+    """α = 1, β = 0, with how well the samples agree with that (residual, inlier share, flags for
+    a caller that raises on them): the plane sweep taken as it is. Never fails."""
+    cfg = (config or FusionConfig()).validate()
+    s = np.asarray(sparse, dtype=np.float64).ravel()
+    d = np.asarray(dense, dtype=np.float64).ravel()
+    if s.shape != d.shape:
+        raise LiftDataError(f"sparse and dense samples differ in length ({s.size} vs {d.size})")
+    w = np.ones_like(s) if weights is None else np.asarray(weights, dtype=np.float64).ravel()
+    ok = np.isfinite(s) & np.isfinite(d) & np.isfinite(w) & (w > 0)
+    e, w = (s - d)[ok], w[ok]
+    n = int(e.size)
+    inl = np.abs(e) < cfg.inlier_threshold
+    share = float((w * inl).sum() / w.sum()) if n else 0.0
+    rms = float(np.sqrt((w[inl] * e[inl] ** 2).sum() / w[inl].sum())) if inl.any() else float("nan")
+    flags = ([] if n >= cfg.min_points else ["too_few_points"]) + (
+        ["low_inlier_share"] if n and share < cfg.min_inlier_share else [])
+    corr = _weighted_correlation(s[ok][inl], d[ok][inl], w[inl]) if inl.sum() >= 3 else float("nan")
+    return AffineFit(1.0, 0.0, rms, _mad_sigma(e), share, n, int(inl.sum()), corr, flags, "none")
+
+
 def _weighted_correlation(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> float:
     sw = w.sum()
     mx, my = (w * x).sum() / sw, (w * y).sum() / sw
@@ -326,7 +355,7 @@ def fusion_region(mask: np.ndarray, band_px: int | None = None) -> np.ndarray:
 
 
 def fuse_disparity(sparse: DisparityResult, dense: DisparityResult, region: np.ndarray | None = None,
-                   config: FusionConfig | None = None, prior_in_disparity: bool = False
+                   config: FusionConfig | None = None, prior: str = "depth-anything"
                    ) -> tuple[DisparityResult, AffineFit]:
     """Fit D_s ≈ α·D_d + β on confident pixels of `region` and return α·D_d + β everywhere.
 
@@ -334,13 +363,13 @@ def fuse_disparity(sparse: DisparityResult, dense: DisparityResult, region: np.n
         sparse: structure-tensor result (its confidence selects and weights the fit pixels).
         dense: dense prior (NaN pixels are skipped).
         region: (H, W) bool fit region (e.g. :func:`fusion_region` of the object mask); None = whole image.
-        config: parameters (``scale`` "auto" resolves by `prior_in_disparity`).
-        prior_in_disparity: the prior is already light-field disparity (plane sweep, sensor).
+        config: parameters (``scale`` "auto" resolves by `prior`).
+        prior: what the dense map is: "plane-sweep", "sensor" or a relative prior ("depth-anything").
 
     Returns:
         (fused DisparityResult — confidence 1 where D_d is finite — , the AffineFit). Failures are
-        reported in ``fit.flags``; the fused map of a failed affine fit is all NaN (an offset fit's
-        map is always D_d + β: see :func:`fit_offset`).
+        reported in ``fit.flags``; the fused map of a failed affine fit is all NaN (an offset or
+        identity fit's map is always D_d + β: :func:`fit_offset`, :func:`identity_fit`).
     """
     cfg = (config or FusionConfig()).validate()
     if sparse.shape != dense.shape:
@@ -351,9 +380,9 @@ def fuse_disparity(sparse: DisparityResult, dense: DisparityResult, region: np.n
         if region.shape != sparse.shape:
             raise LiftDataError(f"fit region {region.shape} differs from the disparity maps {sparse.shape}")
         use &= region
-    scale = cfg.scale if cfg.scale != "auto" else ("offset" if prior_in_disparity else "affine")
-    fitter = fit_offset if scale == "offset" else fit_affine
+    scale = cfg.scale if cfg.scale != "auto" else AUTO_SCALE.get(prior, "affine")
+    fitter = {"offset": fit_offset, "none": identity_fit}.get(scale, fit_affine)
     fit = fitter(sparse.disparity[use], dense.disparity[use], sparse.confidence[use] ** 2, cfg)
-    fused = fit.apply(dense.disparity) if fit.ok or fit.method == "offset" else np.full(dense.shape, np.nan, np.float32)
+    fused = fit.apply(dense.disparity) if fit.ok or fit.method in NEVER_FAILS else np.full(dense.shape, np.nan, np.float32)
     info = {"method": "fused", "prior": dense.info.get("method"), "fit": fit, "fit_pixels": use}
     return DisparityResult(fused, np.isfinite(fused).astype(np.float32), info), fit

@@ -32,7 +32,7 @@ from ..errors import LiftDataError, ObjectNotVisible
 from ..geometry import unproject
 from ..lightfield import LightField
 from ..pointcloud import PointCloud
-from .fusion import FAILURE_FLAGS, AffineFit, FusionConfig, fuse_disparity, fusion_region
+from .fusion import FAILURE_FLAGS, NEVER_FAILS, AffineFit, FusionConfig, fuse_disparity, fusion_region
 from .plane_sweep import PlaneSweepConfig
 from .prior import DepthAnythingConfig, dense_prior, disparity_offset
 from .result import DisparityResult
@@ -386,12 +386,12 @@ def object_point_cloud(lf: LightField, mask=None, config: PointCloudConfig | Non
     for name, r in (("sparse", sparse), ("dense", dense)):
         if r.shape != (H, W):
             raise LiftDataError(f"{name} disparity map is {r.shape}, the light field's views are {(H, W)}")
-    fused, fit = fuse_disparity(sparse, dense, region, cfg.fusion, prior_in_disparity=cfg.prior in PRIORS_IN_DISPARITY)
+    fused, fit = fuse_disparity(sparse, dense, region, cfg.fusion, prior=cfg.prior)
     flags = [f for f in fit.flags if f != "subsampled"]  # informative only; it stays in fit.flags
     info = {"crop": box, "mask": m, "region": region, "sparse": sparse, "dense": dense, "fused": fused,
             "prior": cfg.prior}
-    if not fit.ok and cfg.on_bad_fit == "fallback" and fit.method == "offset":
-        pass  # D_d + β, β pulled to 0 as the data thins: already the prior as it is, without a switch
+    if not fit.ok and cfg.on_bad_fit == "fallback" and fit.method in NEVER_FAILS:
+        pass  # D_d (+ β pulled to 0 as the data thins): already the prior as it is, without a switch
     elif not fit.ok and cfg.on_bad_fit == "fallback":
         fused, how = _fallback_disparity(sparse, dense, cfg)
         flags.append(how)

@@ -133,3 +133,20 @@ def test_offset_fit_goes_to_the_prior_as_the_pixels_thin_out_without_a_jump():
     fit = fit_offset(few_s, d[:6], config=FusionConfig(inlier_threshold=0.1, huber_delta=10.0))
     m, sigma = float(np.mean(few_s - d[:6])), 1.4826 * np.median(np.abs(few_s - d[:6] - np.median(few_s - d[:6])))
     assert abs(fit.beta - m * 0.01 / (0.01 + sigma ** 2 / 6)) < 1e-9 and abs(fit.beta) < abs(m)
+
+
+def test_auto_scale_follows_what_the_prior_is():
+    """The plane sweep (the same views as D_s) is taken as it is; a sensor gets its offset fitted;
+    a relative prior the paper's affine fit."""
+    rng = np.random.default_rng(2)
+    H, W = 40, 50
+    truth = rng.uniform(1.0, 3.0, (H, W)).astype(np.float32)
+    sparse = DisparityResult(truth + 0.2, np.ones((H, W), np.float32))
+    for prior, method in (("plane-sweep", "none"), ("sensor", "offset"), ("depth-anything", "ransac")):
+        dense = DisparityResult(truth if prior != "depth-anything" else 0.5 * truth - 1, np.ones((H, W), np.float32))
+        fused, fit = fuse_disparity(sparse, dense, None, FusionConfig(), prior=prior)
+        assert fit.method == method, prior
+        if method == "none":
+            np.testing.assert_array_equal(fused.disparity, truth)  # the prior itself
+        else:  # the 0.2 px offset (and, for the relative prior, its scale) fitted
+            np.testing.assert_allclose(fused.disparity, truth + 0.2, atol=1e-3)
