@@ -12,7 +12,10 @@ refined, frame against model, the re-registration seeds) is made by one rule wit
 
 Geometry guards, photometry decides: a candidate is *admissible* when its g is within
 ``geometric_tolerance`` of the best g among the candidates (g ≤ (1 + tol) · min g), and the
-admissible candidate of lowest p wins. Without a photometric term (no Gaussians, the ICP-only
+admissible candidate of lowest p wins; with ``consensus = "blend"`` (the default) the admissible
+candidates that the selection views cannot tell apart from the winner are averaged with it, each
+weighed by its gap in standard errors of the per-view difference (:func:`blend_weights`,
+design.md#knife-edges). Without a photometric term (no Gaussians, the ICP-only
 ablation, or a predicted rotation above ``coarse.photometric_max_deg``) the lowest g wins.
 With exact depth a pose off by a millimetre has several times the best g and is never admissible,
 so the tracker cannot end below ICP on its own points; with light-field depth, whose errors are

@@ -334,7 +334,7 @@ class LiftTracker:
             return nearest_rigid(w.candidates["frame"]), "frame"
         with stage("decide"):
             objective = self._model_objective(w)
-            photometric = self._photometric_ok(w.guess.motion)
+            photometric = self._photometric_ok(w.guess.motion, w.route)
             # a suspect pose does not choose the reference: recovery is judged against the whole model
             older = None if (w.suspect or st.lost) else self._revisited(self._frame_pose(w))
             if older is None:
@@ -594,7 +594,13 @@ class LiftTracker:
         shift = np.linalg.norm(rel[:3, :3] @ centre + rel[:3, 3] - (prediction[:3, :3] @ centre + prediction[:3, 3]))
         return bool(rotation_angle_deg(d[:3, :3]) > tr.suspect_deg or shift > tr.suspect_translation * curr.size)
 
-    def _photometric_ok(self, prediction: np.ndarray) -> bool:
+    def _photometric_ok(self, prediction: np.ndarray, route: str = "frame") -> bool:
+        """Whether the image decides between the candidates. Against the model always: the model has
+        seen the sides a turn brings into view, which the large-motion gate is for on the paper's
+        route, and gating on the predicted rotation made a tracker at about the threshold switch the
+        image on and off from frame to frame (design.md#knife-edges)."""
+        if route == "model":
+            return True
         return bool(rotation_angle_deg(prediction[:3, :3]) < self.config.coarse.photometric_max_deg)
 
     def _nearest_older(self, pose: np.ndarray, within_deg: float) -> int | None:

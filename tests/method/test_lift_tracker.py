@@ -140,21 +140,23 @@ def test_photometric_selection_prefers_the_hypothesis_the_joint_render_supports(
 
 
 def test_tracker_survives_a_failed_disparity_fit(sequence, monkeypatch):
-    """A frame whose affine fit fails is built from the prior as it is and flagged, not fatal."""
+    """A frame whose affine fit fails is built from the prior as it is and flagged, not fatal; the
+    default for the plane sweep (taken as it is, no fit) has nothing to fall back from."""
     from lift_nb.disparity import pointcloud
 
     _, poses, lfs = sequence
     real_fit = pointcloud.fuse_disparity
 
-    def failing_fit(sparse, dense, region, cfg):
-        fused, fit = real_fit(sparse, dense, region, cfg)
+    def failing_fit(sparse, dense, region, cfg, **kw):
+        fused, fit = real_fit(sparse, dense, region, cfg, **kw)
         fit.flags.append("uncorrelated_prior")
         return fused, fit
 
     monkeypatch.setattr(pointcloud, "fuse_disparity", failing_fit)
-    cfg = build_config("fast", "icp-only")  # light-field depth, cheap
-    tracker = LiftTracker(cfg)
-    tracker.init(lfs[0], poses[0])
-    _, info = tracker.step(lfs[1])
-    assert "points:fit_fallback_prior_as_is" in info["flags"]
-    assert info["points"]["n"] > 100
+    for scale in ("affine", "auto"):
+        cfg = build_config("fast", "icp-only", {"points.lightfield.fusion.scale": scale})  # light-field depth, cheap
+        tracker = LiftTracker(cfg)
+        tracker.init(lfs[0], poses[0])
+        _, info = tracker.step(lfs[1])
+        assert ("points:fit_fallback_prior_as_is" in info["flags"]) == (scale == "affine"), scale
+        assert info["points"]["n"] > 100
