@@ -121,8 +121,12 @@ def at_most(samples: dict, bound: float) -> str:
 
 
 def difference(a: dict, b: dict) -> dict:
-    """Per-seed a − b over the seeds both have."""
-    return {k: a[k] - b[k] for k in a if k in b}
+    """Per-seed a − b over the seeds both have; when they share none (a single-seed table against a
+    noise-seed one) the difference of their means, one value without a spread."""
+    common = {k: a[k] - b[k] for k in a if k in b}
+    if common or not a or not b:
+        return common
+    return {0: float(np.mean(list(a.values())) - np.mean(list(b.values())))}
 
 
 def _mark(ok: bool) -> str:

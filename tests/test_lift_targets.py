@@ -74,3 +74,12 @@ def test_a_single_seed_bench_compares_plainly_and_says_it(tmp_path):
     assert _line(text, "| mean ADD AUC ≥ 0.93 |").endswith("| met (1 seed) |")
     assert _line(text, "| mean ADD AUC above point-to-plane ICP").endswith("| **missed** (1 seed) |")
     assert "A single-seed bench" in text
+
+
+def test_a_single_seed_table_against_a_noise_seed_one_compares_the_means_and_says_it(tmp_path):
+    lt = _module()
+    a, b = {1: 0.95, 2: 0.96, 3: 0.97}, {0: 0.90}
+    d = lt.difference(a, b)
+    assert list(d) == [0] and abs(d[0] - 0.06) < 1e-12
+    assert lt.at_least(d, 0.0) == "met (1 seed)"
+    assert lt.difference(a, {}) == {}
