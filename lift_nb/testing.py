@@ -174,3 +174,16 @@ def random_directions(n: int, seed: int = 0, dtype=torch.float64) -> torch.Tenso
     """(n, 3) unit vectors, normalised standard normal draws (uniform on the sphere)."""
     gen = torch.Generator().manual_seed(seed)
     return torch.nn.functional.normalize(torch.randn(n, 3, generator=gen, dtype=dtype), dim=-1)
+
+
+def load_benchmark(name: str):
+    """The module of ``benchmarks/<name>.py`` in this checkout (the scripts are not a package), for
+    tests that call their functions."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module

@@ -3,21 +3,15 @@ standard error), orderings judged on paired per-seed differences; a single-seed 
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
 
 from lift_nb.harness.bench import COLUMNS, aggregate_rows, write_run_rows, write_tables
-
-ROOT = Path(__file__).resolve().parents[1]
-
+from lift_nb.testing import load_benchmark
 
 def _module():
-    spec = importlib.util.spec_from_file_location("lift_targets", ROOT / "benchmarks" / "lift_targets.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_benchmark("lift_targets")
 
 
 def _bench(folder: Path, adds: dict, seeds: bool = True) -> None:

@@ -157,13 +157,7 @@ def fit_affine(sparse: np.ndarray, dense: np.ndarray, weights: np.ndarray | None
         AffineFit; failures are reported by flags (never raised here).
     """
     cfg = (config or FusionConfig()).validate()
-    s = np.asarray(sparse, dtype=np.float64).ravel()
-    d = np.asarray(dense, dtype=np.float64).ravel()
-    if s.shape != d.shape:
-        raise LiftDataError(f"sparse and dense samples differ in length ({s.size} vs {d.size})")
-    w = np.ones_like(s) if weights is None else np.asarray(weights, dtype=np.float64).ravel()
-    ok = np.isfinite(s) & np.isfinite(d) & np.isfinite(w) & (w > 0)
-    s, d, w = s[ok], d[ok], w[ok]
+    s, d, w = _paired_samples(sparse, dense, weights)
     flags: list[str] = []
     rng = np.random.default_rng(seed_of(cfg.seed))
     if s.size > cfg.max_points:
@@ -262,15 +256,9 @@ def fit_offset(sparse: np.ndarray, dense: np.ndarray, weights: np.ndarray | None
         AffineFit with alpha = 1 and method "offset".
     """
     cfg = (config or FusionConfig()).validate()
-    s = np.asarray(sparse, dtype=np.float64).ravel()
-    d = np.asarray(dense, dtype=np.float64).ravel()
-    if s.shape != d.shape:
-        raise LiftDataError(f"sparse and dense samples differ in length ({s.size} vs {d.size})")
-    w = np.ones_like(s) if weights is None else np.asarray(weights, dtype=np.float64).ravel()
-    ok = np.isfinite(s) & np.isfinite(d) & np.isfinite(w) & (w > 0)
-    r, w = (s - d)[ok], w[ok]
+    s, d, w = _paired_samples(sparse, dense, weights)
+    r = s - d
     n = int(r.size)
-    flags = [] if n >= cfg.min_points else ["too_few_points"]
     thr = cfg.inlier_threshold
     location = float(np.median(r)) if n else 0.0
     for _ in range(cfg.irls_iterations if n else 0):  # the Huber mean of r, from the median
@@ -292,36 +280,40 @@ def fit_offset(sparse: np.ndarray, dense: np.ndarray, weights: np.ndarray | None
         n_eff = float(wk.sum() ** 2 / (wk ** 2).sum()) if wk.size else 0.0
         var_mean = _mad_sigma(r[kept] - location) ** 2 / max(n_eff, 1e-12) if n_eff else np.inf
         beta = location * thr ** 2 / (thr ** 2 + var_mean) if np.isfinite(var_mean) else 0.0
-    e = r - beta
-    inl = np.abs(e) < thr
-    share = float((w * inl).sum() / w.sum()) if n else 0.0
-    rms = float(np.sqrt((w[inl] * e[inl] ** 2).sum() / w[inl].sum())) if inl.any() else float("nan")
-    corr = _weighted_correlation(s[ok][inl], d[ok][inl], w[inl]) if inl.sum() >= 3 else float("nan")
-    if n and share < cfg.min_inlier_share:
-        flags.append("low_inlier_share")
-    return AffineFit(1.0, beta, rms, _mad_sigma(e), share, n, int(inl.sum()), corr, flags, "offset")
+    return _unit_scale_fit(s, d, w, beta, cfg, "offset")
 
 
 def identity_fit(sparse: np.ndarray, dense: np.ndarray, weights: np.ndarray | None = None,
                  config: FusionConfig | None = None) -> AffineFit:
     """α = 1, β = 0, with how well the samples agree with that (residual, inlier share, flags for
     a caller that raises on them): the plane sweep taken as it is. Never fails."""
-    cfg = (config or FusionConfig()).validate()
+    return _unit_scale_fit(*_paired_samples(sparse, dense, weights), 0.0, (config or FusionConfig()).validate(), "none")
+
+
+def _paired_samples(sparse, dense, weights) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(D_s, D_d, weights) as flat float64, the pairs with a non-finite value or no weight left out."""
     s = np.asarray(sparse, dtype=np.float64).ravel()
     d = np.asarray(dense, dtype=np.float64).ravel()
     if s.shape != d.shape:
         raise LiftDataError(f"sparse and dense samples differ in length ({s.size} vs {d.size})")
     w = np.ones_like(s) if weights is None else np.asarray(weights, dtype=np.float64).ravel()
     ok = np.isfinite(s) & np.isfinite(d) & np.isfinite(w) & (w > 0)
-    e, w = (s - d)[ok], w[ok]
+    return s[ok], d[ok], w[ok]
+
+
+def _unit_scale_fit(s: np.ndarray, d: np.ndarray, w: np.ndarray, beta: float, cfg: FusionConfig,
+                    method: str) -> AffineFit:
+    """The AffineFit of D_s ≈ D_d + β on usable samples: residual, inlier share, correlation and the
+    flags a caller raising on them needs ("too_few_points", "low_inlier_share")."""
+    e = s - d - beta
     n = int(e.size)
     inl = np.abs(e) < cfg.inlier_threshold
     share = float((w * inl).sum() / w.sum()) if n else 0.0
     rms = float(np.sqrt((w[inl] * e[inl] ** 2).sum() / w[inl].sum())) if inl.any() else float("nan")
     flags = ([] if n >= cfg.min_points else ["too_few_points"]) + (
         ["low_inlier_share"] if n and share < cfg.min_inlier_share else [])
-    corr = _weighted_correlation(s[ok][inl], d[ok][inl], w[inl]) if inl.sum() >= 3 else float("nan")
-    return AffineFit(1.0, 0.0, rms, _mad_sigma(e), share, n, int(inl.sum()), corr, flags, "none")
+    corr = _weighted_correlation(s[inl], d[inl], w[inl]) if inl.sum() >= 3 else float("nan")
+    return AffineFit(1.0, float(beta), rms, _mad_sigma(e), share, n, int(inl.sum()), corr, flags, method)
 
 
 def _weighted_correlation(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> float:

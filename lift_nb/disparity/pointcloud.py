@@ -390,14 +390,13 @@ def object_point_cloud(lf: LightField, mask=None, config: PointCloudConfig | Non
     flags = [f for f in fit.flags if f != "subsampled"]  # informative only; it stays in fit.flags
     info = {"crop": box, "mask": m, "region": region, "sparse": sparse, "dense": dense, "fused": fused,
             "prior": cfg.prior}
-    if not fit.ok and cfg.on_bad_fit == "fallback" and fit.method in NEVER_FAILS:
-        pass  # D_d (+ β pulled to 0 as the data thins): already the prior as it is, without a switch
-    elif not fit.ok and cfg.on_bad_fit == "fallback":
+    # an offset or identity fit with poor data is already the prior as it is: "fallback" keeps it
+    if not fit.ok and cfg.on_bad_fit == "fallback" and fit.method not in NEVER_FAILS:
         fused, how = _fallback_disparity(sparse, dense, cfg)
         flags.append(how)
         info["fused"] = fused
         info["fallback_reason"] = _bad_fit_message(fit, cfg, cfg.prior)
-    elif not fit.ok:
+    elif not fit.ok and cfg.on_bad_fit != "fallback":
         if cfg.on_bad_fit == "raise":
             raise LiftDataError(_bad_fit_message(fit, cfg, cfg.prior))
         empty = PointCloud(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32), np.zeros((0, 2), np.int64),

@@ -267,20 +267,19 @@ class MotionObjective:
         Returns:
             ((4, 4) motion, the winner's name, every candidate's terms with its "weight").
         """
-        best, terms = self.rank(candidates, photometric)
-        if self.config.consensus != "blend" or not all("weight" in t for t in terms.values()):
-            return np.asarray(candidates[best], dtype=np.float64), best, terms
-        weights = {n: t["weight"] for n, t in terms.items()}
-        return blend_poses(candidates, weights), best, terms
+        return self._settled(candidates, *self.rank(candidates, photometric))
 
     def decide_poses(self, poses: dict[str, np.ndarray], reference_pose: np.ndarray | None = None,
                      photometric: bool = True) -> tuple[np.ndarray, str, dict]:
         """:meth:`decide` of candidate *poses* (see :meth:`rank_poses`): (the pose, winner, terms).
         Poses are blended as poses (object-frame rotation and camera-frame translation averaged)."""
-        best, terms = self.rank_poses(poses, reference_pose, photometric)
+        return self._settled(poses, *self.rank_poses(poses, reference_pose, photometric))
+
+    def _settled(self, candidates: dict[str, np.ndarray], best: str, terms: dict) -> tuple[np.ndarray, str, dict]:
+        """(the winner, or the weighted blend of `candidates` when blending and the image decided)."""
         if self.config.consensus != "blend" or not all("weight" in t for t in terms.values()):
-            return np.asarray(poses[best], dtype=np.float64), best, terms
-        return blend_poses(poses, {n: t["weight"] for n, t in terms.items()}), best, terms
+            return np.asarray(candidates[best], dtype=np.float64), best, terms
+        return blend_poses(candidates, {n: t["weight"] for n, t in terms.items()}), best, terms
 
     def rank_poses(self, poses: dict[str, np.ndarray], reference_pose: np.ndarray | None = None,
                    photometric: bool = True) -> tuple[str, dict]:
