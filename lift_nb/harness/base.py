@@ -9,6 +9,7 @@ peers only touch the centre view, depth and mask; a light-field method calls ``f
 from __future__ import annotations
 
 import argparse
+import time
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -39,6 +40,10 @@ class Frame:
     depth_source: str = "sensor"
     _sequence: Any = field(default=None, repr=False)
     _lf: LightField | None = field(default=None, repr=False)
+    # wall and CPU seconds spent reading (and, on a perturbed copy, perturbing) the light field on
+    # first use: input, not tracking, so the run loop books them as the frame's load time
+    lazy_load_s: float = field(default=0.0, repr=False)
+    lazy_load_cpu_s: float = field(default=0.0, repr=False)
 
     @property
     def size(self) -> tuple[int, int]:
@@ -50,7 +55,10 @@ class Frame:
         if self._lf is None:
             if self._sequence is None:
                 raise LiftDataError("this frame was built without its sequence: no light field to load")
+            t0, c0 = time.perf_counter(), time.process_time()
             lf = self._sequence.load(self.index, depth=False)  # the depth is the frame's own (source, if read)
+            self.lazy_load_s += time.perf_counter() - t0
+            self.lazy_load_cpu_s += time.process_time() - c0
             self._lf = LightField(lf.images, lf.K, lf.baseline, lf.poses, masks=lf.masks, depth=self.depth,
                                   meta={**lf.meta, "depth_source": self.depth_source})
         return self._lf

@@ -172,7 +172,9 @@ def format_table(rows: list, depth_source: str, note: str = "", failed: list | N
              "trapezoid, ÷0.1; mesh vertices of `object.ply` as model points). ΔR/Δt: means over frames "
              "(absolute) and over consecutive pairs (relative, object frame), as in the paper's Table 1. "
              "s/frame: the method's wall time per tracked frame (frame 0 is the ground-truth start); CPU "
-             "s/frame: its process time (all threads). The machine may be shared: compare CPU times."), ""]
+             "s/frame: its process time (all threads). Reading the frame (the light field's views, a noisy "
+             "copy's perturbation) is input, booked as load time, for every method alike. The machine may be "
+             "shared: compare CPU times."), ""]
     if note:
         lines += [note, ""]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]

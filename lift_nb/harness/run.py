@@ -70,6 +70,15 @@ def _settings(method: Method, seq, depth_source: str) -> dict:
     return out
 
 
+def _method_seconds(frame: Frame, t0: float, c0: float, t_load: float) -> tuple[float, float, float]:
+    """(wall, CPU seconds of the method's call since t0 / c0, the frame's load time): what the method
+    spent reading its light field on first use (Frame.lightfield) is load time, not the method's, as
+    the peers' centre view is (the same input costs every method the same)."""
+    wall = time.perf_counter() - t0 - frame.lazy_load_s
+    cpu = time.process_time() - c0 - frame.lazy_load_cpu_s
+    return wall, cpu, t_load + frame.lazy_load_s
+
+
 def open_sequence(seq_path, depth_source: str = "sensor", perturb=None):
     """The LiftSequence at seq_path, or, with `perturb` (a PerturbConfig, or an int: the noise seed
     of the default perturbation), that sequence as a real rig would have recorded it
@@ -294,7 +303,7 @@ def _track_locked(seq, out: Path, m: Method, depth_source: str, init_pose, max_f
                 fr, t_load = load(0)
                 t0, c0 = time.perf_counter(), time.process_time()
                 info = m.init(fr, init_pose) or {}
-                dt, dc = time.perf_counter() - t0, time.process_time() - c0
+                dt, dc, t_load = _method_seconds(fr, t0, c0, t_load)
                 _save_state(out, m, 0)
                 if init_pose is None:  # the method defined the object frame on frame 0 (Method.defines_object_frame)
                     init_pose = check_rigid(np.array(info["init_pose"]), "initial pose defined by the method")
@@ -319,7 +328,7 @@ def _track_locked(seq, out: Path, m: Method, depth_source: str, init_pose, max_f
                 fr, t_load = load(i)
                 t0, c0 = time.perf_counter(), time.process_time()
                 pose, info = m.step(fr)
-                dt, dc = time.perf_counter() - t0, time.process_time() - c0
+                dt, dc, t_load = _method_seconds(fr, t0, c0, t_load)
                 pose = check_rigid(pose, f"pose returned by {m.name} for frame {i}", tol=1e-3)
                 _save_state(out, m, i)
                 prev = np.array(records[-1]["pose"]).reshape(4, 4)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -294,3 +295,32 @@ def test_icp_peers_are_bitwise_reproducible(method, slide):
         m.init(frames[0], seq.obj_to_cam[0])
         results.append(np.stack([m.step(f)[0] for f in frames[1:]]))
     assert all(np.array_equal(results[0], r) for r in results[1:])
+
+
+@register_method
+class _LightFieldReader(get_method("icp")):
+    """ICP that also reads each frame's whole light field, as LiFT does, from a slow copy of the sequence."""
+
+    name = "test-light-field-reader"
+
+    def step(self, frame):
+        frame.lightfield()
+        return super().step(frame)
+
+
+def test_reading_the_light_field_is_load_time_not_step_time(slide, tmp_path, monkeypatch):
+    busy = 0.3  # CPU seconds every light-field read burns (a slow disk or a perturbed copy)
+    original = LiftSequence.load
+
+    def slow_load(self, *args, **kwargs):
+        c0 = time.process_time()
+        while time.process_time() - c0 < busy:
+            pass
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(LiftSequence, "load", slow_load)
+    track_sequence(slide, tmp_path / "run", "test-light-field-reader", depth_source="gt")
+    recs = [json.loads(line) for line in (tmp_path / "run" / "frames.jsonl").read_text().splitlines()]
+    for r in recs[1:]:
+        # the read is booked as load time; the step (ICP on a tiny sequence) stays far below the read
+        assert r["load_s"] >= busy and r["step_cpu_s"] < busy / 2, r
