@@ -346,6 +346,21 @@ def fusion_region(mask: np.ndarray, band_px: int | None = None) -> np.ndarray:
     return cv2.dilate(m.astype(np.uint8), disk).astype(bool)
 
 
+def fusion_scale(config: FusionConfig, prior: str) -> str:
+    """The fit :func:`fuse_disparity` makes of a `prior` ("affine", "offset" or "none"): the
+    config's ``scale``, with "auto" resolved by the prior (AUTO_SCALE)."""
+    return config.scale if config.scale != "auto" else AUTO_SCALE.get(prior, "affine")
+
+
+def unchecked_identity(dense: DisparityResult) -> tuple[DisparityResult, AffineFit]:
+    """The fused map and fit of a prior taken as it is (scale "none") without D_s to compare it
+    with: α = 1, β = 0, no residuals (NaN, 0 samples) and no flags, since nothing was checked."""
+    fit = AffineFit(1.0, 0.0, float("nan"), float("nan"), float("nan"), 0, 0, float("nan"), [], "none (unchecked)")
+    fused = fit.apply(dense.disparity)
+    return DisparityResult(fused, np.isfinite(fused).astype(np.float32), {"method": "fused", "prior": dense.info.get(
+        "method"), "fit": fit}), fit
+
+
 def fuse_disparity(sparse: DisparityResult, dense: DisparityResult, region: np.ndarray | None = None,
                    config: FusionConfig | None = None, prior: str = "depth-anything"
                    ) -> tuple[DisparityResult, AffineFit]:
@@ -372,7 +387,7 @@ def fuse_disparity(sparse: DisparityResult, dense: DisparityResult, region: np.n
         if region.shape != sparse.shape:
             raise LiftDataError(f"fit region {region.shape} differs from the disparity maps {sparse.shape}")
         use &= region
-    scale = cfg.scale if cfg.scale != "auto" else AUTO_SCALE.get(prior, "affine")
+    scale = fusion_scale(cfg, prior)
     fitter = {"offset": fit_offset, "none": identity_fit}.get(scale, fit_affine)
     fit = fitter(sparse.disparity[use], dense.disparity[use], sparse.confidence[use] ** 2, cfg)
     fused = fit.apply(dense.disparity) if fit.ok or fit.method in NEVER_FAILS else np.full(dense.shape, np.nan, np.float32)

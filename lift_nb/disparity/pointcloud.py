@@ -32,7 +32,8 @@ from ..errors import LiftDataError, ObjectNotVisible
 from ..geometry import unproject
 from ..lightfield import LightField
 from ..pointcloud import PointCloud
-from .fusion import FAILURE_FLAGS, NEVER_FAILS, AffineFit, FusionConfig, fuse_disparity, fusion_region
+from .fusion import (FAILURE_FLAGS, NEVER_FAILS, AffineFit, FusionConfig, fuse_disparity, fusion_region, fusion_scale,
+                     unchecked_identity)
 from .plane_sweep import PlaneSweepConfig
 from .prior import DepthAnythingConfig, dense_prior, disparity_offset
 from .result import DisparityResult
@@ -61,6 +62,10 @@ class PointCloudConfig(ConfigNode):
         min_keep_fraction: each stage keeps at least this share of its input (the most inlying).
         on_bad_fit: "raise" (LiftDataError), "flag" (empty cloud, flags set) or "fallback" (a cloud
             without the fit, flagged "fit_fallback_prior_as_is" or "fit_fallback_sparse_only").
+        sparse_report: compute D_s even where nothing uses it — a prior taken as it is (fusion
+            scale "none", the plane sweep's) under on_bad_fit "fallback" — to report how far the
+            prior lies from it (the fit's residual and inlier share); False skips the structure
+            tensor there (about a quarter of the points stage; the cloud is the same).
     """
 
     prior: str = "plane-sweep"
@@ -76,6 +81,7 @@ class PointCloudConfig(ConfigNode):
     sor_std_ratio: float = 2.0
     min_keep_fraction: float = 0.9
     on_bad_fit: str = "raise"
+    sparse_report: bool = False
 
     def check(self) -> None:
         one_of("points.prior", self.prior, ("plane-sweep", "sensor", "depth-anything", "auto"))
@@ -359,7 +365,9 @@ def object_point_cloud(lf: LightField, mask=None, config: PointCloudConfig | Non
     region = fusion_region(m, cfg.fusion.band_px)
     H, W = lf.H, lf.W
     box = (0, 0, W, H)
-    if sparse is None or dense is None:
+    unused_sparse = sparse is None and not cfg.sparse_report and cfg.on_bad_fit == "fallback" \
+        and fusion_scale(cfg.fusion, cfg.prior) == "none"
+    if (sparse is None and not unused_sparse) or dense is None:
         sp_cfg = cfg.sparse
         rng = sp_cfg.disparity_range or estimate_disparity_range(lf)
         sp_cfg = replace(sp_cfg, disparity_range=rng)
@@ -376,7 +384,7 @@ def object_point_cloud(lf: LightField, mask=None, config: PointCloudConfig | Non
             box = (int(x0), int(y0), int(x1 - x0), int(y1 - y0))
             if box != (0, 0, W, H):
                 sub = lf.crop(*box)
-        if sparse is None:
+        if sparse is None and not unused_sparse:
             sparse = _paste((H, W), box, structure_tensor_disparity(sub, sp_cfg))
         if dense is None:
             if cfg.prior == "depth-anything":  # a monocular network wants the whole image for context
@@ -384,9 +392,10 @@ def object_point_cloud(lf: LightField, mask=None, config: PointCloudConfig | Non
             else:
                 dense = _paste((H, W), box, dense_prior(sub, cfg.prior, plane_sweep=ps_cfg))
     for name, r in (("sparse", sparse), ("dense", dense)):
-        if r.shape != (H, W):
+        if r is not None and r.shape != (H, W):
             raise LiftDataError(f"{name} disparity map is {r.shape}, the light field's views are {(H, W)}")
-    fused, fit = fuse_disparity(sparse, dense, region, cfg.fusion, prior=cfg.prior)
+    fused, fit = unchecked_identity(dense) if unused_sparse else \
+        fuse_disparity(sparse, dense, region, cfg.fusion, prior=cfg.prior)
     flags = [f for f in fit.flags if f != "subsampled"]  # informative only; it stays in fit.flags
     info = {"crop": box, "mask": m, "region": region, "sparse": sparse, "dense": dense, "fused": fused,
             "prior": cfg.prior}

@@ -217,11 +217,14 @@ def _with_range(pc, window: tuple[float, float], keep_prior: bool):
 
 
 def _edge_share(res, window: tuple[float, float]) -> float:
-    """Share of the mask's confident sparse disparities within 0.05 px of the window's edges."""
+    """Share of the mask's confident sparse disparities within 0.05 px of the window's edges (of its
+    plane-sweep disparities where D_s was not computed: both searches clip to the window)."""
     sparse, mask = res.info.get("sparse"), res.info.get("mask")
-    if sparse is None or mask is None:
+    searched = sparse if sparse is not None else res.info.get("dense")
+    if searched is None or mask is None:
         return 0.0
-    d = sparse.disparity[mask & (sparse.confidence >= 0.5) & np.isfinite(sparse.disparity)]
+    confident = searched.confidence >= 0.5 if sparse is not None else True
+    d = searched.disparity[mask & confident & np.isfinite(searched.disparity)]
     if d.size == 0:
         return 1.0
     return float(np.mean((d <= window[0] + 0.05) | (d >= window[1] - 0.05)))
@@ -448,10 +451,12 @@ def motion_hypotheses(prev: FrameModel, curr: FrameModel, prediction: np.ndarray
     cfg = config.resolved().coarse
     src, cs = prev.registration_points(cfg.register_on, cfg.colour)
     tgt, ct = curr.registration_points(cfg.register_on, cfg.colour)
-    local = None
+    local, prepared = None, {}  # the two registrations share the clouds' normals
     if cfg.selection != "global":
-        local = register_point_clouds(src, tgt, cs, ct, cfg.registration, init=prediction, global_stage=False)
-    glob = register_point_clouds(src, tgt, cs, ct, cfg.registration, init=prediction, global_stage=True)
+        local = register_point_clouds(src, tgt, cs, ct, cfg.registration, init=prediction, global_stage=False,
+                                      prepared=prepared)
+    glob = register_point_clouds(src, tgt, cs, ct, cfg.registration, init=prediction, global_stage=True,
+                                 prepared=prepared)
     if local is None:
         return {"global": glob.transform}, None, glob
     pred = np.asarray(prediction, dtype=np.float64)

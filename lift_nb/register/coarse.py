@@ -129,7 +129,7 @@ def object_diagonal(points: np.ndarray) -> float:
 def register_point_clouds(source_points: np.ndarray, target_points: np.ndarray,
                           source_colors: np.ndarray | None = None, target_colors: np.ndarray | None = None,
                           config: RegistrationConfig | None = None, init: np.ndarray | None = None,
-                          global_stage: bool = True) -> RegistrationResult:
+                          global_stage: bool = True, prepared: dict | None = None) -> RegistrationResult:
     """FPFH + RANSAC (unless `global_stage=False`), then colored ICP (point-to-plane ICP without colours).
 
     Args:
@@ -139,6 +139,9 @@ def register_point_clouds(source_points: np.ndarray, target_points: np.ndarray,
         init: (4, 4) initial guess applied before the global stage (e.g. a constant-velocity
             prediction); RANSAC works on the pre-moved source, and its result is composed with init.
         global_stage: False skips FPFH/RANSAC and refines `init` with ICP only.
+        prepared: a dict shared by calls that register the same two clouds (e.g. with and without
+            the global stage): the first fills it with the Open3D clouds and their normals, the
+            others reuse them (the same normals, not estimated again).
 
     Returns:
         RegistrationResult with the source→target transform and the fitness of both stages.
@@ -146,23 +149,40 @@ def register_point_clouds(source_points: np.ndarray, target_points: np.ndarray,
     cfg = (config or RegistrationConfig()).scaled(object_diagonal(source_points))
     # Open3D's parallel reductions (RANSAC, normals, ICP) vary in the last bits from run to run.
     with open3d_threads(1) if cfg.deterministic else contextlib.nullcontext():
-        return _register(source_points, target_points, source_colors, target_colors, cfg, init, global_stage)
+        return _register(source_points, target_points, source_colors, target_colors, cfg, init, global_stage,
+                         {} if prepared is None else prepared)
+
+
+def _clouds_with_normals(source_points, target_points, source_colors, target_colors, cfg: RegistrationConfig,
+                         prepared: dict) -> tuple:
+    """(source, target) Open3D clouds with normals, from `prepared` when it holds them for these settings."""
+    import open3d as o3d
+
+    use_color = source_colors is not None and target_colors is not None
+    # the same arrays (alive in the caller while `prepared` is) with the same normal settings
+    key = (cfg.normal_radius, cfg.normal_nn, use_color, id(source_points), id(target_points), id(source_colors),
+           id(target_colors), len(source_points), len(target_points))
+    if prepared.get("key") != key:
+        src = _cloud(source_points, source_colors if use_color else None, "source cloud")
+        tgt = _cloud(target_points, target_colors if use_color else None, "target cloud")
+        normal_param = o3d.geometry.KDTreeSearchParamHybrid(radius=cfg.normal_radius, max_nn=cfg.normal_nn)
+        for pc in (src, tgt):
+            pc.estimate_normals(normal_param)
+        prepared.update(key=key, clouds=(src, tgt))
+    return prepared["clouds"]
 
 
 def _register(source_points, target_points, source_colors, target_colors, cfg: RegistrationConfig, init,
-              global_stage: bool) -> RegistrationResult:
+              global_stage: bool, prepared: dict) -> RegistrationResult:
     import open3d as o3d
 
     reg = o3d.pipelines.registration
     use_color = source_colors is not None and target_colors is not None
-    src = _cloud(source_points, source_colors if use_color else None, "source cloud")
-    tgt = _cloud(target_points, target_colors if use_color else None, "target cloud")
     T0 = np.eye(4) if init is None else np.asarray(init, dtype=np.float64)
     seconds = {}
     t0 = time.perf_counter()
+    src, tgt = _clouds_with_normals(source_points, target_points, source_colors, target_colors, cfg, prepared)
     normal_param = o3d.geometry.KDTreeSearchParamHybrid(radius=cfg.normal_radius, max_nn=cfg.normal_nn)
-    for pc in (src, tgt):
-        pc.estimate_normals(normal_param)
     if global_stage:
         src0 = o3d.geometry.PointCloud(src).transform(T0)
         feats = []

@@ -3,6 +3,8 @@ tracker expects the object, and searched again over the whole range when the obj
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -58,3 +60,22 @@ def test_a_window_that_misses_the_object_falls_back_to_the_whole_range(frame):
     cloud, info = _points(frame, disparity_window(frame, (1.9 * z, 2.1 * z)))
     assert info["window"]["missed"] and info["window"]["edge_share"] > WINDOW_EDGE_SHARE
     np.testing.assert_array_equal(cloud.points, whole.points)
+
+
+def test_the_unused_structure_tensor_is_skipped_and_the_cloud_is_the_same(frame):
+    """With the plane sweep taken as it is (fusion scale "none", on_bad_fit "fallback") D_s feeds
+    nothing: skipping it leaves the cloud bit for bit as it was with it computed for the report."""
+    from lift_nb.disparity import object_point_cloud
+
+    cfg = build_config(overrides={"points.source": "lightfield"}).resolved().points.lightfield
+    skipped = object_point_cloud(frame, None, cfg)
+    reported = object_point_cloud(frame, None, replace(cfg, sparse_report=True))
+    assert skipped.info["sparse"] is None and reported.info["sparse"] is not None
+    assert skipped.fit.method == "none (unchecked)" and skipped.fit.n_points == 0 and not skipped.flags
+    assert reported.fit.method == "none" and reported.fit.n_points > 0
+    np.testing.assert_array_equal(skipped.points, reported.points)
+    np.testing.assert_array_equal(skipped.cloud.colors, reported.cloud.colors)
+    # a fit that uses D_s (β for a prior in disparity, the paper's affine one) still computes it
+    for scale in ("offset", "affine"):
+        used = object_point_cloud(frame, None, replace(cfg, fusion=replace(cfg.fusion, scale=scale)))
+        assert used.info["sparse"] is not None and used.fit.n_points > 0

@@ -50,6 +50,28 @@ def test_seeded_runs_are_repeatable():
     assert np.array_equal(a.transform, b.transform)
 
 
+def test_shared_normals_give_the_same_registrations():
+    """Two registrations of the same clouds (local, then global) sharing `prepared` estimate the
+    normals once and return exactly what two independent calls return."""
+    rng = np.random.default_rng(4)
+    P, C = asymmetric_object(rng, 2000)
+    T_true = make_pose(rotvec_to_matrix([0.05, -0.1, 0.08]), [0.006, 0.0, -0.004])
+    Q = P @ T_true[:3, :3].T + T_true[:3, 3]
+    cfg = RegistrationConfig(scale_to_object=True, seed=2)
+    init = make_pose(rotvec_to_matrix([0.04, -0.08, 0.05]), [0.004, 0.001, -0.002])
+    alone = [register_point_clouds(P, Q, C, C, cfg, init=init, global_stage=g) for g in (False, True)]
+    prepared = {}
+    shared = [register_point_clouds(P, Q, C, C, cfg, init=init, global_stage=g, prepared=prepared) for g in (False, True)]
+    for a, b in zip(alone, shared):
+        assert np.array_equal(a.transform, b.transform) and a.fitness == b.fitness
+    src, tgt = prepared["clouds"]
+    assert src.has_normals() and len(src.points) == len(P) and len(tgt.points) == len(Q)
+    # other clouds (another size) are not mistaken for the prepared ones
+    other = register_point_clouds(P[:1500], Q, C[:1500], C, cfg, init=init, global_stage=False, prepared=prepared)
+    assert np.array_equal(other.transform, register_point_clouds(P[:1500], Q, C[:1500], C, cfg, init=init,
+                                                                 global_stage=False).transform)
+
+
 def test_icp_only_refines_an_initial_guess():
     rng = np.random.default_rng(2)
     P, C = asymmetric_object(rng, 2000)
