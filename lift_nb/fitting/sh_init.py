@@ -66,8 +66,9 @@ def project_to_views(points: np.ndarray, cam_to_centre: np.ndarray, K: np.ndarra
     c2w = np.asarray(cam_to_centre, dtype=np.float64)
     R = c2w[:, :3, :3]
     t = c2w[:, :3, 3]
-    # X_view = Rᵀ (X − t)
-    Xv = np.einsum("vji,vnj->vni", R, P[None] - t[:, None, :])
+    # X_view = Rᵀ (X − t), per view as the row-vector product (X − t)·R (a batched matmul: BLAS, ~8×
+    # faster than the einsum it replaced, equal to it within an ulp)
+    Xv = np.matmul(P[None] - t[:, None, :], R)
     z = Xv[..., 2]
     zs = np.where(z > 1e-12, z, 1.0)
     K = np.asarray(K, dtype=np.float64)
@@ -131,12 +132,30 @@ def point_zbuffers(
     Returns:
         (V, H, W) float64 depths, metres; +inf where no point lands.
     """
+    from ._kernels import zbuffer_discs
+
+    pix, z, rho, R = _discs(points, footprints, cam_to_centre, K, radius_scale, max_radius_px)
+    out = np.full((pix.shape[0], height * width), np.inf)
+    zbuffer_discs(np.ascontiguousarray(pix, np.float64), np.ascontiguousarray(z, np.float64),
+                  np.ascontiguousarray(rho, np.float64), R, int(width), int(height), out)
+    return out.reshape(pix.shape[0], height, width)
+
+
+def _discs(points, footprints, cam_to_centre, K, radius_scale: float, max_radius_px: int):
+    """(pix (V, N, 2), z (V, N), disc radii rho (V, N) px, offset bound R) of :func:`point_zbuffers`."""
     pix, z = project_to_views(points, cam_to_centre, K)
-    V = pix.shape[0]
     f = 0.5 * (float(K[0, 0]) + float(K[1, 1]))
     zs = np.where(z > 1e-9, z, np.inf)
     rho = np.maximum(radius_scale * f * np.asarray(footprints, dtype=np.float64)[None, :] / zs, 0.5)
     R = int(min(max_radius_px, math.ceil(float(np.max(rho, initial=0.5)))))
+    return pix, z, rho, R
+
+
+def point_zbuffers_numpy(points: np.ndarray, footprints: np.ndarray, cam_to_centre: np.ndarray, K: np.ndarray,
+                         width: int, height: int, radius_scale: float = 1.0, max_radius_px: int = 6) -> np.ndarray:
+    """:func:`point_zbuffers` in numpy and torch (the readable reference of the compiled kernel)."""
+    pix, z, rho, R = _discs(points, footprints, cam_to_centre, K, radius_scale, max_radius_px)
+    V = pix.shape[0]
     out = torch.full((V, height * width), float("inf"), dtype=torch.float64)
     centre = np.rint(pix)
     offsets = [(dx, dy) for dy in range(-R, R + 1) for dx in range(-R, R + 1)]

@@ -116,6 +116,27 @@ def test_zbuffer_keeps_the_nearest_point_and_covers_the_footprint():
     assert np.isinf(zb[~inside]).all()
 
 
+def test_compiled_zbuffer_equals_the_numpy_reference(rng):
+    """The numba kernel gives the numpy / torch formulation's z-buffers bit for bit: points behind a
+    view, off the image, sub-pixel and capped discs, and projections halfway between pixel centres."""
+    from lift_nb.fitting.sh_init import point_zbuffers_numpy
+
+    K = _K()
+    n = 600
+    pts = np.column_stack([rng.uniform(-0.3, 0.3, n), rng.uniform(-0.3, 0.3, n), rng.uniform(-0.2, 1.0, n)])
+    # through the first (identity) view these land exactly halfway between pixel centres (c = 15.5): rint's ties
+    pts[:20, 2] = 0.5
+    pts[:20, :2] = rng.integers(-10, 10, (20, 2)) * 0.5 / F
+    foot = rng.uniform(0.0, 0.02, n)
+    poses = np.stack([np.eye(4)] + [make_pose(rotvec_to_matrix(rng.normal(0, 0.05, 3)), rng.normal(0, 0.01, 3))
+                                    for _ in range(4)])
+    for scale, cap in ((1.0, 6), (2.5, 3), (0.1, 6)):
+        got = point_zbuffers(pts, foot, poses, K, SIZE, SIZE + 3, radius_scale=scale, max_radius_px=cap)
+        want = point_zbuffers_numpy(pts, foot, poses, K, SIZE, SIZE + 3, radius_scale=scale, max_radius_px=cap)
+        assert got.shape == want.shape == (5, SIZE + 3, SIZE) and np.isfinite(got).any() and np.isinf(got).any()
+        np.testing.assert_array_equal(got, want)
+
+
 # ---- the fit ----------------------------------------------------------------------------------
 def test_known_sh_radiance_is_reproduced_over_the_81_true_directions(rng):
     """Random degree-2 radiance, seen through a 9×9 rig with jittered, rotated cameras: the fitted
