@@ -162,7 +162,10 @@ def joint_loss(prev: Gaussians, curr: Gaussians, views_prev: ViewSet | None, vie
 
     Returns:
         The loss (L1 + w_mask·(1 − Dice)), summed over the supervised frames; with per_view, the pair
-        (that loss, (V,) float64 numpy: each supervised view's own loss, frame t's views first).
+        (that loss, (V,) float64 numpy: each supervised view's own loss × the number of supervised
+        frames, frame t's views first). The factor puts the views' mean on the scale of the summed
+        loss, so that a gap between two summed losses and the standard error of the views' mean
+        difference (method.objective.blend_weights) are in one unit with one frame or two.
 
     Raises:
         LiftDataError: an unknown supervision, missing views for it, or a non-finite / non-(4, 4) `rel`.
@@ -188,7 +191,7 @@ def joint_loss(prev: Gaussians, curr: Gaussians, views_prev: ViewSet | None, vie
     if not per_view:
         return float(sum(float(r) for r in results))
     return (float(sum(float(r[0]) for r in results)),
-            np.concatenate([r[1].double().numpy() for r in results]))
+            len(results) * np.concatenate([r[1].double().numpy() for r in results]))
 
 
 def refine_relative_pose(prev: Gaussians, curr: Gaussians, views_prev: ViewSet, views_curr: ViewSet | None,

@@ -105,6 +105,26 @@ def test_joint_loss_is_the_refinement_objective_and_ranks_motions(two_frames):
         joint_loss(g0, g1, v0, v1, np.full((4, 4), np.nan))
 
 
+def test_per_view_losses_are_on_the_scale_of_the_summed_loss(two_frames):
+    """Each view's loss is scaled by the number of supervised frames: frame t's views under "both"
+    are exactly twice their values under "t", so the views' mean tracks the summed loss whether one
+    frame or two are supervised (the blend weights divide a gap of summed losses by its spread)."""
+    from lift_nb.refine import joint_loss
+
+    g0, g1, v0, v1, rel_true = two_frames
+    one = {sup: joint_loss(g0, g1, v0, v1, rel_true, RefineConfig(supervision=sup), per_view=True)
+           for sup in ("t", "t+1", "both")}
+    both = one["both"][1]
+    assert len(both) == len(v0) + len(v1)
+    np.testing.assert_allclose(both[:len(v0)], 2 * one["t"][1], rtol=1e-6)
+    np.testing.assert_allclose(both[len(v0):], 2 * one["t+1"][1], rtol=1e-6)
+    assert one["both"][0] == pytest.approx(one["t"][0] + one["t+1"][0], rel=1e-6)
+    # the loss pools L1 and Dice over the views, not the mean of the views' own: on this fixture the
+    # mean is 0.99995 of the loss for each supervision; 1e-3 keeps 20x headroom
+    for loss, per_view in one.values():
+        assert abs(per_view.mean() - loss) < 1e-3 * loss, (loss, per_view.mean())
+
+
 def test_refinement_stops_when_the_schedule_cannot_move_the_pose(two_frames):
     """With the paper's StepLR the pose stops moving long before the last step: stopping once the
     remaining learning rates bound every update below 1e-6 keeps the same pose (to 1e-6) for a
