@@ -203,10 +203,10 @@ class TrackingConfig(ConfigNode):
         disparity_window: from frame 1 on, the light-field disparity is searched only where the
             prediction puts the object: its depth span at the predicted pose, widened on each side by
             this share of the object's size plus the depth the prediction moves its centre by; a frame whose
-            confident disparities pile up at the window's edges is searched again over the whole
-            light field's range (0, the default: always the whole range, estimated per frame; 0.25
-            saves about a third of the points stage but moved two sequences' ADD AUC down in one
-            bench, design.md#disparity-window).
+            disparities pile up at the window's edges is searched again over the whole light field's
+            range (0: always the whole range, estimated per frame). Why 0.25: measured over three
+            noise seeds it saved 0.3–1.1 CPU s per frame with no sequence's ADD AUC below its spread
+            (design.md#disparity-window).
     """
 
     mode: str = "model"
@@ -230,7 +230,7 @@ class TrackingConfig(ConfigNode):
     lost_overlap: float = 0.3
     lost_loss_ratio: float = 4.0
     silhouette_prompt: bool = True
-    disparity_window: float = 0.0
+    disparity_window: float = 0.25
 
     def check(self) -> None:
         one_of("tracking.mode", self.mode, TRACKING_MODES)

@@ -55,6 +55,7 @@ DEPARTURES: dict[str, tuple[dict, dict]] = {
         {"gaussians.init.init_opacity": 0.7, "gaussians.train.lr_sh_dc": 1e-2, "gaussians.train.lr_sh_rest": 5e-4}),
     "plane-sweep-prior": ({"points.lightfield.prior": "auto"}, {"points.lightfield.prior": "plane-sweep"}),
     "unit-scale-fusion": ({"points.lightfield.fusion.scale": "affine"}, {"points.lightfield.fusion.scale": "auto"}),
+    "disparity-window": ({"tracking.disparity_window": 0.0}, {"tracking.disparity_window": 0.25}),
 }
 
 
