@@ -11,6 +11,9 @@ tracker made, against a vectorised numpy evaluation of the same Gaussian falloff
     .venv/bin/python benchmarks/frame_cost.py data/suite/box_diffuse_slide data/suite/jug_glossy_tilt --frames 8
     .venv/bin/python benchmarks/frame_cost.py SEQ ... --variants model,frame,model-10
     .venv/bin/python benchmarks/frame_cost.py --merge reports/frame_cost.json --variants ...   # the report again
+    .venv/bin/python benchmarks/frame_cost.py SEQ ... --noise-seeds 3 --variants model --tag before --out A.md
+                                   # (from a checkout of an older commit: its tracker, named "before")
+    .venv/bin/python benchmarks/frame_cost.py --merge A.json,B.json --variants before,model --baseline before
 
 CPU seconds are process time (all threads); the load average before and after is recorded.
 """
@@ -41,12 +44,12 @@ VARIANTS = {
 }
 
 
-def track(seq_path: Path, overrides: dict, frames: int) -> dict:
-    from lift_nb.io.lift_sequence import LiftSequence
+def track(seq_path: Path, overrides: dict, frames: int, noise_seed: int | None = None) -> dict:
+    from lift_nb.harness.run import open_sequence
     from lift_nb.method import LiftTracker, build_config
     from lift_nb.metrics import evaluate
 
-    seq = LiftSequence(seq_path)
+    seq = open_sequence(seq_path, "sensor", noise_seed)  # noise_seed: the copy a real rig would record
     n = min(frames, len(seq))
     tracker = LiftTracker(build_config("fast", overrides=overrides))
     c0 = time.process_time()
@@ -58,7 +61,8 @@ def track(seq_path: Path, overrides: dict, frames: int) -> dict:
         poses.append(pose)
         infos.append(info)
     metrics = evaluate(np.stack(poses), seq.obj_to_cam[:n], seq.mesh_points())
-    return {"sequence": seq_path.name, "frames": n, "size": [lf0.W, lf0.H],
+    return {"sequence": seq_path.name + (f" (noise {noise_seed})" if noise_seed else ""), "frames": n,
+            "size": [lf0.W, lf0.H],
             "ADD_AUC": metrics["ADD_AUC"], "R_abs_deg": metrics["R_abs_deg"], "t_abs_mm": 1000 * metrics["t_abs_m"],
             "cpu_total": time.process_time() - c0,
             "frames_info": [{k: info.get(k) for k in ("cpu_seconds", "seconds", "counters", "keyframe", "chosen", "flags")}
@@ -114,23 +118,24 @@ def report(runs: list[dict], meta: dict) -> str:
              f"average {meta['load_before']:.1f} before, {meta['load_after']:.1f} after; {meta['wall_min']:.0f} min wall. "
              "CPU s = process time, all threads, per tracked frame (frame 0, the first keyframe, left out); "
              "every variant ran in this one run, so compare them here.", "",
-             "Variants: " + "; ".join(f"`{k}` — {VARIANTS[k][0]}" for k in meta["variants"]) + ".", "",
+             "Variants: " + "; ".join(f"`{k}` — {_describe(k, meta)}" for k in meta["variants"]) + ".", "",
              "What paid and what did not, read from these tables: lift_nb/method/design.md#tracking-and-mapping.", ""]
     seqs = sorted({r["sequence"] for r in runs}, key=[r["sequence"] for r in runs].index)
-    lines += ["## Per sequence", "", "| sequence | size | frames | variant | CPU s / tracked frame | ratio to `frame` | "
+    baseline = meta.get("baseline", "frame")
+    lines += ["## Per sequence", "", f"| sequence | size | frames | variant | CPU s / tracked frame | ratio to `{baseline}` | "
               "keyframes | ADD AUC | ΔR_abs (°) | Δt_abs (mm) |", "|---|---|---|---|---|---|---|---|---|---|"]
     per = {}
     for r in runs:
         s = summarise(r)
         per[(r["sequence"], r["variant"])] = (r, s)
     for seq in seqs:
-        base = per.get((seq, "frame"))
+        base = per.get((seq, baseline))
         for v in meta["variants"]:
             if (seq, v) not in per:
                 continue
             r, s = per[(seq, v)]
             cpu = s["stages"].get("total", 0.0)
-            ratio = f"{base[1]['stages']['total'] / cpu:.1f}× faster" if base and v != "frame" and cpu > 0 else ""
+            ratio = f"{base[1]['stages']['total'] / cpu:.2f}× faster" if base and v != baseline and cpu > 0 else ""
             lines.append(f"| {seq} | {r['size'][0]}×{r['size'][1]} | {r['frames']} | `{v}` | {cpu:.2f} | {ratio} | "
                          f"{s['keyframes']} of {s['tracked']} | {r['ADD_AUC']:.3f} | {r['R_abs_deg']:.2f} | {r['t_abs_mm']:.2f} |")
     lines += ["", "## Where a frame's time goes (mean over the sequences, CPU s per tracked frame, exclusive)", ""]
@@ -166,6 +171,12 @@ def report(runs: list[dict], meta: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _describe(variant: str, meta: dict) -> str:
+    """A variant's description: VARIANTS', or that of a run tagged with --tag (another checkout's tracker)."""
+    tagged = meta.get("tagged", {})
+    return tagged[variant] if variant in tagged else VARIANTS[variant][0]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("sequences", nargs="*", type=Path)
@@ -174,6 +185,13 @@ def main(argv=None) -> int:
     ap.add_argument("--variants", default="model,frame", help="comma-separated keys of VARIANTS (with --merge: "
                     "the ones reported)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "frame_cost.md")
+    ap.add_argument("--noise-seeds", type=int, default=0, help="track each sequence on noisy copies 1..M "
+                    "(lift_nb.synthetic.perturb, as `lift bench --noise-seeds`); 0: as stored")
+    ap.add_argument("--tag", default=None, help="report this run's (single) variant under this name, described "
+                    "as that variant of the checkout the script runs from (its commit): how a tracker of another "
+                    "commit goes in one report (run this script from that checkout, then --merge)")
+    ap.add_argument("--baseline", default="frame", help="the variant the ratio column compares with")
+    ap.add_argument("--commit", default=None, help="the commit to report (default: git's, of this checkout)")
     args = ap.parse_args(argv)
     variants = args.variants.split(",")
     if args.merge:
@@ -181,7 +199,10 @@ def main(argv=None) -> int:
         parts = [q for p in parts for q in p.get("parts", [p])]  # reports/frame_cost.json holds its inputs
         runs = [r for p in parts for r in p["runs"] if r["variant"] in variants]
         parts = [p for p in parts if "meta" in p]  # a .partial.json (runs only) has no meta
-        meta = {**parts[0]["meta"], "variants": [v for v in VARIANTS if any(r["variant"] == v for r in runs)],
+        tagged = {k: v for p in parts for k, v in p["meta"].get("tagged", {}).items()}
+        meta = {**parts[0]["meta"], "variants": [v for v in variants if any(r["variant"] == v for r in runs)],
+                "tagged": tagged, "baseline": args.baseline,
+                "commit": ", ".join(sorted({p["meta"]["commit"] for p in parts})),
                 "load_before": max(p["meta"]["load_before"] for p in parts),
                 "load_after": max(p["meta"]["load_after"] for p in parts),
                 "wall_min": max(p["meta"]["wall_min"] for p in parts)}
@@ -192,21 +213,27 @@ def main(argv=None) -> int:
     load_before, t0 = os.getloadavg()[0], time.time()
     runs = []
     partial = args.out.with_suffix(".partial.json")
-    for seq in args.sequences:
-        for v in variants:
-            r = track(seq, VARIANTS[v][1], args.frames)
-            r["variant"] = v
-            runs.append(r)
-            partial.write_text(json.dumps(runs, default=float))  # nothing lost if a later run fails
-            print(f"{seq.name} {v}: ADD AUC {r['ADD_AUC']:.3f}, CPU s / tracked frame "
-                  f"{summarise(r)['stages'].get('total', 0):.2f}", flush=True)
-    sol = speed_of_light()
+    if args.tag and len(variants) != 1:
+        ap.error("--tag names one variant: give --variants a single one")
     import subprocess
 
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    commit = args.commit or subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
+                                           text=True).stdout.strip() or "unknown"
+    seeds = list(range(1, args.noise_seeds + 1)) or [None]
+    for seq in args.sequences:
+        for v in variants:
+            for seed in seeds:
+                r = track(seq, VARIANTS[v][1], args.frames, seed)
+                r["variant"] = args.tag or v
+                runs.append(r)
+                partial.write_text(json.dumps(runs, default=float))  # nothing lost if a later run fails
+                print(f"{r['sequence']} {r['variant']}: ADD AUC {r['ADD_AUC']:.3f}, CPU s / tracked frame "
+                      f"{summarise(r)['stages'].get('total', 0):.2f}", flush=True)
+    sol = speed_of_light()
     meta = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "commit": commit, "cores": os.cpu_count(),
             "load_before": load_before, "load_after": os.getloadavg()[0], "wall_min": (time.time() - t0) / 60,
-            "variants": variants, "sol": sol}
+            "variants": [args.tag] if args.tag else variants, "sol": sol, "baseline": args.baseline,
+            "tagged": {args.tag: f"`{variants[0]}` of commit {commit} ({VARIANTS[variants[0]][0]})"} if args.tag else {}}
     args.out.write_text(report(runs, meta))
     args.out.with_suffix(".json").write_text(json.dumps({"meta": meta, "runs": runs}, indent=1, default=float))
     partial.unlink(missing_ok=True)

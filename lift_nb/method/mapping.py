@@ -37,6 +37,9 @@ class MappingConfig(ConfigNode):
         lr: learning rate of the colour (DC), opacity and scale; the means move at lr / 10 (metres).
         mask_weight: weight of the coverage term (1 − soft Dice).
         seed: seeds the view order (None: the root seed).
+        keyframe_train_steps: training steps of a keyframe's own Gaussians on the model route,
+            before they are fused into the model and optimised with it (None: gaussians.train.steps,
+            as every frame of the paper's route gets).
     """
 
     window: int = 3
@@ -46,10 +49,13 @@ class MappingConfig(ConfigNode):
     lr: float = 5e-3
     mask_weight: float = 0.5
     seed: int | None = None
+    keyframe_train_steps: int | None = None
 
     def check(self) -> None:
         if self.window < 1 or self.steps < 0 or self.views < 1 or self.max_side < 8:
             raise LiftDataError("mapping.window and views must be >= 1, steps >= 0, max_side >= 8")
+        if self.keyframe_train_steps is not None and self.keyframe_train_steps < 0:
+            raise LiftDataError(f"mapping.keyframe_train_steps must be >= 0 or None, got {self.keyframe_train_steps}")
         check_number("mapping.lr", self.lr)
         check_number("mapping.mask_weight", self.mask_weight, positive=False)
 

@@ -155,6 +155,10 @@ class LiftTracker:
         # a frame gets them only as a keyframe)
         self._no_training = _resolved_copy(self.config, gaussians=replace(g, train=replace(g.train, steps=0)))
         self._no_gaussians = _resolved_copy(self.config, gaussians=replace(g, enabled=False))
+        # a keyframe on the model route: its own Gaussians, trained as mapping.keyframe_train_steps says
+        kf_steps = self.config.mapping.keyframe_train_steps
+        self._keyframe_config = self.config if kf_steps is None else \
+            _resolved_copy(self.config, gaussians=replace(g, train=replace(g.train, steps=kf_steps)))
 
     # --- the state, by name --------------------------------------------------------------------------
     pose, prev, keyframes, model = (_state_attr(n) for n in ("pose", "prev", "keyframes", "model"))
@@ -499,7 +503,8 @@ class LiftTracker:
 
     def _with_gaussians(self, frame: FrameModel, info: dict) -> FrameModel:
         """A keyframe's own Gaussians (mode "model"): SH initialisation and training on its views."""
-        fit, g_info = frame_gaussians(FrameContext(frame.lf, self.config, step_bar=self.step_bar), frame.cloud)
+        ctx = FrameContext(frame.lf, self._keyframe_config, step_bar=self.step_bar)
+        fit, g_info = frame_gaussians(ctx, frame.cloud)
         info.update({k: v for k, v in g_info.items() if k != "seconds"})
         return FrameModel(frame.lf, frame.cloud, fit.trained, {**frame.info, **g_info}, initial=fit.initial,
                           cache=frame.cache)
