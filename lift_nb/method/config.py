@@ -205,8 +205,8 @@ class TrackingConfig(ConfigNode):
             this share of the object's size plus the depth the prediction moves its centre by; a frame whose
             disparities pile up at the window's edges is searched again over the whole light field's
             range (0: always the whole range, estimated per frame). Why 0.25: measured over three
-            noise seeds it saved 0.3–1.1 CPU s per frame with no sequence's ADD AUC below its spread
-            (design.md#disparity-window).
+            noise seeds it saved 0.2–1.1 CPU s per frame on the six slow sequences, with no
+            sequence's ADD AUC below its spread (design.md#disparity-window).
     """
 
     mode: str = "model"
