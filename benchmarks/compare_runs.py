@@ -5,8 +5,12 @@ keyframes per sequence, and the error at a chosen frame, one column per labelled
         --title "..." --note "..." old=reports/bench/runs/sensor/lift new=/tmp/b/runs/sensor/lift
 
 Each ROOT holds one folder per sequence with `metrics.json` and `frames.jsonl` (a run folder of
-`lift track`); a sequence missing from a root is shown as "-". The mean row is over the sequences
-every root has. Nothing is recomputed: the numbers are the runs' own.
+`lift track`), or with one such folder per noise seed (`noise1/`, … as `lift bench --noise-seeds`
+writes them: the cell is then mean ± std over the seeds); a sequence missing from a root is shown
+as "-". The mean row is over the sequences every root has. Nothing is recomputed: the numbers are
+the runs' own. `--cpu stages` takes the tracker's own stage clock (info.cpu_seconds.total) instead
+of the run loop's step time: comparable across commits where step_cpu_s changed meaning (since
+7210c62 it leaves out reading the light field, as it always did for the peers).
 """
 
 from __future__ import annotations
@@ -18,29 +22,54 @@ from pathlib import Path
 import numpy as np
 
 
-def run_row(folder: Path) -> dict | None:
-    """ADD AUC, CPU s per tracked frame, keyframes, and per-frame errors of one run folder, or None."""
+def run_row(folder: Path, cpu: str = "step") -> dict | None:
+    """ADD AUC, CPU s per tracked frame (`cpu` "step": step_cpu_s; "stages": the stage clock's total),
+    keyframes, and per-frame errors of one run folder, or None."""
     metrics = folder / "metrics.json"
     if not metrics.is_file():
         return None
     m = json.loads(metrics.read_text())
     records = [json.loads(line) for line in (folder / "frames.jsonl").read_text().splitlines() if line.strip()]
     tracked = [r for r in records if r["frame"] > 0]
-    return {"add": float(m["ADD_AUC"]), "cpu": float(np.mean([r["step_cpu_s"] for r in tracked])),
+    seconds = [r["step_cpu_s"] if cpu == "step" else (r.get("info") or {}).get("cpu_seconds", {}).get("total", np.nan)
+               for r in tracked]
+    return {"add": float(m["ADD_AUC"]), "cpu": float(np.mean(seconds)),
             "keyframes": sum(bool((r.get("info") or {}).get("keyframe")) for r in tracked), "frames": len(records),
             "t_mm": [1000 * t for t in m["per_frame"]["t_abs_m"]], "r_deg": list(m["per_frame"]["R_abs_deg"])}
 
 
-def table(roots: list[tuple[str, Path]]) -> list[str]:
-    seqs = sorted({p.parent.name for _, r in roots for p in r.glob("*/metrics.json")})
-    rows = {(label, s): run_row(root / s) for label, root in roots for s in seqs}
+def sequence_row(folder: Path, cpu: str = "step") -> dict | None:
+    """run_row of a run folder, or the mean over its noise-seed runs (`noise*/`) with the ADD AUC's
+    standard deviation (ddof 1) and their count; None when there is no finished run."""
+    one = run_row(folder, cpu)
+    if one is not None:
+        return {**one, "add_std": None, "n": 1}
+    runs = [r for r in (run_row(d, cpu) for d in sorted(folder.glob("noise*"))) if r is not None]
+    if not runs:
+        return None
+    add = [r["add"] for r in runs]
+    return {"add": float(np.mean(add)), "add_std": float(np.std(add, ddof=1)) if len(add) > 1 else 0.0, "n": len(runs),
+            "cpu": float(np.mean([r["cpu"] for r in runs])), "keyframes": float(np.mean([r["keyframes"] for r in runs])),
+            "frames": runs[0]["frames"]}
+
+
+def _cell(r: dict) -> str:
+    if r["add_std"] is None:
+        return f"{r['add']:.3f} · {r['cpu']:.2f} s · kf {r['keyframes']}"
+    return f"{r['add']:.3f} ± {r['add_std']:.3f} ({r['n']}) · {r['cpu']:.2f} s · kf {r['keyframes']:.1f}"
+
+
+def table(roots: list[tuple[str, Path]], cpu: str = "step") -> list[str]:
+    seqs = sorted({p.parent.name for _, r in roots for p in r.glob("*/metrics.json")}
+                  | {p.parent.parent.name for _, r in roots for p in r.glob("*/noise*/metrics.json")})
+    rows = {(label, s): sequence_row(root / s, cpu) for label, root in roots for s in seqs}
     lines = ["| sequence | " + " | ".join(f"`{label}`" for label, _ in roots) + " |",
              "|---|" + "---|" * len(roots)]
     for s in seqs:
         cells = []
         for label, _ in roots:
             r = rows[(label, s)]
-            cells.append("-" if r is None else f"{r['add']:.3f} · {r['cpu']:.2f} s · kf {r['keyframes']}")
+            cells.append("-" if r is None else _cell(r))
         lines.append(f"| {s} | " + " | ".join(cells) + " |")
     common = [s for s in seqs if all(rows[(label, s)] is not None for label, _ in roots)]
     if common:
@@ -58,6 +87,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", required=True, help="markdown report to write")
     ap.add_argument("--title", default="Runs side by side")
     ap.add_argument("--note", action="append", default=[], help="a paragraph above the table (repeatable)")
+    ap.add_argument("--cpu", choices=("step", "stages"), default="step",
+                    help="CPU s per frame from the run loop's step time or the tracker's stage clock")
     args = ap.parse_args(argv)
     roots = []
     for item in args.roots:
@@ -66,8 +97,9 @@ def main(argv=None) -> int:
             ap.error(f"{item!r}: give LABEL=ROOT with an existing folder")
         roots.append((label, Path(root)))
     text = [f"# {args.title}", "", *[p + "\n" for p in args.note],
-            "Cells: ADD AUC · CPU s per tracked frame (process time, frame 0 left out) · keyframes after frame 0.",
-            "", *table(roots), ""]
+            "Cells: ADD AUC (± std over noise seeds, their number) · CPU s per tracked frame (process time, "
+            f"frame 0 left out; {'the step' if args.cpu == 'step' else 'the sum of the tracker stages'}) · "
+            "keyframes after frame 0.", "", *table(roots, args.cpu), ""]
     Path(args.out).write_text("\n".join(text))
     print(f"wrote {args.out}")
     return 0
