@@ -128,6 +128,10 @@ class CoarseConfig(ConfigNode):
         hypotheses: which hypotheses are ranked (subset of HYPOTHESES; "dense" is point-to-plane ICP
             on the full-density clouds, lift_nb.register.dense).
         dense: the schedule of the "dense" hypothesis.
+        cloud_as_centres: a frame without Gaussians (tracked against the model, not a keyframe)
+            registers a stratified subsample of its cloud of ``gaussians.init.max_gaussians`` points,
+            drawn as its SH initialisation draws its centres, as a frame with Gaussians registers
+            those centres (True; design.md#registered-centres), or its whole cloud (False).
     """
 
     registration: RegistrationConfig = field(default_factory=lambda: RegistrationConfig(scale_to_object=True))
@@ -138,6 +142,7 @@ class CoarseConfig(ConfigNode):
     photometric_max_deg: float = 5.0
     hypotheses: tuple[str, ...] = HYPOTHESES
     dense: DenseIcpConfig = field(default_factory=DenseIcpConfig)
+    cloud_as_centres: bool = False
 
     def check(self) -> None:
         one_of("coarse.register_on", self.register_on, ("initial", "trained"))

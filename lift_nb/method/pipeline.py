@@ -448,9 +448,10 @@ def motion_hypotheses(prev: FrameModel, curr: FrameModel, prediction: np.ndarray
         ({name: (4, 4) motion} for the names in ``coarse.hypotheses``, the local registration (None
         with ``coarse.selection == "global"``, which runs only the paper's global one), the global one).
     """
-    cfg = config.resolved().coarse
-    src, cs = prev.registration_points(cfg.register_on, cfg.colour)
-    tgt, ct = curr.registration_points(cfg.register_on, cfg.colour)
+    config = config.resolved()
+    cfg = config.coarse
+    src, cs = _registration_points(prev, config)
+    tgt, ct = _registration_points(curr, config)
     local, prepared = None, {}  # the two registrations share the clouds' normals
     if cfg.selection != "global":
         local = register_point_clouds(src, tgt, cs, ct, cfg.registration, init=prediction, global_stage=False,
@@ -466,6 +467,23 @@ def motion_hypotheses(prev: FrameModel, curr: FrameModel, prediction: np.ndarray
     if "dense" in cfg.hypotheses:
         every["dense"] = dense_motion(prev, curr, pred, config)
     return {name: every[name] for name in cfg.hypotheses}, local, glob
+
+
+def _registration_points(frame: FrameModel, config: LiftConfig) -> tuple[np.ndarray, np.ndarray]:
+    """frame.registration_points, or for a frame without Gaussians under ``coarse.cloud_as_centres``
+    a stratified subsample of its cloud, drawn as its SH initialisation draws its centres."""
+    cfg = config.coarse
+    if frame.gaussians is not None or not cfg.cloud_as_centres:
+        return frame.registration_points(cfg.register_on, cfg.colour)
+    if "centres" not in frame.cache:
+        from ..config import seed_of
+        from ..fitting.points import centre_pixels, stratified_indices
+
+        init = config.gaussians.init
+        frame.cache["centres"] = stratified_indices(centre_pixels(frame.cloud, frame.lf.K), init.max_gaussians,
+                                                    seed_of(init.seed))
+    keep = frame.cache["centres"]
+    return frame.cloud.points[keep].astype(np.float64), frame.cloud.colors[keep].astype(np.float64)
 
 
 def dense_motion(ref: FrameModel, curr: FrameModel, init: np.ndarray, config: LiftConfig) -> np.ndarray:
