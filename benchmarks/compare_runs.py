@@ -6,7 +6,8 @@ keyframes per sequence, and the error at a chosen frame, one column per labelled
 
 Each ROOT holds one folder per sequence with `metrics.json` and `frames.jsonl` (a run folder of
 `lift track`), or with one such folder per noise seed (`noise1/`, … as `lift bench --noise-seeds`
-writes them: the cell is then mean ± std over the seeds); a sequence missing from a root is shown
+writes them: the cell is then mean ± std over the seeds, and a run of the sequence as stored
+beside them is left out); a sequence missing from a root is shown
 as "-". The mean row is over the sequences every root has. Nothing is recomputed: the numbers are
 the runs' own. `--cpu stages` takes the tracker's own stage clock (info.cpu_seconds.total) instead
 of the run loop's step time: comparable across commits where step_cpu_s changed meaning (since
@@ -39,14 +40,13 @@ def run_row(folder: Path, cpu: str = "step") -> dict | None:
 
 
 def sequence_row(folder: Path, cpu: str = "step") -> dict | None:
-    """run_row of a run folder, or the mean over its noise-seed runs (`noise*/`) with the ADD AUC's
-    standard deviation (ddof 1) and their count; None when there is no finished run."""
-    one = run_row(folder, cpu)
-    if one is not None:
-        return {**one, "add_std": None, "n": 1}
+    """The mean over a sequence folder's noise-seed runs (`noise*/`) with the ADD AUC's standard
+    deviation (ddof 1) and their count, or, without any, run_row of the folder itself (a run of the
+    sequence as stored, which a bench folder may hold beside its noise runs); None when neither."""
     runs = [r for r in (run_row(d, cpu) for d in sorted(folder.glob("noise*"))) if r is not None]
     if not runs:
-        return None
+        one = run_row(folder, cpu)
+        return None if one is None else {**one, "add_std": None, "n": 1}
     add = [r["add"] for r in runs]
     return {"add": float(np.mean(add)), "add_std": float(np.std(add, ddof=1)) if len(add) > 1 else 0.0, "n": len(runs),
             "cpu": float(np.mean([r["cpu"] for r in runs])), "keyframes": float(np.mean([r["keyframes"] for r in runs])),

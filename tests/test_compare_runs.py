@@ -36,6 +36,7 @@ def test_the_table_takes_each_runs_numbers_and_means_over_common_sequences(tmp_p
 
 
 def test_noise_seed_runs_are_shown_as_mean_and_spread(tmp_path):
+    _run(tmp_path / "a" / "s1", 0.5, [9.0], [True])  # a run as stored beside the noise runs: left out
     for k, (add, cpu) in enumerate([(0.90, 1.0), (0.94, 3.0), (0.92, 2.0)], start=1):
         _run(tmp_path / "a" / "s1" / f"noise{k}", add, [cpu], [k == 2])
     out = tmp_path / "r.md"
