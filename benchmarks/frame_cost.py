@@ -135,7 +135,7 @@ def report(runs: list[dict], meta: dict) -> str:
                 continue
             r, s = per[(seq, v)]
             cpu = s["stages"].get("total", 0.0)
-            ratio = f"{base[1]['stages']['total'] / cpu:.2f}× faster" if base and v != baseline and cpu > 0 else ""
+            ratio = _ratio(base[1]["stages"]["total"], cpu) if base and v != baseline and cpu > 0 else ""
             lines.append(f"| {seq} | {r['size'][0]}×{r['size'][1]} | {r['frames']} | `{v}` | {cpu:.2f} | {ratio} | "
                          f"{s['keyframes']} of {s['tracked']} | {r['ADD_AUC']:.3f} | {r['R_abs_deg']:.2f} | {r['t_abs_mm']:.2f} |")
     lines += ["", "## Where a frame's time goes (mean over the sequences, CPU s per tracked frame, exclusive)", ""]
@@ -169,6 +169,12 @@ def report(runs: list[dict], meta: dict) -> str:
               "pixels each Gaussian covers) are not counted, so these rates and the line above are not a "
               "utilisation: they bound how far a faster rasterizer could take this stage.", ""]
     return "\n".join(lines) + "\n"
+
+
+def _ratio(base_cpu: float, cpu: float) -> str:
+    """"1.25× faster" / "2.50× slower" than the baseline's CPU seconds."""
+    r = base_cpu / cpu
+    return f"{r:.2f}× faster" if r >= 1 else f"{1 / r:.2f}× slower"
 
 
 def _describe(variant: str, meta: dict) -> str:
