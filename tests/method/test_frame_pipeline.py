@@ -62,14 +62,18 @@ def test_stages_with_held_out_views(tiny_seq):
 def test_lift_splat_builds_the_trackers_frame_model(tiny_seq, tmp_path, depth):
     """`lift splat --frame k` writes exactly the Gaussians the tracker builds for frame k with the
     same settings (the PLY holds float32, as the model does): the frame-to-frame tracker, which builds
-    Gaussians on every frame (against the model, only keyframes get them)."""
-    sets = [f"{k}={v}" for k, v in {**SMALL, "points.source": depth}.items()]
+    Gaussians on every frame (against the model, only keyframes get them). Without the disparity window:
+    from frame 1 on the tracker searches disparity where its prediction puts the object, which a lone
+    frame has no prediction for (tracking.disparity_window = 0 is the lone frame's whole-range search)."""
+    window_off = {"tracking.disparity_window": 0.0}
+    sets = [f"{k}={v}" for k, v in {**SMALL, "points.source": depth, **window_off}.items()]
     out = tmp_path / "frame1.ply"
     rc = main(["splat", str(tiny_seq), "--frame", "1", "--out", str(out), "--depth-source", "gt",
                *sum((["--set", s] for s in sets), [])])
     assert rc == 0
     seq = LiftSequence(tiny_seq, depth_source="gt")
-    tracker = LiftTracker(build_config(overrides={**SMALL, "points.source": depth, "tracking.mode": "frame"}))
+    tracker = LiftTracker(build_config(overrides={**SMALL, "points.source": depth, "tracking.mode": "frame",
+                                                  **window_off}))
     tracker.init(Frame.from_sequence(seq, 0, "gt").lightfield(), seq.obj_to_cam[0])
     tracker.step(Frame.from_sequence(seq, 1, "gt").lightfield())
     model = tracker.prev  # frame 1's model
