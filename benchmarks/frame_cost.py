@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -221,8 +222,6 @@ def main(argv=None) -> int:
     partial = args.out.with_suffix(".partial.json")
     if args.tag and len(variants) != 1:
         ap.error("--tag names one variant: give --variants a single one")
-    import subprocess
-
     commit = args.commit or subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
                                            text=True).stdout.strip() or "unknown"
     seeds = list(range(1, args.noise_seeds + 1)) or [None]

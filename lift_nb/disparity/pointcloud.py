@@ -367,7 +367,8 @@ def object_point_cloud(lf: LightField, mask=None, config: PointCloudConfig | Non
     box = (0, 0, W, H)
     unused_sparse = sparse is None and not cfg.sparse_report and cfg.on_bad_fit == "fallback" \
         and fusion_scale(cfg.fusion, cfg.prior) == "none"
-    if (sparse is None and not unused_sparse) or dense is None:
+    compute_sparse = sparse is None and not unused_sparse
+    if compute_sparse or dense is None:
         sp_cfg = cfg.sparse
         rng = sp_cfg.disparity_range or estimate_disparity_range(lf)
         sp_cfg = replace(sp_cfg, disparity_range=rng)
@@ -384,7 +385,7 @@ def object_point_cloud(lf: LightField, mask=None, config: PointCloudConfig | Non
             box = (int(x0), int(y0), int(x1 - x0), int(y1 - y0))
             if box != (0, 0, W, H):
                 sub = lf.crop(*box)
-        if sparse is None and not unused_sparse:
+        if compute_sparse:
             sparse = _paste((H, W), box, structure_tensor_disparity(sub, sp_cfg))
         if dense is None:
             if cfg.prior == "depth-anything":  # a monocular network wants the whole image for context

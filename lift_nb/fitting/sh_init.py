@@ -516,8 +516,11 @@ def _init(lf, mask, points, cfg: SHInitConfig, views) -> SHInitResult:
         raise LiftDataError("no view selected for the SH fit")
     # The z-buffers come from the whole (dense, one point per pixel) cloud, not the kept subset, so
     # occluding surfaces have no holes; the kept points are then tested against them.
-    zb = np.full((lf.n_views, lf.H, lf.W), np.inf)
-    zb[used] = point_zbuffers(P, footprint, lf.poses.reshape(-1, 4, 4)[used], lf.K, lf.W, lf.H, cfg.zbuffer_radius)
+    zb = point_zbuffers(P, footprint, lf.poses.reshape(-1, 4, 4)[used], lf.K, lf.W, lf.H, cfg.zbuffer_radius)
+    if not used.all():  # unused views see nothing (observe_rays gives them no weight either)
+        full = np.full((lf.n_views, lf.H, lf.W), np.inf)
+        full[used] = zb
+        zb = full
     rays = observe_rays(lf, P[keep], zb, cfg, used)
     if cfg.drop_unseen:
         seen = rays.weights.sum(axis=1) > 0

@@ -161,7 +161,7 @@ def _clouds_with_normals(source_points, target_points, source_colors, target_col
     use_color = source_colors is not None and target_colors is not None
     # the same arrays (alive in the caller while `prepared` is) with the same normal settings
     key = (cfg.normal_radius, cfg.normal_nn, use_color, id(source_points), id(target_points), id(source_colors),
-           id(target_colors), len(source_points), len(target_points))
+           id(target_colors))
     if prepared.get("key") != key:
         src = _cloud(source_points, source_colors if use_color else None, "source cloud")
         tgt = _cloud(target_points, target_colors if use_color else None, "target cloud")
