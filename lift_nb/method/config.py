@@ -1,5 +1,6 @@
 """The method's one config tree: `LiftConfig` and its nodes, in the order of the paper's Fig. 2.
 
+    response    → each subview's black level, removed before any stage reads the views
     segment     → masks in every subview (backend and its settings)
     points      → the object's point cloud (light field: D_s, D_d, fusion; or a depth sensor)
     gaussians   → SH initialisation (eq. 2) and online training
@@ -33,6 +34,7 @@ from ..refine import RefineConfig
 from ..refine.model_pose import TrackRefineConfig
 from ..register import RegistrationConfig
 from ..register.dense import DenseIcpConfig
+from ..response import ResponseConfig
 from ..segment.foundation import FoundationConfig
 from ..segment.lf_grabcut import LFGrabCutConfig
 from .mapping import MappingConfig
@@ -212,6 +214,11 @@ class TrackingConfig(ConfigNode):
             range (0: always the whole range, estimated per frame). Why 0.25: measured over three
             noise seeds it saved 0.2–1.1 CPU s per frame on the six slow sequences, with no
             sequence's ADD AUC below its spread (design.md#disparity-window).
+        rotation_sweep_deg: the first step and a step after a lost frame have no motion to predict
+            from, so in mode "model" the model's points are also registered from the prediction
+            turned by each of these angles about 14 axes (a cube's face and corner directions),
+            about the object's centre, and every result joins the candidates. The default, (),
+            sweeps nothing: (15, 30) was measured and did not pay (design.md#first-step).
     """
 
     mode: str = "model"
@@ -236,9 +243,12 @@ class TrackingConfig(ConfigNode):
     lost_loss_ratio: float = 4.0
     silhouette_prompt: bool = True
     disparity_window: float = 0.25
+    rotation_sweep_deg: tuple[float, ...] = ()
 
     def check(self) -> None:
         one_of("tracking.mode", self.mode, TRACKING_MODES)
+        if any(not 0 < a < 180 for a in self.rotation_sweep_deg):
+            raise LiftDataError(f"tracking.rotation_sweep_deg must hold angles in (0, 180), got {self.rotation_sweep_deg}")
         check_number("tracking.disparity_window", self.disparity_window, positive=False)
         if self.mode == "model" and not self.keyframes:
             raise LiftDataError("tracking.mode 'model' tracks against the keyframes' model and needs tracking.keyframes; "
@@ -258,6 +268,7 @@ class LiftConfig(ConfigNode):
     Attributes:
         seed: seeds every node whose own seed is None (segmentation, subsampling, training, RANSAC,
             refinement).
+        response: :class:`lift_nb.response.ResponseConfig`.
         segment: :class:`SegmentConfig`.
         points: :class:`PointsConfig`.
         gaussians: :class:`lift_nb.fitting.GaussiansConfig`.
@@ -270,6 +281,7 @@ class LiftConfig(ConfigNode):
     """
 
     seed: int = 0
+    response: ResponseConfig = field(default_factory=ResponseConfig)
     segment: SegmentConfig = field(default_factory=SegmentConfig)
     points: PointsConfig = field(default_factory=PointsConfig)
     gaussians: GaussiansConfig = field(default_factory=_fast_gaussians)

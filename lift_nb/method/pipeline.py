@@ -45,7 +45,9 @@ class FrameContext:
     """One frame's light field, the (resolved) config tree, and the products stages share.
 
     Attributes:
-        lf: the frame's LightField; :func:`segment_frame` replaces it by a copy with the masks used.
+        lf: the frame's LightField, each view's black level removed as ``config.response`` says
+            (lift_nb.response; done once, here, so every stage reads the same views);
+            :func:`segment_frame` replaces it by a copy with the masks used.
         config: the resolved LiftConfig (see :meth:`LiftConfig.resolved`).
         cache: shared products by name ("dense_disparity", "disparity_range").
         step_bar: optional ``step_bar(desc, total)`` returning a progress bar (``update()``,
@@ -56,6 +58,11 @@ class FrameContext:
     config: LiftConfig
     cache: dict = field(default_factory=dict)
     step_bar: object = None
+
+    def __post_init__(self):
+        from ..response import align_view_response
+
+        self.lf = align_view_response(self.lf, self.config.response)
 
     def disparity_range(self) -> tuple[float, float]:
         """The light field's disparity search range (px per view step), estimated once."""

@@ -56,6 +56,7 @@ DEPARTURES: dict[str, tuple[dict, dict]] = {
     "plane-sweep-prior": ({"points.lightfield.prior": "auto"}, {"points.lightfield.prior": "plane-sweep"}),
     "unit-scale-fusion": ({"points.lightfield.fusion.scale": "affine"}, {"points.lightfield.fusion.scale": "auto"}),
     "disparity-window": ({"tracking.disparity_window": 0.0}, {"tracking.disparity_window": 0.25}),
+    "view-black-levels": ({"response.black_level": "off"}, {"response.black_level": "estimate"}),
 }
 
 

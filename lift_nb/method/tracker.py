@@ -67,6 +67,17 @@ def mean_motion(motions: list[np.ndarray]) -> np.ndarray:
     return se3_exp(logs.mean(0)).numpy()
 
 
+def sweep_rotations(angles_deg) -> np.ndarray:
+    """(14·len(angles), 3, 3) rotations by each angle about the 14 axes of a cube's faces (±x, ±y, ±z)
+    and corners ((±1, ±1, ±1)/√3): seeds that cover the rotations up to the largest angle."""
+    from ..geometry import rotvec_to_matrix
+
+    faces = np.concatenate([np.eye(3), -np.eye(3)])
+    corners = np.array([[x, y, z] for x in (1, -1) for y in (1, -1) for z in (1, -1)]) / np.sqrt(3.0)
+    axes = np.concatenate([faces, corners])
+    return np.array([rotvec_to_matrix(np.radians(a) * ax) for a in angles_deg for ax in axes]).reshape(-1, 3, 3)
+
+
 def _centroid_pose(cloud_points: np.ndarray) -> np.ndarray:
     """The object frame of a first frame without a given pose: origin at the cloud's centroid (median,
     robust to stray points), axes those of the centre camera."""
@@ -265,6 +276,8 @@ class LiftTracker:
         cfg, st = self.config, self.state
         model_pose, reg = register_to_reference(w.curr, st.model.points, w.guess.pose, cfg, self._model_cache)
         w.candidates = {"model": model_pose}
+        if cfg.tracking.rotation_sweep_deg and (not st.motions or st.lost):
+            w.candidates.update(self._rotation_sweep(w))
         # the model holds sides this frame does not show, so its registration's fitness is no failure
         # sign; the frame-to-frame registrations' is, as on the paper's route
         w.info["registration"] = {"model_fitness": reg.get("fitness", 0.0), "fitness": reg.get("fitness", 0.0)}
@@ -281,6 +294,20 @@ class LiftTracker:
             w.suspect.append("motion_far_from_prior")
         if st.model.gaussians is not None:
             w.views = self._model_views(w.curr)
+
+    def _rotation_sweep(self, w: FrameWork) -> dict:
+        """Without a motion prior: the model registered from the prediction turned about the object's
+        centre by every seed of :func:`sweep_rotations` ({"sweep<k>": pose}; design.md#first-step)."""
+        cfg, st = self.config, self.state
+        P = w.guess.pose
+        centre = P[:3, :3] @ st.model.points.mean(0) + P[:3, 3]
+        out = {}
+        with stage("sweep"):
+            for k, R in enumerate(sweep_rotations(cfg.tracking.rotation_sweep_deg)):
+                turn = np.eye(4)
+                turn[:3, :3], turn[:3, 3] = R, centre - R @ centre
+                out[f"sweep{k}"] = register_to_reference(w.curr, st.model.points, turn @ P, cfg, self._model_cache)[0]
+        return out
 
     def _model_views(self, curr: FrameModel) -> tuple:
         """(the views the pose is refined on, the objective's selection views or None): object crops of

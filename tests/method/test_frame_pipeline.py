@@ -50,7 +50,8 @@ def test_stages_with_held_out_views(tiny_seq):
     assert info["n_gaussians"] == len(g) <= info["n_gaussians_init"] <= info["n_points"]
     assert info["dc_share_median"] == pytest.approx(1.0, abs=1e-6)
     assert info["train"]["heldout_psnr"] > info["train"]["heldout_psnr_init"]
-    vs = prepare_views(lf, np.array(info["heldout_views"]), True, cfg.gaussians.train.crop_margin, None)
+    # the views every stage read: the frame's with each view's black level removed (lift_nb.response)
+    vs = prepare_views(ctx.lf, np.array(info["heldout_views"]), True, cfg.gaussians.train.crop_margin, None)
     with torch.no_grad():
         out = render(g, vs.cam_to_centre, vs.K, vs.width, vs.height, backend="cpu")
     m = vs.masks.unsqueeze(-1).float()

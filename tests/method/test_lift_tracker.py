@@ -160,3 +160,37 @@ def test_tracker_survives_a_failed_disparity_fit(sequence, monkeypatch):
         _, info = tracker.step(lfs[1])
         assert ("points:fit_fallback_prior_as_is" in info["flags"]) == (scale == "affine"), scale
         assert info["points"]["n"] > 100
+
+
+def test_sweep_rotations_turn_by_each_angle_about_a_cube_s_axes():
+    from lift_nb.geometry import rotation_angle_deg, rotvec_to_matrix
+    from lift_nb.method.tracker import sweep_rotations
+
+    R = sweep_rotations((15.0, 30.0))
+    assert R.shape == (28, 3, 3)
+    np.testing.assert_allclose(R @ R.transpose(0, 2, 1), np.broadcast_to(np.eye(3), R.shape), atol=1e-12)
+    np.testing.assert_allclose(np.linalg.det(R), 1.0)
+    angles = np.array([rotation_angle_deg(r) for r in R])
+    np.testing.assert_allclose(angles, np.repeat([15.0, 30.0], 14))
+    axes = np.array([[r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]] for r in R[:14]])
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    assert (axes @ axes.T - 2 * np.eye(14)).max() < 1 - 1e-6  # 14 distinct directions
+    # they cover the rotations up to the largest angle: with the identity, every rotation of at most
+    # 30° lies within 18° of a seed (the 14 directions are at most 54.7° apart)
+    rng = np.random.default_rng(0)
+    seeds = np.concatenate([np.eye(3)[None], R])
+    for _ in range(300):
+        v = rng.normal(size=3)
+        Q = rotvec_to_matrix(np.radians(rng.uniform(0, 30)) * v / np.linalg.norm(v))
+        assert min(rotation_angle_deg(Q @ S.T) for S in seeds) < 18.0
+
+
+def test_only_a_step_without_a_motion_prior_sweeps_rotations(sequence):
+    _, poses, lfs = sequence
+    tracker = LiftTracker(_tiny("full", **{"tracking.rotation_sweep_deg": (20.0,)}))
+    _, infos = _track(tracker, poses, lfs)
+    first, second = (set(info["model"]["candidates"]) for info in infos)
+    assert {f"sweep{k}" for k in range(14)} <= first and "sweep" in infos[0]["seconds"]
+    assert not any(name.startswith("sweep") for name in second) and "sweep" not in infos[1]["seconds"]
+    with pytest.raises(LiftDataError, match="rotation_sweep_deg"):
+        build_config("fast", overrides={"tracking.rotation_sweep_deg": (0.0,)})
