@@ -46,7 +46,7 @@ def test_clean_views_get_offsets_well_below_a_black_level(lf):
     # shading; it must stay well below the σ = 0.01 the next tests remove, and the trend removal,
     # which takes out the part of that bias linear in the view's offset, must lower it
     plain, _ = estimate_black_levels(lf.images, PLAIN)
-    detrended, _ = estimate_black_levels(lf.images)
+    detrended, _ = estimate_black_levels(lf.images, ResponseConfig(detrend=True))
     rms = [np.sqrt(np.mean(b ** 2)) for b in (plain, detrended)]
     assert rms[0] < 0.5 * 0.01 * np.sqrt((S * T - 1) / (S * T)) and rms[1] < rms[0]
 
