@@ -17,7 +17,8 @@ flat meaning: the gradient magnitude, taken over a neighbourhood of `margin_px`,
 `flat_share` quantile of the centre view's, in both images (so a pixel near an edge, which parallax
 moves, does not count). The median ignores the flat pixels that parallax still pairs with another
 surface. Gains are left alone: a per-view gain of a few percent did not move the points (measured),
-and fitting one without parallax-free correspondences was biased on clean renders (lift_nb/disparity/design.md#view-black-levels).
+and fitting one without parallax-free correspondences was biased on clean renders
+(lift_nb/disparity/design.md#view-black-levels).
 The centre view is the reference and never changes.
 """
 
@@ -86,8 +87,7 @@ def _smoothed_and_roughness(img: np.ndarray, margin: int) -> tuple[np.ndarray, n
     return b, g
 
 
-def estimate_black_levels(images: np.ndarray, config: ResponseConfig | None = None,
-                          exclude: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
+def estimate_black_levels(images: np.ndarray, config: ResponseConfig | None = None) -> tuple[np.ndarray, dict]:
     """Each view's black level relative to the centre view (module docstring).
 
     The estimate runs at half resolution (an area average, which is also the noise filter); flat
@@ -121,8 +121,6 @@ def estimate_black_levels(images: np.ndarray, config: ResponseConfig | None = No
     centre, centre_rough = _smoothed_and_roughness(small(images[sc, tc]), margin)
     limit = np.quantile(centre_rough, cfg.flat_share)
     centre_flat = centre_rough <= limit
-    if exclude is not None:
-        centre_flat &= ~(cv2.resize(exclude.astype(np.uint8), half, interpolation=cv2.INTER_NEAREST) > 0)
     usable_centre = _unclipped(centre)
     offsets = np.zeros((S, T, 3), dtype=np.float32)
     counts = np.zeros((S, T), dtype=np.int64)
