@@ -120,8 +120,7 @@ def estimate_black_levels(images: np.ndarray, config: ResponseConfig | None = No
     margin = (cfg.margin_px + 1) // 2
     centre, centre_rough = _smoothed_and_roughness(small(images[sc, tc]), margin)
     limit = np.quantile(centre_rough, cfg.flat_share)
-    centre_flat = centre_rough <= limit
-    usable_centre = _unclipped(centre)
+    centre_flat = (centre_rough <= limit) & _unclipped(centre)
     offsets = np.zeros((S, T, 3), dtype=np.float32)
     counts = np.zeros((S, T), dtype=np.int64)
     for s in range(S):
@@ -129,8 +128,7 @@ def estimate_black_levels(images: np.ndarray, config: ResponseConfig | None = No
             if s == sc and t == tc:
                 continue
             view, rough = _smoothed_and_roughness(small(images[s, t]), margin)
-            flat = centre_flat & (rough <= limit) & usable_centre
-            flat &= _unclipped(view)
+            flat = centre_flat & (rough <= limit) & _unclipped(view)
             counts[s, t] = int(flat.sum())
             if counts[s, t] >= cfg.min_pixels:
                 offsets[s, t] = np.median(view[flat] - centre[flat], axis=0)

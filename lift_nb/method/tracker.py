@@ -40,7 +40,7 @@ import torch
 
 from ..errors import LiftDataError, ObjectNotVisible
 from ..flags import LOST, NOT_VISIBLE
-from ..geometry import nearest_rigid, rotation_angle_deg
+from ..geometry import make_pose, nearest_rigid, rotation_angle_deg
 from ..lightfield import LightField
 from ..timing import StageClock, stage
 from ..views import ViewSet, object_box
@@ -304,8 +304,7 @@ class LiftTracker:
         out = {}
         with stage("sweep"):
             for k, R in enumerate(sweep_rotations(cfg.tracking.rotation_sweep_deg)):
-                turn = np.eye(4)
-                turn[:3, :3], turn[:3, 3] = R, centre - R @ centre
+                turn = make_pose(R, centre - R @ centre)  # R about the object's centre
                 out[f"sweep{k}"] = register_to_reference(w.curr, st.model.points, turn @ P, cfg, self._model_cache)[0]
         return out
 
