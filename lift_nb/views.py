@@ -9,7 +9,7 @@ renderer wants them.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
@@ -114,16 +114,20 @@ class ViewSet:
             lf = LightField(lf.images, lf.K, lf.baseline, lf.poses, masks=masks, depth=lf.depth, meta=lf.meta)
         if lf.masks is None:
             raise LiftDataError("supervision needs object masks for every subview (the light field has none)")
+        idx = np.arange(lf.n_views) if views is None else np.asarray(views, dtype=np.int64)
+        if views is not None:  # crop and resize only the views kept, as a 1 × V strip of the grid
+            lf = replace(lf, images=lf.flat_images()[idx][None], poses=lf.poses.reshape(-1, 4, 4)[idx][None],
+                         masks=lf.masks.reshape(lf.n_views, lf.H, lf.W)[idx][None])
         if box is not None:
             lf = lf.crop(*box)
         if max_side is not None and max(lf.W, lf.H) > max_side:
             k = max_side / max(lf.W, lf.H)
             lf = lf.resize(max(1, int(round(lf.W * k))), max(1, int(round(lf.H * k))))
-        idx = np.arange(lf.n_views) if views is None else np.asarray(views, dtype=np.int64)
+        rows = np.arange(lf.n_views)  # indexing copies: the set never shares memory with the light field
         return ViewSet(
-            images=torch.from_numpy(np.ascontiguousarray(lf.flat_images()[idx])),
-            masks=torch.from_numpy(np.ascontiguousarray(lf.masks.reshape(lf.n_views, lf.H, lf.W)[idx].astype(bool))),
-            cam_to_centre=torch.from_numpy(lf.poses.reshape(-1, 4, 4)[idx].astype(np.float32)),
+            images=torch.from_numpy(np.ascontiguousarray(lf.flat_images()[rows])),
+            masks=torch.from_numpy(np.ascontiguousarray(lf.masks.reshape(lf.n_views, lf.H, lf.W)[rows].astype(bool))),
+            cam_to_centre=torch.from_numpy(lf.poses.reshape(-1, 4, 4)[rows].astype(np.float32)),
             K=torch.from_numpy(lf.K.astype(np.float32)),
             index=idx,
         )

@@ -130,15 +130,22 @@ def spread_rows(n_views: int, n: int) -> np.ndarray:
     return np.unique(np.linspace(0, n_views - 1, n).round().astype(np.int64))
 
 
-def split_selection(views: ViewSet, n: int) -> tuple[ViewSet, ViewSet | None]:
-    """(the views the refinement may use, the n fixed selection views), disjoint.
+def selection_rows(n_views: int, n: int) -> tuple[np.ndarray, np.ndarray | None]:
+    """(the rows the refinement may use, the n fixed selection rows) of n_views views, disjoint.
 
-    With n = 0, or fewer than 2·n views, there is no selection set (None) and every view is usable.
+    With n = 0, or fewer than 2·n views, there are no selection rows (None) and every row is usable.
     """
-    if n <= 0 or len(views) < 2 * n:
+    if n <= 0 or n_views < 2 * n:
+        return np.arange(n_views), None
+    rows = spread_rows(n_views, n)
+    return np.setdiff1d(np.arange(n_views), rows), rows
+
+
+def split_selection(views: ViewSet, n: int) -> tuple[ViewSet, ViewSet | None]:
+    """(the views the refinement may use, the n fixed selection views), disjoint (:func:`selection_rows`)."""
+    rest, rows = selection_rows(len(views), n)
+    if rows is None:
         return views, None
-    rows = spread_rows(len(views), n)
-    rest = np.setdiff1d(np.arange(len(views)), rows)
     return views.subset(rest), views.subset(rows)
 
 

@@ -311,12 +311,15 @@ class LiftTracker:
     def _model_views(self, curr: FrameModel) -> tuple:
         """(the views the pose is refined on, the objective's selection views or None): object crops of
         the frame's subviews, disjoint."""
-        from .objective import spread_rows
+        from .objective import selection_rows, spread_rows
 
         cfg = self.config
-        views = ViewSet.from_lightfield(curr.lf, object_box([curr.masks]), cfg.track.max_side)
-        pool, sel = split_selection(views, cfg.objective.selection_views)
-        return pool.subset(spread_rows(len(pool), cfg.track.views)), sel
+        pool, sel = selection_rows(curr.lf.n_views, cfg.objective.selection_views)
+        refine = pool[spread_rows(len(pool), cfg.track.views)]
+        kept = refine if sel is None else np.concatenate([refine, sel])  # only these views are cropped and resized
+        views = ViewSet.from_lightfield(curr.lf, object_box([curr.masks]), cfg.track.max_side, views=kept)
+        n = len(refine)
+        return views.subset(np.arange(n)), None if sel is None else views.subset(np.arange(n, len(kept)))
 
     def _track_frame_to_frame(self, w: FrameWork) -> None:
         """The paper's route: coarse hypotheses, the joint-render refinement, the gate; then the model."""
