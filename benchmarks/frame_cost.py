@@ -34,12 +34,13 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 VARIANTS = {
-    "model": ("against the model (fast: Adam, mapping)", {}),
-    "model-lm": ("against the model, Levenberg–Marquardt solver", {"track.solver": "lm", "track.iterations": 6}),
+    "model": ("against the model (fast: Levenberg–Marquardt, mapping)", {}),
+    "model-adam": ("against the model, 20 Adam steps (the solver before)", {"track.solver": "adam"}),
     "model-no-refine": ("against the model, no photometric refinement", {"track.iterations": 0}),
     "model-with-prediction": ("against the model, the prediction a candidate too",
                               {"track.candidates": "model,prediction,centroid,local,global,dense"}),
-    "model-10": ("against the model, 10 Adam steps on 8 views", {"track.iterations": 10, "track.views": 8}),
+    "model-10": ("against the model, 10 Adam steps on 8 views", {"track.solver": "adam", "track.iterations": 10,
+                                                                  "track.views": 8}),
     "model-no-mapping": ("against the model, no model optimisation at keyframes", {"mapping.steps": 0}),
     "frame": ("frame to frame (tracking.mode=frame: the tracker before)", {"tracking.mode": "frame"}),
 }

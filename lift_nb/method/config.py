@@ -136,7 +136,8 @@ class CoarseConfig(ConfigNode):
             those centres (True; design.md#registered-centres), or its whole cloud (False).
     """
 
-    registration: RegistrationConfig = field(default_factory=lambda: RegistrationConfig(scale_to_object=True))
+    registration: RegistrationConfig = field(default_factory=lambda: RegistrationConfig(scale_to_object=True,
+                                                                                        icp_max_iterations=30))
     register_on: str = "initial"
     colour: str = "rgb"
     selection: str = "objective"

@@ -39,6 +39,8 @@ DEPARTURES: dict[str, tuple[dict, dict]] = {
     "rgb-colour-features": ({"coarse.colour": "dc-minmax"}, {"coarse.colour": "rgb"}),
     "object-scaled-distances": ({"coarse.registration.scale_to_object": False},
                                 {"coarse.registration.scale_to_object": True}),
+    "icp-iteration-cap": ({"coarse.registration.icp_max_iterations": 100},
+                          {"coarse.registration.icp_max_iterations": 30}),
     "motion-prior": ({"tracking.constant_velocity": False}, {"tracking.constant_velocity": True}),
     "ranked-hypotheses": ({"coarse.selection": "global"}, {"coarse.selection": "objective"}),
     "gated-refinement": ({"objective.selection_views": 0, "objective.gate_refinement": False},

@@ -11,9 +11,12 @@ own. Parametrisation: P(ξ) = C · exp(ξ) · C⁻¹ · P₀, C the translation 
 
 Two solvers (``TrackRefineConfig.solver``), measured in benchmarks/frame_cost.py:
 
-* ``"lm"``: Levenberg–Marquardt on the residual vector (rgb − L·M per pixel, √w_mask · (alpha − M)),
-  its 6 Jacobian columns by forward differences of renders (a render is cheap: forward only, no
-  backward pass); a step is kept only when it lowers the cost, else the damping grows.
+* ``"lm"`` (the default): Levenberg–Marquardt on the residual vector (rgb − L·M per pixel,
+  √w_mask · (alpha − M)), its Jacobian columns by forward differences of renders (a render is cheap:
+  forward only, no backward pass); a step is kept only when it lowers the cost, else the damping
+  grows. Without ``along_ray`` it solves for 5 parameters, the rotation and the translation across
+  the viewing ray through the object: the small rig barely constrains the depth, and an unconstrained
+  LM slid along it.
 * ``"adam"``: Adam on ξ through the rasterizer's backward pass, the lowest-loss step kept.
 
 Both stop once a step moves the pose less than ``converged_deg`` and ``converged_mm``.
@@ -38,6 +41,7 @@ from .pose import masked_l1_dice, masked_l1_dice_per_view
 from .se3 import se3_exp
 
 SOLVERS = ("lm", "adam")
+DEFAULT_ITERATIONS = {"lm": 3, "adam": 20}  # track.iterations None: the solver's own
 CANDIDATES = ("model", "prediction", "centroid", "local", "global", "dense")  # the tracker's candidates against the model
 
 
@@ -52,9 +56,10 @@ class TrackRefineConfig(ConfigNode):
             previous frame's points: "dense" (full-density ICP), "local" (colored ICP), "global"
             (FPFH + RANSAC + colored ICP: the large rotations of a throw), "centroid", "prediction"
             (the constant-velocity pose itself; left out by default, reports/frame_cost.md).
-        solver: "adam" or "lm" (Levenberg–Marquardt, forward-difference Jacobian); Adam is the
-            default because it was the one that paid (reports/frame_cost.md, lift_nb/method/design.md#tracking-and-mapping).
-        iterations: Adam steps, or LM iterations.
+        solver: "lm" (Levenberg–Marquardt, forward-difference Jacobian; the default) or "adam". LM
+            reached the same or smaller errors in a third to a half of Adam's CPU time
+            (lift_nb/method/design.md#pose-solver).
+        iterations: LM iterations or Adam steps; None: the solver's own default (LM 3, Adam 20).
         views: subviews of the frame used to refine (evenly spread over the grid, the objective's
             selection views left out).
         max_side: longest side of the object crops, pixels.
@@ -66,7 +71,7 @@ class TrackRefineConfig(ConfigNode):
         step_mm: forward-difference step of the translation columns, millimetres.
         converged_deg: stop once a kept step rotates the pose less than this ...
         converged_mm: ... and moves it less than this (millimetres).
-        along_ray: Adam may translate along the centre camera's viewing ray through the object
+        along_ray: the solver may translate along the centre camera's viewing ray through the object
             (False: only across it, as ``refine.ray_translation_scale = 0`` does frame to frame; the
             tracker re-fits the depth on the model's surface either way). Why False:
             lift_nb/method/design.md#tracking-and-mapping (alone, one bench: suite mean ADD AUC
@@ -75,8 +80,8 @@ class TrackRefineConfig(ConfigNode):
     """
 
     candidates: tuple[str, ...] = ("model", "centroid", "local", "global", "dense")
-    solver: str = "adam"
-    iterations: int = 20
+    solver: str = "lm"
+    iterations: int | None = None
     views: int = 12
     max_side: int = 96
     mask_weight: float = 0.5
@@ -96,7 +101,7 @@ class TrackRefineConfig(ConfigNode):
         if bad or "model" not in self.candidates:
             raise LiftDataError(f"track.candidates must include 'model' and be a subset of {CANDIDATES}, "
                                 f"got {self.candidates!r}")
-        if self.iterations < 0 or self.views < 1:
+        if (self.iterations is not None and self.iterations < 0) or self.views < 1:
             raise LiftDataError("track.iterations must be >= 0 and track.views >= 1")
         if self.max_side < 8:
             raise LiftDataError(f"track.max_side must be >= 8, got {self.max_side}")
@@ -120,8 +125,9 @@ class TrackRefineResult:
 
 
 def _render(model: Gaussians, pose: torch.Tensor, views: ViewSet, backend: str):
-    return render(transform(model, pose), views.cam_to_centre, views.K, views.width, views.height, sh_degree=0,
-                  backend=backend)
+    # ambient colour only: the DC band, which a rotation leaves as it is, so the higher bands are not rotated
+    return render(transform(model.with_sh_degree(0), pose), views.cam_to_centre, views.K, views.width, views.height,
+                  sh_degree=0, backend=backend)
 
 
 def render_loss(model: Gaussians, pose: torch.Tensor, views: ViewSet, mask_weight: float = 0.5,
@@ -186,37 +192,57 @@ def _residuals(model: Gaussians, pose: torch.Tensor, views: ViewSet, cfg: TrackR
     return torch.cat([rgb, cover]).double()
 
 
+def _iterations(cfg: TrackRefineConfig) -> int:
+    return DEFAULT_ITERATIONS[cfg.solver] if cfg.iterations is None else cfg.iterations
+
+
 def _moved_less(a: np.ndarray, b: np.ndarray, cfg: TrackRefineConfig) -> bool:
     d = np.linalg.inv(a) @ b
     return rotation_angle_deg(d[:3, :3]) < cfg.converged_deg and np.linalg.norm(d[:3, 3]) * 1000 < cfg.converged_mm
 
 
+def _ray_basis(pose0: np.ndarray, centre_obj: np.ndarray, along_ray: bool) -> torch.Tensor:
+    """(6, k) float64 B with ξ = B·u: every direction (k = 6), or without along_ray only the translations
+    across the centre camera's viewing ray through the object, with every rotation (k = 5)."""
+    if along_ray:
+        return torch.eye(6, dtype=torch.float64)
+    ray = pose0[:3, :3] @ centre_obj + pose0[:3, 3]
+    ray = ray / max(np.linalg.norm(ray), 1e-12)
+    a = np.cross(ray, [1.0, 0.0, 0.0] if abs(ray[0]) < 0.9 else [0.0, 1.0, 0.0])
+    a /= np.linalg.norm(a)
+    B = np.zeros((6, 5))
+    B[:3, 0], B[:3, 1], B[3:, 2:] = a, np.cross(ray, a), np.eye(3)
+    return torch.as_tensor(B)
+
+
 def _solve_lm(model, views, pose0, cfg: TrackRefineConfig):
-    at = _centred(pose0, model.means.double().mean(0).numpy())
-    steps = np.r_[np.full(3, cfg.step_mm / 1000), np.full(3, np.radians(cfg.step_deg))]
-    xi = torch.zeros(6, dtype=torch.float64)
-    r = _residuals(model, at(xi), views, cfg)
-    cost, lam, poses, stopped = float(r @ r), None, [at(xi).numpy()], "iterations"
-    for _ in range(cfg.iterations):
-        J = torch.stack([(_residuals(model, at(xi + torch.as_tensor(np.eye(6)[j] * steps[j])), views, cfg) - r) / steps[j]
-                         for j in range(6)], 1)
+    centre = model.means.double().mean(0).numpy()
+    at, B = _centred(pose0, centre), _ray_basis(pose0, centre, cfg.along_ray)
+    k = B.shape[1]
+    steps = torch.as_tensor(np.r_[np.full(k - 3, cfg.step_mm / 1000), np.full(3, np.radians(cfg.step_deg))])
+    u = torch.zeros(k, dtype=torch.float64)
+    r = _residuals(model, at(B @ u), views, cfg)
+    cost, lam, poses, stopped = float(r @ r), cfg.damping, [at(B @ u).numpy()], "iterations"
+    for _ in range(_iterations(cfg)):
+        J = torch.stack([(_residuals(model, at(B @ (u + steps[j] * torch.eye(k, dtype=torch.float64)[j])), views, cfg)
+                          - r) / steps[j] for j in range(k)], 1)
         H, g = J.T @ J, J.T @ r
-        lam = cfg.damping if lam is None else lam  # Marquardt's scaling: λ · diag(JᵀJ)
-        while True:  # a step that does not lower the cost is not taken: more damping, try again
+        while True:  # a step that does not lower the cost is not taken: more damping (Marquardt: λ · diag(JᵀJ))
             delta = -torch.linalg.solve(H + lam * torch.diag(H.diagonal().clamp_min(1e-12)), g)
-            r_new = _residuals(model, at(xi + delta), views, cfg)
+            r_new = _residuals(model, at(B @ (u + delta)), views, cfg)
             if float(r_new @ r_new) < cost or lam > 1e6:
                 break
             lam *= 10
         if not float(r_new @ r_new) < cost:
             stopped = "converged"
             break
-        xi, r, cost, lam = xi + delta, r_new, float(r_new @ r_new), lam / 10
-        poses.append(at(xi).numpy())
+        u, r, cost, lam = u + delta, r_new, float(r_new @ r_new), lam / 10
+        poses.append(at(B @ u).numpy())
         if _moved_less(poses[-2], poses[-1], cfg):
             stopped = "converged"
             break
-    # the least-squares cost falls at every kept step, so the last iterate is the solver's answer
+    # the least-squares cost falls at every kept step, so the last iterate is the solver's answer; the
+    # start and the end are scored on the L1 + Dice loss the tracker's objective uses
     ends = [poses[0], poses[-1]]
     return ends, [model_loss(model, P, views, cfg.mask_weight, cfg.backend) for P in ends], len(poses) - 1, stopped
 
@@ -231,7 +257,8 @@ def _solve_adam(model, views, pose0, cfg: TrackRefineConfig):
     opt = torch.optim.Adam([{"params": [omega], "lr": cfg.lr},
                             {"params": [rho], "lr": cfg.lr * cfg.translation_lr_scale}], betas=(0.9, 0.99))
     poses, losses, stopped = [], [], "iterations"
-    for step in range(cfg.iterations + 1):
+    iterations = _iterations(cfg)
+    for step in range(iterations + 1):
         # the rig resolves depth along the viewing ray far worse than across it: without along_ray the
         # depth is left to the geometry (lift_nb/refine/design.md#depth-along-the-ray)
         rho_used = rho if cfg.along_ray else rho - (rho @ ray) * ray
@@ -239,8 +266,8 @@ def _solve_adam(model, views, pose0, cfg: TrackRefineConfig):
         loss = render_loss(model, P.to(torch.float32), views, cfg.mask_weight, cfg.backend)
         poses.append(P.detach().numpy())
         losses.append(float(loss.detach()))
-        if step == cfg.iterations or (step > 0 and _moved_less(poses[-2], poses[-1], cfg)):
-            stopped = "iterations" if step == cfg.iterations else "converged"
+        if step == iterations or (step > 0 and _moved_less(poses[-2], poses[-1], cfg)):
+            stopped = "iterations" if step == iterations else "converged"
             break
         opt.zero_grad(set_to_none=True)
         loss.backward()

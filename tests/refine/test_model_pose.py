@@ -1,5 +1,5 @@
 """Pose-only refinement against a fixed model (lift_nb.refine.model_pose): a known pose recovered from
-a perturbed start by both solvers, the loss an independent computation agrees with, bad input."""
+a perturbed start by both solvers, the depth left alone across the ray, the loss an independent computation agrees with, bad input."""
 
 import numpy as np
 import pytest
@@ -49,27 +49,61 @@ def test_a_perturbed_pose_is_pulled_back_to_the_truth(scene, solver):
     deg, mm = _err(r.pose, truth)
     assert r.best_loss < r.initial_loss
     assert deg < deg0 / 2, (solver, deg0, mm0, deg, mm, r.losses)
-    if solver == "adam":  # the default
+    if solver == "adam":
         assert mm < mm0 / 2, (deg0, mm0, deg, mm, r.losses)
-    # LM lowers its least-squares cost and the rotation error, but slides along the depth, where the
-    # small rig's parallax barely constrains it: measured 1.8 -> 3.9-4.1 mm over 4-20 iterations and
-    # forward-difference steps 0.05-0.2° (one reason Adam is the default; lift_nb/method/design.md#tracking-and-mapping)
+    # LM free in all six directions lowers its least-squares cost and the rotation error, but slides
+    # along the depth, where the small rig's parallax barely constrains it: measured 1.8 -> 3.9-4.1 mm
+    # over 4-20 iterations (why the tracker's LM solves across the ray only: the next test)
 
 
-def test_without_along_ray_the_depth_is_left_alone(scene):
-    """Adam with along_ray False moves the pose only across the viewing ray through the object: the
-    object's centre keeps its distance along that ray, and the lateral error still falls."""
+def _centre_moves(g, truth, start, pose):
+    """(the move of the object's centre along the starting viewing ray, its lateral error before, after)."""
+    centre = g.means.double().mean(0).numpy()
+    c0, c1, ct = (P[:3, :3] @ centre + P[:3, 3] for P in (start, pose, truth))
+    ray = c0 / np.linalg.norm(c0)
+    return abs((c1 - c0) @ ray), np.linalg.norm(c1 - c0), np.linalg.norm(np.cross(c0 - ct, ray)), \
+        np.linalg.norm(np.cross(c1 - ct, ray))
+
+
+@pytest.mark.parametrize("solver", ["adam", "lm"])
+def test_without_along_ray_the_depth_is_left_alone(scene, solver):
+    """Without along_ray (the default) the pose moves only across the viewing ray through the object:
+    the object's centre keeps its distance along that ray, and the lateral and rotation errors fall."""
     g, truth, views = scene
     start = truth @ _pose([0, 0.012, 0.004], [0.0015, -0.001, 0.0])
-    r = refine_pose_against_model(g, views, start, TrackRefineConfig(iterations=40, along_ray=False))
-    centre = g.means.double().mean(0).numpy()
-    c0, c1 = (P[:3, :3] @ centre + P[:3, 3] for P in (start, r.pose))
-    ray = c0 / np.linalg.norm(c0)
+    cfg = TrackRefineConfig(solver=solver, iterations=40 if solver == "adam" else None, along_ray=False)
+    r = refine_pose_against_model(g, views, start, cfg)
+    along, moved, lateral0, lateral1 = _centre_moves(g, truth, start, r.pose)
     # ρ is kept across the ray; exp(ξ) couples it with the rotation (V(ω)ρ), so the centre moves along
     # the ray only to second order: measured 0.01 mm against a lateral correction of ~1.8 mm
-    assert abs((c1 - c0) @ ray) < np.linalg.norm(c1 - c0) / 50
-    lateral = lambda P: np.linalg.norm(np.cross(P[:3, :3] @ centre + P[:3, 3] - (truth[:3, :3] @ centre + truth[:3, 3]), ray))  # noqa: E731
-    assert lateral(r.pose) < lateral(start) / 2 and _err(r.pose, truth)[0] < _err(start, truth)[0] / 2
+    assert along < moved / 50
+    assert lateral1 < lateral0 / 2 and _err(r.pose, truth)[0] < _err(start, truth)[0] / 2, (solver, r.losses)
+    if solver == "lm":
+        assert r.iterations <= 3  # the solver's own default: LM 3 iterations
+        assert len(r.losses) == 2 and r.best_loss == min(r.losses)  # the start and the end, scored on L1 + Dice
+
+
+def test_lm_is_the_default_and_each_solver_keeps_its_own_iteration_count():
+    from lift_nb.refine.model_pose import DEFAULT_ITERATIONS, _iterations
+
+    assert TrackRefineConfig().solver == "lm" and TrackRefineConfig().iterations is None
+    assert _iterations(TrackRefineConfig()) == DEFAULT_ITERATIONS["lm"]
+    assert _iterations(TrackRefineConfig(solver="adam")) == DEFAULT_ITERATIONS["adam"]
+    assert _iterations(TrackRefineConfig(solver="adam", iterations=7)) == 7
+
+
+def test_the_lm_basis_spans_the_rotations_and_the_plane_across_the_ray():
+    from lift_nb.refine.model_pose import _ray_basis
+
+    pose0, centre = _pose([0.2, -0.1, 0.3], [0.05, -0.02, 0.6]), np.array([0.01, 0.02, -0.03])
+    ray = pose0[:3, :3] @ centre + pose0[:3, 3]
+    ray /= np.linalg.norm(ray)
+    B = _ray_basis(pose0, centre, along_ray=False).numpy()
+    assert B.shape == (6, 5)
+    np.testing.assert_allclose(B.T @ B, np.eye(5), atol=1e-12)  # orthonormal columns
+    np.testing.assert_allclose(B[:3].T @ ray, 0, atol=1e-12)  # no translation along the ray
+    np.testing.assert_allclose(B[3:, 2:], np.eye(3))  # every rotation
+    assert np.array_equal(_ray_basis(pose0, centre, along_ray=True).numpy(), np.eye(6))
 
 
 def test_the_truth_is_a_minimum_of_the_loss(scene):
