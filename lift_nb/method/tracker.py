@@ -385,7 +385,8 @@ class LiftTracker:
         if w.route == "model" and st.model.gaussians is not None and w.views is not None and older is None:
             # back at a keyframe's view that keyframe is the reference (design.md#revisits): the model,
             # fused from the other keyframes at their tracked poses, would pull the pose to their drift
-            pose = self._refine_against_model(w, objective, pose, photometric)
+            starts = self._refine_starts(w, terms, chosen, pose, photometric)
+            pose = self._refine_against_model(w, objective, starts, photometric)
         if self.config.refine.ray_translation_scale < 1:
             pose = self._depth_from_model(w, objective, pose)
         w.model_loss = decided["photometric"]
@@ -420,17 +421,34 @@ class LiftTracker:
         objective = MotionObjective(w.curr.cloud.points, kf.model.cloud.points, self.config.objective)
         return objective.rank_poses(w.candidates, reference_pose=kf.pose, photometric=False)
 
-    def _refine_against_model(self, w: FrameWork, objective: MotionObjective, pose: np.ndarray,
+    def _refine_starts(self, w: FrameWork, terms: dict, chosen: str, pose: np.ndarray, photometric: bool) -> dict:
+        """The poses refined: the decided one, and with ``track.refine_top`` = k > 1 the next admissible
+        candidates by the photometric term, up to k (design.md#refine-the-best-few)."""
+        starts = {chosen: pose}
+        if self.config.track.refine_top > 1 and photometric and "weight" in terms[chosen]:
+            ranked = sorted((n for n in terms if terms[n]["admissible"]), key=lambda n: terms[n]["photometric"])
+            for n in ranked:
+                if len(starts) >= self.config.track.refine_top:
+                    break
+                starts.setdefault(n, w.candidates[n])
+        return starts
+
+    def _refine_against_model(self, w: FrameWork, objective: MotionObjective, starts: dict,
                               photometric: bool) -> np.ndarray:
-        """Pose-only refinement: the model rendered into the frame's views; kept when the objective agrees."""
+        """Pose-only refinement of each start: the model rendered into the frame's views. The objective
+        then chooses among the refined poses and the first (decided) start, unrefined."""
         from ..refine.model_pose import refine_pose_against_model
 
-        r = refine_pose_against_model(self.state.model.gaussians, w.views[0], pose, self.config.track)
-        best, terms = objective.rank_poses({"coarse": pose, "refined": r.pose}, photometric=photometric)
+        results = {n: refine_pose_against_model(self.state.model.gaussians, w.views[0], P, self.config.track)
+                   for n, P in starts.items()}
+        first = next(iter(starts))
+        poses = {"coarse": starts[first], **{f"refined:{n}": r.pose for n, r in results.items()}}
+        best, terms = objective.rank_poses(poses, photometric=photometric)
+        r = results[best.split(":", 1)[1]] if best != "coarse" else results[first]
         w.info["track"] = {"initial_loss": r.initial_loss, "best_loss": r.best_loss, "iterations": r.iterations,
-                           "stopped": r.stopped, "accepted": best == "refined", "gate": terms}
+                           "stopped": r.stopped, "accepted": best != "coarse", "from": best, "gate": terms}
         self._loss_jump(w, r.best_loss)
-        return r.pose if best == "refined" else pose
+        return poses[best]
 
     def _depth_from_model(self, w: FrameWork, objective: MotionObjective, pose: np.ndarray) -> np.ndarray:
         """The depth along the viewing ray re-fitted against the model: no frame-to-frame accumulation in z."""

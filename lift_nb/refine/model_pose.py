@@ -76,6 +76,11 @@ class TrackRefineConfig(ConfigNode):
             tracker re-fits the depth on the model's surface either way). Why False:
             lift_nb/method/design.md#tracking-and-mapping (alone, one bench: suite mean ADD AUC
             0.933 against 0.918, the long tea box's drift 2.73 → 4.54 mm against 3.07 → 9.95 mm).
+        refine_top: how many candidates are refined: the one the objective decided on and, for k > 1,
+            the next admissible ones by the photometric term, up to k, each from its own pose; the
+            objective then chooses among the refined poses and the decided one as it was. A candidate
+            ranked before refinement can lose to one whose translation ICP fitted worse
+            (lift_nb/method/design.md#refine-the-best-few).
         backend: rasterizer backend.
     """
 
@@ -93,6 +98,7 @@ class TrackRefineConfig(ConfigNode):
     converged_deg: float = 0.005
     converged_mm: float = 0.01
     along_ray: bool = False
+    refine_top: int = 1
     backend: str = "auto"
 
     def check(self) -> None:
@@ -103,6 +109,8 @@ class TrackRefineConfig(ConfigNode):
                                 f"got {self.candidates!r}")
         if (self.iterations is not None and self.iterations < 0) or self.views < 1:
             raise LiftDataError("track.iterations must be >= 0 and track.views >= 1")
+        if self.refine_top < 1:
+            raise LiftDataError(f"track.refine_top must be >= 1, got {self.refine_top}")
         if self.max_side < 8:
             raise LiftDataError(f"track.max_side must be >= 8, got {self.max_side}")
         for name in ("lr", "damping", "step_deg", "step_mm", "translation_lr_scale"):

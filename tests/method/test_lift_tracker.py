@@ -194,3 +194,47 @@ def test_only_a_step_without_a_motion_prior_sweeps_rotations(sequence):
     assert not any(name.startswith("sweep") for name in second) and "sweep" not in infos[1]["seconds"]
     with pytest.raises(LiftDataError, match="rotation_sweep_deg"):
         build_config("fast", overrides={"tracking.rotation_sweep_deg": (0.0,)})
+
+
+@pytest.mark.parametrize("top", [1, 3])
+def test_the_best_few_candidates_are_refined_and_the_objective_picks_among_them(sequence, monkeypatch, top):
+    """track.refine_top = k refines the decided candidate and then the next admissible ones by the
+    photometric term, up to k, each from its own pose; the pose kept is one of the refined ones or
+    the decided one as it was."""
+    import lift_nb.refine.model_pose as model_pose
+
+    _, poses, lfs = sequence
+    starts, results, real = [], [], model_pose.refine_pose_against_model
+
+    def recording(model, views, pose_init, config=None):
+        starts[-1].append(np.array(pose_init))
+        results[-1].append(real(model, views, pose_init, config))
+        return results[-1][-1]
+
+    monkeypatch.setattr(model_pose, "refine_pose_against_model", recording)
+    tracker = LiftTracker(_tiny("full", **{"track.refine_top": top}))
+    tracker.init(lfs[0], poses[0])
+    decided = extra = 0
+    for lf in lfs[1:]:
+        starts.append([])
+        results.append([])
+        pose, info = tracker.step(lf)
+        terms, chosen = info["model"]["candidates"], info["model"]["chosen"]
+        candidates = {n: np.array(p).reshape(4, 4) for n, p in info["model"]["poses"].items()}
+        admissible = sorted((n for n in terms if terms[n]["admissible"]), key=lambda n: terms[n]["photometric"])
+        photometric = "weight" in terms[chosen]  # the image decided (else geometry alone: no extra starts)
+        expected = [chosen] + ([n for n in admissible if n != chosen][:top - 1] if photometric else [])
+        decided += photometric
+        assert len(starts[-1]) == len(expected)
+        extra += len(expected) - 1
+        for P, name in zip(starts[-1][1:], expected[1:]):  # the first start is the decided pose (maybe a blend)
+            np.testing.assert_array_equal(P, candidates[name])
+        kept = info["track"]["from"]
+        assert kept == "coarse" or kept.split(":", 1)[1] in expected
+        if kept != "coarse":
+            refined = results[-1][expected.index(kept.split(":", 1)[1])].pose
+            # the depth along the ray is re-fitted after the refinement: compare the rotation
+            np.testing.assert_allclose(pose[:3, :3], refined[:3, :3], atol=1e-6)
+    assert decided and (extra > 0) == (top > 1)  # the photometric route was exercised, with extra starts for k > 1
+    with pytest.raises(LiftDataError, match="refine_top"):
+        build_config("fast", overrides={"track.refine_top": 0})
