@@ -78,9 +78,9 @@ class TrackRefineConfig(ConfigNode):
             0.933 against 0.918, the long tea box's drift 2.73 → 4.54 mm against 3.07 → 9.95 mm).
         refine_top: how many candidates are refined: the one the objective decided on and, for k > 1,
             the next admissible ones by the photometric term, up to k, each from its own pose; the
-            objective then chooses among the refined poses and the decided one as it was. A candidate
-            ranked before refinement can lose to one whose translation ICP fitted worse
-            (lift_nb/method/design.md#refine-the-best-few).
+            objective then chooses among the refined poses and the decided one as it was. Ranked
+            unrefined, a candidate with the right rotation but a rough translation can lose to a
+            worse one that ICP fitted closely (lift_nb/method/design.md#refine-the-best-few).
         backend: rasterizer backend.
     """
 
