@@ -37,7 +37,6 @@ VARIANTS = {
     "model": ("against the model (fast: Levenberg–Marquardt, mapping)", {}),
     "model-adam": ("against the model, 20 Adam steps (the solver before)", {"track.solver": "adam"}),
     "model-top3": ("against the model, the best three candidates refined", {"track.refine_top": 3}),
-    "model-top2": ("against the model, the best two candidates refined", {"track.refine_top": 2}),
     "model-no-refine": ("against the model, no photometric refinement", {"track.iterations": 0}),
     "model-with-prediction": ("against the model, the prediction a candidate too",
                               {"track.candidates": "model,prediction,centroid,local,global,dense"}),

@@ -443,8 +443,9 @@ class LiftTracker:
                    for n, P in starts.items()}
         first = next(iter(starts))
         poses = {"coarse": starts[first], **{f"refined:{n}": r.pose for n, r in results.items()}}
+        from_start = {"coarse": first, **{f"refined:{n}": n for n in results}}
         best, terms = objective.rank_poses(poses, photometric=photometric)
-        r = results[best.split(":", 1)[1]] if best != "coarse" else results[first]
+        r = results[from_start[best]]
         w.info["track"] = {"initial_loss": r.initial_loss, "best_loss": r.best_loss, "iterations": r.iterations,
                            "stopped": r.stopped, "accepted": best != "coarse", "from": best, "gate": terms}
         self._loss_jump(w, r.best_loss)

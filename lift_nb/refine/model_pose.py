@@ -209,13 +209,18 @@ def _moved_less(a: np.ndarray, b: np.ndarray, cfg: TrackRefineConfig) -> bool:
     return rotation_angle_deg(d[:3, :3]) < cfg.converged_deg and np.linalg.norm(d[:3, 3]) * 1000 < cfg.converged_mm
 
 
+def _viewing_ray(pose0: np.ndarray, centre_obj: np.ndarray) -> np.ndarray:
+    """(3,) unit vector: the centre camera's viewing ray through the object's centre at pose0."""
+    ray = pose0[:3, :3] @ centre_obj + pose0[:3, 3]
+    return ray / max(np.linalg.norm(ray), 1e-12)
+
+
 def _ray_basis(pose0: np.ndarray, centre_obj: np.ndarray, along_ray: bool) -> torch.Tensor:
     """(6, k) float64 B with ξ = B·u: every direction (k = 6), or without along_ray only the translations
     across the centre camera's viewing ray through the object, with every rotation (k = 5)."""
     if along_ray:
         return torch.eye(6, dtype=torch.float64)
-    ray = pose0[:3, :3] @ centre_obj + pose0[:3, 3]
-    ray = ray / max(np.linalg.norm(ray), 1e-12)
+    ray = _viewing_ray(pose0, centre_obj)
     a = np.cross(ray, [1.0, 0.0, 0.0] if abs(ray[0]) < 0.9 else [0.0, 1.0, 0.0])
     a /= np.linalg.norm(a)
     B = np.zeros((6, 5))
@@ -228,12 +233,13 @@ def _solve_lm(model, views, pose0, cfg: TrackRefineConfig):
     at, B = _centred(pose0, centre), _ray_basis(pose0, centre, cfg.along_ray)
     k = B.shape[1]
     steps = torch.as_tensor(np.r_[np.full(k - 3, cfg.step_mm / 1000), np.full(3, np.radians(cfg.step_deg))])
-    u = torch.zeros(k, dtype=torch.float64)
-    r = _residuals(model, at(B @ u), views, cfg)
-    cost, lam, poses, stopped = float(r @ r), cfg.damping, [at(B @ u).numpy()], "iterations"
+    u, unit = torch.zeros(k, dtype=torch.float64), torch.eye(k, dtype=torch.float64)
+    start = at(B @ u)
+    r = _residuals(model, start, views, cfg)
+    cost, lam, poses, stopped = float(r @ r), cfg.damping, [start.numpy()], "iterations"
     for _ in range(_iterations(cfg)):
-        J = torch.stack([(_residuals(model, at(B @ (u + steps[j] * torch.eye(k, dtype=torch.float64)[j])), views, cfg)
-                          - r) / steps[j] for j in range(k)], 1)
+        J = torch.stack([(_residuals(model, at(B @ (u + steps[j] * unit[j])), views, cfg) - r) / steps[j]
+                         for j in range(k)], 1)
         H, g = J.T @ J, J.T @ r
         while True:  # a step that does not lower the cost is not taken: more damping (Marquardt: λ · diag(JᵀJ))
             delta = -torch.linalg.solve(H + lam * torch.diag(H.diagonal().clamp_min(1e-12)), g)
@@ -258,8 +264,7 @@ def _solve_lm(model, views, pose0, cfg: TrackRefineConfig):
 def _solve_adam(model, views, pose0, cfg: TrackRefineConfig):
     centre = model.means.double().mean(0).numpy()
     at = _centred(pose0, centre)
-    ray = torch.as_tensor(pose0[:3, :3] @ centre + pose0[:3, 3], dtype=torch.float64)
-    ray = ray / ray.norm().clamp_min(1e-12)  # the centre camera's viewing ray through the object
+    ray = torch.as_tensor(_viewing_ray(pose0, centre))
     rho = torch.zeros(3, dtype=torch.float64, requires_grad=True)
     omega = torch.zeros(3, dtype=torch.float64, requires_grad=True)
     opt = torch.optim.Adam([{"params": [omega], "lr": cfg.lr},
