@@ -209,8 +209,11 @@ class LightField:
             return np.where(d > 0, self.focal * self.baseline / d, 0.0)
 
     # --- crop / resize -------------------------------------------------------------------------
-    def crop(self, x0: int, y0: int, width: int, height: int) -> "LightField":
-        """Crop every view to [y0, y0+height) × [x0, x0+width); K's principal point moves with it."""
+    def crop(self, x0: int, y0: int, width: int, height: int, copy: bool = True) -> "LightField":
+        """Crop every view to [y0, y0+height) × [x0, x0+width); K's principal point moves with it.
+
+        `copy=False` returns views into this light field's arrays (no copy of the S×T views): for a
+        reader that never writes them."""
         if width <= 0 or height <= 0 or x0 < 0 or y0 < 0 or x0 + width > self.W or y0 + height > self.H:
             raise LiftDataError(
                 f"crop ({x0}, {y0}, {width}, {height}) does not fit in {self.W}x{self.H} views"
@@ -219,12 +222,16 @@ class LightField:
         K[0, 2] -= x0
         K[1, 2] -= y0
         sl = (slice(y0, y0 + height), slice(x0, x0 + width))
+
+        def cut(a, index):
+            return None if a is None else (a[index].copy() if copy else a[index])
+
         return replace(
             self,
-            images=self.images[:, :, sl[0], sl[1]].copy(),
+            images=cut(self.images, (slice(None), slice(None)) + sl),
             K=K,
-            masks=None if self.masks is None else self.masks[:, :, sl[0], sl[1]].copy(),
-            depth=None if self.depth is None else self.depth[sl].copy(),
+            masks=cut(self.masks, (slice(None), slice(None)) + sl),
+            depth=cut(self.depth, sl),
             meta={**self.meta, "crop": (x0, y0, width, height)},
         )
 

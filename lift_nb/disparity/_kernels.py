@@ -505,8 +505,9 @@ def fused_estimate(start, stop, Jh, Jv, min_energy, tau, v_scale, parts, out):
 
 # ---- plane sweep --------------------------------------------------------------------------------------
 @njit(nogil=True, cache=_CACHE, fastmath=_FM)
-def sweep_cost_rows(start, stop, feats, ref, shifts, halves, tau_c, tau_g, lam, worst, volume):
-    """Plane-sweep cost of image rows [start, stop) for every candidate.
+def sweep_cost_rows(start, stop, feats, ref, shifts, halves, tau_c, tau_g, lam, worst, y_off, x_lo, x_hi, volume):
+    """Plane-sweep cost of the output rows [start, stop) (image rows y_off + [start, stop)), columns
+    [x_lo, x_hi), for every candidate.
 
     Args:
         feats: (V, 5, H + 1, W + 1) float32 features of the selected views (R, G, B, ∂x, ∂y of grey),
@@ -515,7 +516,9 @@ def sweep_cost_rows(start, stop, feats, ref, shifts, halves, tau_c, tau_g, lam, 
         shifts: (K, V, 2) float64 (dy, dx): view v is sampled at (y + dy, x + dx) for candidate k.
         halves: (V, NH) bool membership of the views in the occlusion halves (NH = 4, or 1 for "none").
         tau_c, tau_g, lam, worst: truncations, gradient weight and the cost of pixels no view sees.
-        volume: (H, W, K) float32 output: min over halves of the mean truncated cost.
+        y_off, x_lo, x_hi: the box the costs are wanted in: its first image row, and its columns
+            (the samples are still taken from the whole views, so a pixel's cost does not depend on the box).
+        volume: (h, W', K) float32 output, W' = x_hi − x_lo: min over halves of the mean truncated cost.
 
     Loop order row → view → candidate: the rows of one view that all candidates read (a few tens)
     stay in cache while its candidates are swept; the sums of every candidate (K × halves × W) are
@@ -544,7 +547,8 @@ def sweep_cost_rows(start, stop, feats, ref, shifts, halves, tau_c, tau_g, lam, 
     inf = np.float32(np.inf)
     wst = np.float32(worst)
     one = np.float32(1.0)
-    for y in range(start, stop):
+    for yo in range(start, stop):
+        y = yo + y_off
         acc[:] = 0.0
         cnt[:] = 0
         for v in range(NV):
@@ -555,8 +559,8 @@ def sweep_cost_rows(start, stop, feats, ref, shifts, halves, tau_c, tau_g, lam, 
                 dy = shifts[k, v, 0]
                 dx = shifts[k, v, 1]
                 # pixels whose sample lies inside the view (a rectangle for a pure shift)
-                x0 = int(np.ceil(max(0.0, -dx)))
-                x1 = int(np.floor(min(W - 1.0, W - 1 - dx))) + 1
+                x0 = max(int(np.ceil(max(0.0, -dx))), x_lo)
+                x1 = min(int(np.floor(min(W - 1.0, W - 1 - dx))) + 1, x_hi)
                 y0 = int(np.ceil(max(0.0, -dy)))
                 y1 = int(np.floor(min(H - 1.0, H - 1 - dy))) + 1
                 if x1 <= x0 or y1 <= y0 or y < y0 or y >= y1:
@@ -606,14 +610,14 @@ def sweep_cost_rows(start, stop, feats, ref, shifts, halves, tau_c, tau_g, lam, 
                 for x in range(W):
                     run += ch_[x]
                     ch_[x] = run
-        for x in range(W):
+        for x in range(x_lo, x_hi):
             for k in range(K):
                 best = inf
                 for h in range(NH):
                     c = cnt[k, h, x]
                     if c > 0:
                         best = min(best, acc[k, h, x] / np.float32(c))
-                volume[y, x, k] = best if best < inf else wst
+                volume[yo, x - x_lo, k] = best if best < inf else wst
 
 
 @njit(nogil=True, cache=_CACHE, fastmath=_FM)

@@ -266,7 +266,7 @@ def _padded_features(view: np.ndarray, out: np.ndarray) -> np.ndarray:
 
 
 def matching_cost_volume(images: np.ndarray, candidates: np.ndarray, cfg: PlaneSweepConfig,
-                         disparity_shifts: np.ndarray | None = None) -> np.ndarray:
+                         disparity_shifts: np.ndarray | None = None, box: tuple | None = None) -> np.ndarray:
     """Raw (unaggregated) plane-sweep cost of every candidate.
 
     View (s, t) is sampled (bilinear, like cv2.warpAffine) at (y, x) + d·disparity_shifts[s, t] for
@@ -279,11 +279,16 @@ def matching_cost_volume(images: np.ndarray, candidates: np.ndarray, cfg: PlaneS
         cfg: parameters (views, cost, occlusion rule).
         disparity_shifts: (S, T, 2) (dy, dx) pixel displacement of a unit-disparity point in each view
             (:meth:`LightField.disparity_shifts`); None: a square rig, (−(s − s_c), −(t − t_c)).
+        box: (x0, y0, w, h) centre-view pixels the costs are wanted at, or None for all. The views
+            are sampled over their whole extent either way, so a pixel's cost is the same with and
+            without a box; only the pixels outside it are not computed.
 
     Returns:
-        (H, W, K) float32 mean truncated cost (NaN-free; pixels no view sees get the maximum cost).
+        (H, W, K) float32 mean truncated cost, (h, w, K) with a box (NaN-free; pixels no view sees
+        get the maximum cost).
     """
     S, T, H, W = images.shape[:4]
+    x0, y0, w, h = _checked_box(box, W, H)
     sc, tc = S // 2, T // 2
     unit = unit_disparity_shifts(S, T) if disparity_shifts is None else np.asarray(disparity_shifts, np.float64)
     if unit.shape != (S, T, 2):
@@ -304,11 +309,21 @@ def matching_cost_volume(images: np.ndarray, candidates: np.ndarray, cfg: PlaneS
         else np.ones((len(views), 1), bool)
     cand = np.asarray(candidates, np.float64)
     shifts = np.stack([[d * unit[v] for v in views] for d in cand]) if len(cand) else np.zeros((0, len(views), 2))
-    volume = np.empty((H, W, len(cand)), np.float32)
+    volume = np.empty((h, w, len(cand)), np.float32)
     k = _kernels()
-    k.parallel(k.sweep_cost_rows, H, feats, ref, np.ascontiguousarray(shifts), np.ascontiguousarray(halves),
-               float(tau_c), float(tau_g), float(lam), float(worst), volume)
+    k.parallel(k.sweep_cost_rows, h, feats, ref, np.ascontiguousarray(shifts), np.ascontiguousarray(halves),
+               float(tau_c), float(tau_g), float(lam), float(worst), int(y0), int(x0), int(x0 + w), volume)
     return volume
+
+
+def _checked_box(box, W: int, H: int) -> tuple[int, int, int, int]:
+    """(x0, y0, w, h) of a box inside a W × H image (the whole image for None)."""
+    if box is None:
+        return 0, 0, W, H
+    x0, y0, w, h = (int(v) for v in box)
+    if w <= 0 or h <= 0 or x0 < 0 or y0 < 0 or x0 + w > W or y0 + h > H:
+        raise LiftDataError(f"plane-sweep box (x0, y0, w, h) = {tuple(box)} does not fit in {W}x{H} views")
+    return x0, y0, w, h
 
 
 def winner_take_all(volume: np.ndarray, candidates: np.ndarray,
@@ -333,7 +348,8 @@ def winner_take_all(volume: np.ndarray, candidates: np.ndarray,
     return d, conf
 
 
-def plane_sweep_disparity(lf: LightField, config: PlaneSweepConfig | None = None) -> DisparityResult:
+def plane_sweep_disparity(lf: LightField, config: PlaneSweepConfig | None = None,
+                          box: tuple | None = None) -> DisparityResult:
     """Dense centre-view disparity by a plane sweep over the subviews.
 
     Args:
@@ -341,10 +357,14 @@ def plane_sweep_disparity(lf: LightField, config: PlaneSweepConfig | None = None
             spaced apart independently; `lf.disparity_shifts()` gives each view's shift, docs/conventions.md).
             With `disparity_range` given a single view row or column works too.
         config: parameters.
+        box: (x0, y0, w, h): estimate only there (NaN disparity, 0 confidence elsewhere). Inside,
+            the result is that of the whole image, except within the aggregation's reach
+            (2·radius px) of the box's edges, which the filter sees as image borders: make the box
+            that much larger than the pixels you read (:func:`sweep_box`).
 
     Returns:
         DisparityResult with a disparity at every pixel (image-space, px per view step) and the
-        peak-ratio confidence; ``info`` holds the candidates and timing.
+        peak-ratio confidence; ``info`` holds the candidates and timing (and the box).
     """
     from .structure_tensor import _check_lightfield, estimate_disparity_range
 
@@ -353,25 +373,43 @@ def plane_sweep_disparity(lf: LightField, config: PlaneSweepConfig | None = None
     t0 = time.perf_counter()
     rng = cfg.disparity_range if cfg.disparity_range is not None else estimate_disparity_range(lf)
     cands = candidate_disparities(rng, cfg.disparity_step, cfg.max_candidates)
-    volume = matching_cost_volume(lf.images, cands, cfg, lf.disparity_shifts())
+    x0, y0, w, h = _checked_box(box, lf.W, lf.H)
+    volume = matching_cost_volume(lf.images, cands, cfg, lf.disparity_shifts(), (x0, y0, w, h))
     if cfg.aggregation == "guided":
-        gf = GuidedFilter(lf.centre_view(), cfg.radius, cfg.eps)
+        gf = GuidedFilter(lf.centre_view()[y0:y0 + h, x0:x0 + w], cfg.radius, cfg.eps)
         for i in range(0, volume.shape[-1], 8):   # in place, eight slices at a time
             gf(volume[..., i:i + 8], out=volume[..., i:i + 8])
     elif cfg.aggregation == "box":
         volume = box_mean(volume, cfg.radius)
     d, conf = winner_take_all(volume, cands, cfg.subpixel)
+    if (w, h) != (lf.W, lf.H):
+        d_box, c_box = d, conf
+        d, conf = np.full((lf.H, lf.W), np.nan, np.float32), np.zeros((lf.H, lf.W), np.float32)
+        d[y0:y0 + h, x0:x0 + w], conf[y0:y0 + h, x0:x0 + w] = d_box, c_box
     info = {"method": "plane-sweep", "disparity_range": tuple(float(v) for v in rng), "candidates": cands.tolist(),
             "views": cfg.views, "view_stride": cfg.view_stride, "truncation": _truncations(lf.centre_view(), cfg),
-            "seconds": time.perf_counter() - t0}
+            "box": (x0, y0, w, h), "seconds": time.perf_counter() - t0}
     return DisparityResult(d, conf, info)
 
 
-def dense_disparity(lf: LightField, config: PlaneSweepConfig | None = None) -> DisparityResult:
+def sweep_box(pixels: np.ndarray, config: PlaneSweepConfig) -> tuple[int, int, int, int]:
+    """The smallest box (x0, y0, w, h) whose plane sweep equals the whole image's at `pixels`
+    ((H, W) bool): their bounding box grown by the aggregation's reach, clipped to the image."""
+    ys, xs = np.nonzero(pixels)
+    if ys.size == 0:
+        raise LiftDataError("sweep_box needs at least one pixel")
+    H, W = pixels.shape
+    reach = 0 if config.aggregation == "none" else 2 * config.radius + 1
+    x0, y0 = max(0, int(xs.min()) - reach), max(0, int(ys.min()) - reach)
+    x1, y1 = min(W, int(xs.max()) + 1 + reach), min(H, int(ys.max()) + 1 + reach)
+    return x0, y0, x1 - x0, y1 - y0
+
+
+def dense_disparity(lf: LightField, config: PlaneSweepConfig | None = None, box: tuple | None = None) -> DisparityResult:
     """The weight-free dense disparity map of the centre view (the default dense prior D_d).
 
     This is :func:`plane_sweep_disparity`; it needs nothing but the light field. Use it to shift masks
     across subviews: a centre pixel (x, y) lies at (x, y) + d·lf.disparity_shifts()[s, t] in view (s, t),
     i.e. (x − (t − t_c)·d, y − (s − s_c)·d·lf.vertical_step_ratio).
     """
-    return plane_sweep_disparity(lf, config)
+    return plane_sweep_disparity(lf, config, box)

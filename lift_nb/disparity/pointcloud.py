@@ -34,7 +34,7 @@ from ..lightfield import LightField
 from ..pointcloud import PointCloud
 from .fusion import (FAILURE_FLAGS, NEVER_FAILS, AffineFit, FusionConfig, fuse_disparity, fusion_region, fusion_scale,
                      unchecked_identity)
-from .plane_sweep import PlaneSweepConfig
+from .plane_sweep import PlaneSweepConfig, plane_sweep_disparity, sweep_box
 from .prior import DepthAnythingConfig, dense_prior, disparity_offset
 from .result import DisparityResult
 from .structure_tensor import StructureTensorConfig, estimate_disparity_range, structure_tensor_disparity
@@ -51,8 +51,9 @@ class PointCloudConfig(ConfigNode):
         plane_sweep: plane-sweep parameters (prior "plane-sweep").
         depth_anything: model location (prior "depth-anything").
         fusion: affine-fit parameters (band, confidence threshold, robust method).
-        crop: compute D_s and D_d only on the fit region's bounding box plus a margin (same result
-            inside, much faster for small objects).
+        crop: compute D_s and D_d only on the fit region's bounding box plus a margin, and the
+            plane sweep's costs only where D_d is read (same result there, much faster for small
+            objects; lift_nb/disparity/design.md#sweep-box).
         erode_px: the mask is eroded by this many px before unprojection (boundary pixels mix
             object and background); skipped when it would empty the mask.
         max_mask_share: a mask covering more of the image than this is refused (not an object).
@@ -384,12 +385,19 @@ def object_point_cloud(lf: LightField, mask=None, config: PointCloudConfig | Non
             y0, y1 = max(0, ys.min() - margin), min(H, ys.max() + 1 + margin)
             box = (int(x0), int(y0), int(x1 - x0), int(y1 - y0))
             if box != (0, 0, W, H):
-                sub = lf.crop(*box)
+                sub = lf.crop(*box, copy=False)  # read, never written: no copy of the 81 views
         if compute_sparse:
             sparse = _paste((H, W), box, structure_tensor_disparity(sub, sp_cfg))
         if dense is None:
             if cfg.prior == "depth-anything":  # a monocular network wants the whole image for context
                 dense = dense_prior(lf, cfg.prior, depth_anything=cfg.depth_anything)
+            elif cfg.prior == "plane-sweep":
+                # the sweep's costs only where D_d is read (the mask, or the fit's region), sampled
+                # from the whole crop: the same values there (lift_nb/disparity/design.md#sweep-box)
+                read = m if unused_sparse else region
+                x0, y0 = box[:2]
+                sweep = sweep_box(read[y0:y0 + box[3], x0:x0 + box[2]], ps_cfg) if cfg.crop else None
+                dense = _paste((H, W), box, plane_sweep_disparity(sub, ps_cfg, sweep))
             else:
                 dense = _paste((H, W), box, dense_prior(sub, cfg.prior, plane_sweep=ps_cfg))
     for name, r in (("sparse", sparse), ("dense", dense)):

@@ -137,3 +137,40 @@ def test_equiangular_fit_is_exact_on_v_shaped_costs():
     assert np.allclose(d, true, atol=1e-4)
     d_none, _ = winner_take_all(vol.astype(np.float32), cands, "none")
     assert np.allclose(d_none, np.round(true * 10) / 10, atol=1e-6)
+
+
+@pytest.mark.parametrize("aggregation", ["guided", "box", "none"])
+def test_a_sweep_box_gives_the_whole_images_values_where_it_is_read(make_plane_views, aggregation):
+    """The costs of a box are sampled from the whole views, so inside the pixels sweep_box was made
+    for the disparity and confidence equal the whole image's (to float32 rounding of the filter's
+    running sums); outside the box there is no estimate."""
+    from lift_nb.disparity.plane_sweep import sweep_box
+    from lift_nb.lightfield import LightField
+
+    rng = np.random.default_rng(3)
+    views = make_plane_views(0.7, H=48, W=60, seed=4) + rng.normal(0, 0.01, (9, 9, 48, 60, 3)).astype(np.float32)
+    lf = LightField(views, np.eye(3), 0.005)
+    cfg = PlaneSweepConfig(disparity_range=(-0.5, 2.0), aggregation=aggregation)
+    whole = plane_sweep_disparity(lf, cfg)
+    read = np.zeros((48, 60), bool)
+    read[15:30, 22:41] = True
+    box = sweep_box(read, cfg)
+    reach = 0 if aggregation == "none" else 2 * cfg.radius + 1
+    assert box == (22 - reach, 15 - reach, 19 + 2 * reach, 15 + 2 * reach)
+    part = plane_sweep_disparity(lf, cfg, box)
+    np.testing.assert_allclose(part.disparity[read], whole.disparity[read], rtol=0, atol=1e-5)
+    np.testing.assert_allclose(part.confidence[read], whole.confidence[read], rtol=0, atol=1e-5)
+    x0, y0, w, h = box
+    outside = np.ones((48, 60), bool)
+    outside[y0:y0 + h, x0:x0 + w] = False
+    assert np.isnan(part.disparity[outside]).all() and (part.confidence[outside] == 0).all()
+    # a box that is too small to hold the filter's reach does differ near its edges (the test can fail)
+    if aggregation != "none":
+        tight = plane_sweep_disparity(lf, cfg, (22, 15, 19, 15))
+        assert np.abs(tight.disparity[read] - whole.disparity[read]).max() > 1e-4
+
+
+def test_a_sweep_box_outside_the_views_is_refused(make_plane):
+    lf = make_plane(0.3)
+    with pytest.raises(LiftDataError, match="does not fit"):
+        plane_sweep_disparity(lf, PlaneSweepConfig(disparity_range=(0.0, 1.0)), (lf.W - 4, 0, 10, 10))

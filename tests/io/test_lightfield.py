@@ -47,6 +47,18 @@ def test_crop_moves_principal_point_and_keeps_projection():
         lf.crop(5, 0, 10, 2)
 
 
+def test_a_crop_without_copy_shares_the_views_and_equals_the_copy():
+    lf = _lf()
+    lf.masks = np.random.default_rng(1).random(lf.images.shape[:4]) > 0.5
+    lf.depth = np.random.default_rng(2).random(lf.images.shape[2:4]).astype(np.float32)
+    kept, shared = lf.crop(2, 1, 6, 5), lf.crop(2, 1, 6, 5, copy=False)
+    for a, b in ((kept.images, shared.images), (kept.masks, shared.masks), (kept.depth, shared.depth)):
+        assert np.array_equal(a, b)
+    assert np.array_equal(kept.K, shared.K)
+    assert np.shares_memory(shared.images, lf.images) and not np.shares_memory(kept.images, lf.images)
+    assert not np.shares_memory(kept.depth, lf.depth)
+
+
 def test_resize_keeps_pixel_centre_geometry():
     lf = procedural_lightfield(ProceduralScene(size=(96, 72), views=(3, 3)))
     small = lf.resize(48, 36)
