@@ -40,6 +40,9 @@ class MappingConfig(ConfigNode):
         keyframe_train_steps: training steps of a keyframe's own Gaussians on the model route,
             before they are fused into the model and optimised with it (None: gaussians.train.steps,
             as every frame of the paper's route gets).
+        keyframe_views_per_step: views rendered per training step of those Gaussians (None:
+            gaussians.train.views_per_step, 8). 4 halves a keyframe's training and lost nothing
+            measurable (lift_nb/method/design.md#keyframe-training).
     """
 
     window: int = 3
@@ -50,12 +53,15 @@ class MappingConfig(ConfigNode):
     mask_weight: float = 0.5
     seed: int | None = None
     keyframe_train_steps: int | None = None
+    keyframe_views_per_step: int | None = 4
 
     def check(self) -> None:
         if self.window < 1 or self.steps < 0 or self.views < 1 or self.max_side < 8:
             raise LiftDataError("mapping.window and views must be >= 1, steps >= 0, max_side >= 8")
         if self.keyframe_train_steps is not None and self.keyframe_train_steps < 0:
             raise LiftDataError(f"mapping.keyframe_train_steps must be >= 0 or None, got {self.keyframe_train_steps}")
+        if self.keyframe_views_per_step is not None and self.keyframe_views_per_step < 1:
+            raise LiftDataError(f"mapping.keyframe_views_per_step must be >= 1 or None, got {self.keyframe_views_per_step}")
         check_number("mapping.lr", self.lr)
         check_number("mapping.mask_weight", self.mask_weight, positive=False)
 

@@ -166,10 +166,12 @@ class LiftTracker:
         # a frame gets them only as a keyframe)
         self._no_training = _resolved_copy(self.config, gaussians=replace(g, train=replace(g.train, steps=0)))
         self._no_gaussians = _resolved_copy(self.config, gaussians=replace(g, enabled=False))
-        # a keyframe on the model route: its own Gaussians, trained as mapping.keyframe_train_steps says
-        kf_steps = self.config.mapping.keyframe_train_steps
-        self._keyframe_config = self.config if kf_steps is None else \
-            _resolved_copy(self.config, gaussians=replace(g, train=replace(g.train, steps=kf_steps)))
+        # a keyframe on the model route: its own Gaussians, trained as mapping.keyframe_* say
+        mp = self.config.mapping
+        kf_train = {k: v for k, v in (("steps", mp.keyframe_train_steps),
+                                      ("views_per_step", mp.keyframe_views_per_step)) if v is not None}
+        self._keyframe_config = _resolved_copy(self.config, gaussians=replace(g, train=replace(g.train, **kf_train))) \
+            if kf_train else self.config
 
     # --- the state, by name --------------------------------------------------------------------------
     pose, prev, keyframes, model = (_state_attr(n) for n in ("pose", "prev", "keyframes", "model"))

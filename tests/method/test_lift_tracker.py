@@ -238,3 +238,19 @@ def test_the_best_few_candidates_are_refined_and_the_objective_picks_among_them(
     assert decided and (extra > 0) == (top > 1)  # the photometric route was exercised, with extra starts for k > 1
     with pytest.raises(LiftDataError, match="refine_top"):
         build_config("fast", overrides={"track.refine_top": 0})
+
+
+def test_a_model_route_keyframe_trains_its_gaussians_as_the_mapping_node_says(sequence):
+    """A keyframe on the model route trains its own Gaussians with mapping.keyframe_train_steps and
+    keyframe_views_per_step (counted by the rasterizer); frame 0 keeps gaussians.train's budget."""
+    _, poses, lfs = sequence
+    cfg = _tiny("full", **{"mapping.keyframe_train_steps": 4, "mapping.keyframe_views_per_step": 3,
+                           "tracking.keyframe_deg": 0.5})
+    tracker = LiftTracker(cfg)
+    first = tracker.init(lfs[0], poses[0])
+    _, info = tracker.step(lfs[1])
+    assert info["route"] == "model" and info["keyframe"]
+    assert (info["counters"]["render_calls@train"], info["counters"]["render_views@train"]) == (4, 12)
+    assert (first["counters"]["render_calls@train"], first["counters"]["render_views@train"]) == (12, 12 * 6)
+    with pytest.raises(LiftDataError, match="keyframe_views_per_step"):
+        build_config("fast", overrides={"mapping.keyframe_views_per_step": 0})
