@@ -193,11 +193,14 @@ def _centred(pose0: np.ndarray, centre_obj: np.ndarray):
     return lambda xi: C @ se3_exp(xi) @ Ci @ P0
 
 
-def _residuals(model: Gaussians, pose: torch.Tensor, views: ViewSet, cfg: TrackRefineConfig) -> torch.Tensor:
+def _residuals(model: Gaussians, pose: torch.Tensor, views: ViewSet, cfg: TrackRefineConfig, with_loss: bool = False):
+    """The least-squares residuals at a pose (and, with_loss, the L1 + Dice loss of the same render:
+    what model_loss returns there, without rendering again)."""
     out = _render(model, pose.to(torch.float32), views, cfg.backend)
     rgb = (out.rgb - views.images * views.masks[..., None]).reshape(-1)
     cover = (out.alpha - views.masks.to(out.alpha.dtype)).reshape(-1) * cfg.mask_weight ** 0.5
-    return torch.cat([rgb, cover]).double()
+    r = torch.cat([rgb, cover]).double()
+    return (r, float(masked_l1_dice(out, views, cfg.mask_weight))) if with_loss else r
 
 
 def _iterations(cfg: TrackRefineConfig) -> int:
@@ -235,30 +238,31 @@ def _solve_lm(model, views, pose0, cfg: TrackRefineConfig):
     steps = torch.as_tensor(np.r_[np.full(k - 3, cfg.step_mm / 1000), np.full(3, np.radians(cfg.step_deg))])
     u, unit = torch.zeros(k, dtype=torch.float64), torch.eye(k, dtype=torch.float64)
     start = at(B @ u)
-    r = _residuals(model, start, views, cfg)
+    r, loss = _residuals(model, start, views, cfg, with_loss=True)
     cost, lam, poses, stopped = float(r @ r), cfg.damping, [start.numpy()], "iterations"
+    losses = [loss, loss]  # the L1 + Dice loss of the start and of the last kept iterate
     for _ in range(_iterations(cfg)):
         J = torch.stack([(_residuals(model, at(B @ (u + steps[j] * unit[j])), views, cfg) - r) / steps[j]
                          for j in range(k)], 1)
         H, g = J.T @ J, J.T @ r
         while True:  # a step that does not lower the cost is not taken: more damping (Marquardt: λ · diag(JᵀJ))
             delta = -torch.linalg.solve(H + lam * torch.diag(H.diagonal().clamp_min(1e-12)), g)
-            r_new = _residuals(model, at(B @ (u + delta)), views, cfg)
+            r_new, loss_new = _residuals(model, at(B @ (u + delta)), views, cfg, with_loss=True)
             if float(r_new @ r_new) < cost or lam > 1e6:
                 break
             lam *= 10
         if not float(r_new @ r_new) < cost:
             stopped = "converged"
             break
-        u, r, cost, lam = u + delta, r_new, float(r_new @ r_new), lam / 10
+        u, r, cost, lam, losses[1] = u + delta, r_new, float(r_new @ r_new), lam / 10, loss_new
         poses.append(at(B @ u).numpy())
         if _moved_less(poses[-2], poses[-1], cfg):
             stopped = "converged"
             break
     # the least-squares cost falls at every kept step, so the last iterate is the solver's answer; the
-    # start and the end are scored on the L1 + Dice loss the tracker's objective uses
-    ends = [poses[0], poses[-1]]
-    return ends, [model_loss(model, P, views, cfg.mask_weight, cfg.backend) for P in ends], len(poses) - 1, stopped
+    # start and the end are scored on the L1 + Dice loss the tracker's objective uses (from the renders
+    # the residuals were taken from)
+    return [poses[0], poses[-1]], losses, len(poses) - 1, stopped
 
 
 def _solve_adam(model, views, pose0, cfg: TrackRefineConfig):

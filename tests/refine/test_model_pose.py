@@ -49,6 +49,8 @@ def test_a_perturbed_pose_is_pulled_back_to_the_truth(scene, solver):
     deg, mm = _err(r.pose, truth)
     assert r.best_loss < r.initial_loss
     assert deg < deg0 / 2, (solver, deg0, mm0, deg, mm, r.losses)
+    # the losses reported are those of the poses (LM takes them from its residuals' renders)
+    assert r.initial_loss == model_loss(g, start, views) and r.best_loss == model_loss(g, r.pose, views)
     if solver == "adam":
         assert mm < mm0 / 2, (deg0, mm0, deg, mm, r.losses)
     # LM free in all six directions lowers its least-squares cost and the rotation error, but slides
