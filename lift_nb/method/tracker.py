@@ -157,6 +157,9 @@ class LiftTracker:
     def __init__(self, config: LiftConfig | None = None, step_bar=None):
         """`step_bar`: optional progress-bar factory ``step_bar(desc, total)`` for the training and
         refinement steps (see lift_nb.method.pipeline.FrameContext)."""
+        from ..allocator import keep_freed_memory
+
+        keep_freed_memory()  # every frame's light-field-sized arrays reuse the last frame's memory
         self.config = (config or LiftConfig()).resolved()
         self.step_bar = step_bar
         self.state = TrackerState()
