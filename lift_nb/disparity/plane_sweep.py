@@ -405,7 +405,8 @@ def sweep_box(pixels: np.ndarray, config: PlaneSweepConfig) -> tuple[int, int, i
     return x0, y0, x1 - x0, y1 - y0
 
 
-def dense_disparity(lf: LightField, config: PlaneSweepConfig | None = None, box: tuple | None = None) -> DisparityResult:
+def dense_disparity(lf: LightField, config: PlaneSweepConfig | None = None,
+                    box: tuple | None = None) -> DisparityResult:
     """The weight-free dense disparity map of the centre view (the default dense prior D_d).
 
     This is :func:`plane_sweep_disparity`; it needs nothing but the light field. Use it to shift masks

@@ -61,7 +61,8 @@ class MappingConfig(ConfigNode):
         if self.keyframe_train_steps is not None and self.keyframe_train_steps < 0:
             raise LiftDataError(f"mapping.keyframe_train_steps must be >= 0 or None, got {self.keyframe_train_steps}")
         if self.keyframe_views_per_step is not None and self.keyframe_views_per_step < 1:
-            raise LiftDataError(f"mapping.keyframe_views_per_step must be >= 1 or None, got {self.keyframe_views_per_step}")
+            raise LiftDataError("mapping.keyframe_views_per_step must be >= 1 or None, "
+                                f"got {self.keyframe_views_per_step}")
         check_number("mapping.lr", self.lr)
         check_number("mapping.mask_weight", self.mask_weight, positive=False)
 
