@@ -274,11 +274,12 @@ nb.savefig(fig, "voxel_variants", caption="Frame t's points left for FPFH at eac
 # the prediction first. `coarse_motion` — the tracker's call — then runs two registrations from it,
 # colored ICP alone (local) and RANSAC + ICP (global), and adds two hypotheses that need no
 # registration: the prediction itself, and the prediction's rotation with the shift that maps one
-# frame's point centroid onto the other's. While the predicted rotation is small
-# (< `coarse.photometric_max_deg` = 5° per frame) it ranks the four by the **refinement objective**
-# (the joint render of both frames' Gaussians, notebook 06) on `coarse.selection_views` = 16 fixed
-# subviews per frame and keeps the lowest; under faster motion, where that render is
-# biased by surfaces one frame never saw, it keeps the registration with the higher fitness. The
+# frame's point centroid onto the other's. It ranks them by the **joint objective**: the point
+# residual guards, and the image decides — each frame's Gaussians moved by the candidate motion and
+# rendered alone into the other frame's fixed selection subviews (`objective.render = "apart"`; the
+# refinement's joint render of both sets, notebook 06, let one set hide behind the other on fast
+# turns). `coarse.photometric_max_deg` (180°, i.e. off) can switch the image off above a predicted
+# rotation, as the tracker once did; then the registration with the higher fitness is kept. The
 # prediction here is frame 0 → 1 registered with the same pipeline. (A motion that is constant about
 # the object's own centre is not quite constant in the camera frame, so even a perfect previous
 # motion leaves a small prediction error.)
@@ -303,21 +304,29 @@ for r in rows:
     print({k: round(v, 3) if isinstance(v, float) else v for k, v in r.items()})
 
 # %% [markdown]
-# The ranking `coarse_motion` made: each hypothesis, its joint-render loss, and its error. On noisy
-# light-field clouds (a glossy object, say) fitness is ≈ 1 for all of them, while the loss follows the
-# error.
+# The ranking `coarse_motion` made: each hypothesis, its point residual, its photometric loss (each
+# frame's Gaussians rendered apart into the other frame's selection views), whether the residual
+# admitted it, and its error. On noisy light-field clouds (a glossy object, say) fitness is ≈ 1 for
+# all of them, while the loss follows the error.
 
 # %%
-if "candidate_losses" in info:
+# "candidates": the objective's terms (coarse.selection "objective"); "candidate_losses": the
+# photometric ranking alone (coarse.selection "photometric")
+terms = info.get("candidates") or {n: {"photometric": loss} for n, loss in info.get("candidate_losses", {}).items()}
+if terms:
     hyps, _, _ = motion_hypotheses(models[1], models[2], prediction, config)  # exactly what coarse_motion ranked
-    ranked = motion_errors({n: hyps[n] for n in info["candidate_losses"]})
+    ranked = motion_errors({n: hyps[n] for n in terms if n in hyps})
     for r in ranked:
-        r["joint_loss"] = info["candidate_losses"][r["estimate"]]
-    nb.save_table(ranked, "hypotheses", caption="Coarse hypotheses ranked by the joint-render loss, with their errors")
-    for r in sorted(ranked, key=lambda r: r["joint_loss"]):
-        print(f"{r['estimate']:>10}: loss {r['joint_loss']:.4f}  ADD {r['ADD_mm']:.2f} mm  rot {r['rot_err_deg']:.2f} deg")
+        t = terms[r["estimate"]]
+        r["residual_mm"] = None if t.get("geometric") is None else 1000 * t["geometric"]
+        r["loss"], r["admissible"] = t.get("photometric"), t.get("admissible", True)
+    nb.save_table(ranked, "hypotheses", caption="Coarse hypotheses: the objective's terms and their errors")
+    for r in sorted(ranked, key=lambda r: (not r["admissible"], r["loss"] if r["loss"] is not None else 0.0)):
+        loss = "-" if r["loss"] is None else f"{r['loss']:.4f}"
+        print(f"{r['estimate']:>10}: loss {loss}  admissible {r['admissible']}  ADD {r['ADD_mm']:.2f} mm  "
+              f"rot {r['rot_err_deg']:.2f} deg")
 else:
-    print("predicted rotation above photometric_max_deg: chosen by fitness")
+    print("no ranking of the hypotheses (coarse.selection 'fitness' or 'global'): chosen by fitness")
 
 # %%
 fig = register_plots.registration_overlay_figure(

@@ -126,7 +126,9 @@ class CoarseConfig(ConfigNode):
             fitness) or "global" (the paper: FPFH + RANSAC + colored ICP only).
         selection_views: subviews per frame used by the photometric ranking (evenly spread; None: all).
         photometric_max_deg: the photometric ranking is used only while the predicted rotation per
-            frame is below this (degrees); above it, by fitness (design.md#large-motion-gate).
+            frame is below this (degrees); above it, by fitness (design.md#large-motion-gate). 180
+            (the default): always, since the objective's render (``objective.render = "apart"``)
+            is not biased by the surface a fast turn brings into view (design.md#fast-tumbles).
         hypotheses: which hypotheses are ranked (subset of HYPOTHESES; "dense" is point-to-plane ICP
             on the full-density clouds, lift_nb.register.dense).
         dense: the schedule of the "dense" hypothesis.
@@ -142,7 +144,7 @@ class CoarseConfig(ConfigNode):
     colour: str = "rgb"
     selection: str = "objective"
     selection_views: int | None = 16
-    photometric_max_deg: float = 5.0
+    photometric_max_deg: float = 180.0
     hypotheses: tuple[str, ...] = HYPOTHESES
     dense: DenseIcpConfig = field(default_factory=DenseIcpConfig)
     cloud_as_centres: bool = False

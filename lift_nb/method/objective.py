@@ -7,8 +7,11 @@ refined, frame against model, the re-registration seeds) is made by one rule wit
 * g: the truncated point-to-plane RMS of the reference frame's full-density cloud moved by the
   motion onto the other frame's surface (lift_nb.register.dense.point_to_plane_residual; τ a
   fraction of the object size), and
-* p: the refinement's joint rasterisation loss (lift_nb.refine.joint_loss) on the *selection views*:
-  a fixed, evenly spread set of subviews of both frames that the refinement never optimises on.
+* p: the photometric loss on the *selection views* (a fixed, evenly spread set of subviews of both
+  frames that the refinement never optimises on): each frame's Gaussians moved by the motion and
+  rendered alone into the other frame's views (lift_nb.refine.apart_loss; ``render = "union"``:
+  the refinement's joint rasterisation of both sets, lift_nb.refine.joint_loss), or against the
+  object model its render into the frame's views (``photometric_fn``).
 
 Geometry guards, photometry decides: a candidate is *admissible* when its g is within
 ``geometric_tolerance`` of the best g among the candidates (g ≤ (1 + tol) · min g), and the
@@ -34,7 +37,7 @@ import numpy as np
 from ..config import ConfigNode
 from ..errors import LiftDataError
 from ..geometry import bounding_box_diagonal
-from ..refine import joint_loss
+from ..refine import apart_loss, joint_loss
 from ..register.dense import point_to_plane_residual, surface_index
 from ..views import ViewSet
 
@@ -54,11 +57,16 @@ class ObjectiveConfig(ConfigNode):
         consensus: how the photometric term decides among admissible candidates: "blend" weighs
             each by how far its loss is above the best one's in units of the measured noise of that
             difference and averages them (design.md#knife-edges); "argmin" takes the lowest loss.
+        render: how two frames' Gaussians score a motion: "apart" (each set moved and rendered
+            alone into the other frame's views, lift_nb.refine.apart_loss) or "union" (the
+            refinement's joint render G_t ∪ G_{t+1}(ξ), lift_nb.refine.joint_loss). Why:
+            design.md#fast-tumbles.
     """
 
     selection_views: int = 8
     gate_refinement: bool = True
     consensus: str = "blend"
+    render: str = "apart"
     geometric_tolerance: float = 0.5
     truncation: float = 0.05
     max_points: int = 4000
@@ -70,9 +78,12 @@ class ObjectiveConfig(ConfigNode):
             raise LiftDataError("objective.geometric_tolerance must be >= 0 and objective.truncation > 0")
         if self.consensus not in CONSENSUS:
             raise LiftDataError(f"objective.consensus must be one of {CONSENSUS}, got {self.consensus!r}")
+        if self.render not in RENDERS:
+            raise LiftDataError(f"objective.render must be one of {RENDERS}, got {self.render!r}")
 
 
 CONSENSUS = ("blend", "argmin")
+RENDERS = ("apart", "union")
 
 
 def blend_weights(losses: dict[str, float], per_view: dict[str, np.ndarray | None]) -> dict[str, float]:
@@ -195,7 +206,8 @@ class MotionObjective:
             if self.photometric_fn is not None:
                 photo = self.photometric_fn(rel)
             elif self.photometric:
-                photo = joint_loss(*self.gaussians, *self.selection, rel, self.refine_config, per_view=True)
+                score = apart_loss if self.config.render == "apart" else joint_loss
+                photo = score(*self.gaussians, *self.selection, rel, self.refine_config, per_view=True)
             if isinstance(photo, tuple):
                 photo, views = photo
             self._cache[key] = {"geometric": geo["rms"], "overlap": geo["overlap"],

@@ -151,6 +151,57 @@ def _joint_loss(fixed: Gaussians, moving: Gaussians, A: torch.Tensor, views: Vie
     return masked_l1_dice(out, views, cfg.mask_weight)
 
 
+def _apart_loss_per_view(moving: Gaussians, A: torch.Tensor, views: ViewSet, cfg: RefineConfig) -> torch.Tensor:
+    """(V,) one frame's Gaussians moved by A and rendered alone into the other frame's views: the L1
+    of colour where they land on the object, Σ M·|rgb − alpha·L| / Σ alpha·M (rgb is premultiplied,
+    on a black background). A view they miss altogether scores 1, the largest L1. No coverage term:
+    a share of alpha off the mask penalised the true motion of a tumble, whose newly seen surface
+    lands beside the other frame's silhouette (design.md#fast-tumbles); the objective's geometric
+    term keeps a set from being moved off the object."""
+    out = render(transform(moving, A), views.cam_to_centre, views.K, views.width, views.height, sh_degree=0,
+                 backend=cfg.backend)
+    m = views.masks.to(out.alpha.dtype)
+    covered = (out.alpha * m).sum(dim=(1, 2))
+    err = (out.rgb - out.alpha[..., None] * views.images).abs().mean(-1)
+    return torch.where(covered > 1e-6, (m * err).sum(dim=(1, 2)) / covered.clamp_min(1e-6), torch.ones_like(covered))
+
+
+def apart_loss(prev: Gaussians, curr: Gaussians, views_prev: ViewSet | None, views_curr: ViewSet | None,
+               rel: np.ndarray, config: RefineConfig | None = None, per_view: bool = False):
+    """A motion scored with each frame's Gaussians rendered alone into the other frame's views:
+    inv(rel)·G_{t+1} into frame t's and, for supervision "t+1"/"both", rel·G_t into frame t+1's.
+
+    Unlike :func:`joint_loss` (the union G_t ∪ inv(rel)·G_{t+1}, what the refinement minimises), no
+    set can hide behind the other: on a fast tumble the union preferred motions 10–20° short of the
+    true one and the truth scored worst of the near candidates, while this term ranked the truth
+    first on every frame measured (lift_nb/method/design.md#fast-tumbles).
+
+    Args and returns: as :func:`joint_loss` (the loss of :func:`_apart_loss_per_view`, the views'
+    mean summed over the supervised frames; per_view as there).
+    """
+    from ..fitting.threads import torch_threads
+
+    cfg = config or RefineConfig()
+    if cfg.supervision not in SUPERVISION:
+        raise LiftDataError(f"supervision must be one of {SUPERVISION}, got {cfg.supervision!r}")
+    need_prev, need_curr = cfg.supervision in ("t", "both"), cfg.supervision in ("t+1", "both")
+    if (need_prev and views_prev is None) or (need_curr and views_curr is None):
+        raise LiftDataError(f"supervision {cfg.supervision!r} needs the views of both frames it names")
+    rel = np.asarray(rel, dtype=np.float64)
+    if rel.shape != (4, 4) or not np.all(np.isfinite(rel)):
+        raise LiftDataError(f"rel must be a finite (4, 4) motion, got shape {rel.shape}")
+    fixed, moving = prev.detach().to(dtype=torch.float32), curr.detach().to(dtype=torch.float32)
+    A = torch.as_tensor(np.linalg.inv(rel), dtype=torch.float32)
+    with torch.no_grad(), torch_threads(cfg.torch_threads):
+        parts = ([(moving, A, views_prev)] if need_prev else []) + ([(fixed, torch.linalg.inv(A), views_curr)]
+                                                                     if need_curr else [])
+        results = [_apart_loss_per_view(g, M, v, cfg) for g, M, v in parts]
+    total = float(sum(float(r.mean()) for r in results))
+    if not per_view:
+        return total
+    return total, len(results) * np.concatenate([r.double().numpy() for r in results])
+
+
 def joint_loss(prev: Gaussians, curr: Gaussians, views_prev: ViewSet | None, views_curr: ViewSet | None,
                rel: np.ndarray, config: RefineConfig | None = None, per_view: bool = False):
     """The refinement objective at one motion, without gradients: how well G_t ∪ inv(rel)·G_{t+1}

@@ -147,3 +147,23 @@ def test_per_view_losses_are_each_views_own_loss():
             rgb, alpha = Out.rgb[v:v + 1], Out.alpha[v:v + 1]
 
         assert torch.isclose(per[v], masked_l1_dice(OutV, one, 0.5))
+
+
+def test_the_objective_scores_two_frames_gaussians_by_the_render_it_is_told(monkeypatch):
+    """objective.render picks the photometric term of two Gaussian sets: "apart" (each set alone in
+    the other frame's views, the default) or "union" (the refinement's joint render)."""
+    import pytest
+
+    import lift_nb.method.objective as objective
+    from lift_nb.errors import LiftDataError
+
+    calls = []
+    for name in ("apart_loss", "joint_loss"):
+        monkeypatch.setattr(objective, name, lambda *a, _n=name, **k: calls.append(_n) or (0.1, np.ones(2)))
+    P = _box()
+    for render, expected in (("apart", "apart_loss"), ("union", "joint_loss"), (None, "apart_loss")):
+        cfg = ObjectiveConfig() if render is None else ObjectiveConfig(render=render)
+        obj = MotionObjective(P, P, cfg, ref_gaussians=object(), curr_gaussians=object(), selection=(None, None))
+        assert obj.terms(np.eye(4))["photometric"] == 0.1 and calls[-1] == expected
+    with pytest.raises(LiftDataError, match="objective.render"):
+        ObjectiveConfig(render="magic").check()

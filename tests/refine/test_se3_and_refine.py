@@ -146,3 +146,40 @@ def test_refinement_stops_when_the_schedule_cannot_move_the_pose(two_frames):
     # random view subsets: no early stop
     sampled = refine_relative_pose(g0, g1, v0, v1, rel_init, RefineConfig(**{**base, "views_per_step": 4}))
     assert len(sampled.losses) == 81
+
+
+def test_apart_loss_is_each_set_alone_in_the_other_frames_views(two_frames):
+    """apart_loss against an independent numpy computation of its definition: frame t+1's set moved
+    by inv(rel) into frame t's views (and frame t's by rel into t+1's), L1 over the object where the
+    moved set lands, Σ M·|rgb − alpha·L| / Σ alpha·M per view; the truth scores below a motion 3°
+    and 3 mm off; a motion that moves the set out of every view scores 1 per view; bad input."""
+    from lift_nb.gaussians import transform
+    from lift_nb.refine import apart_loss
+    from lift_nb.render import render
+
+    g0, g1, v0, v1, rel_true = two_frames
+
+    def by_hand(g, A, v):
+        with torch.no_grad():
+            out = render(transform(g, torch.as_tensor(A, dtype=torch.float32)), v.cam_to_centre, v.K, v.width,
+                         v.height, sh_degree=0)
+        rgb, a = out.rgb.double().numpy(), out.alpha.double().numpy()
+        m, img = v.masks.double().numpy(), v.images.double().numpy()
+        err = np.abs(rgb - a[..., None] * img).mean(-1)
+        return (m * err).sum((1, 2)) / (a * m).sum((1, 2))
+
+    t = by_hand(g1, np.linalg.inv(rel_true), v0)
+    t1 = by_hand(g0, rel_true, v1)
+    loss, per_view = apart_loss(g0, g1, v0, v1, rel_true, RefineConfig(supervision="both"), per_view=True)
+    assert loss == pytest.approx(t.mean() + t1.mean(), rel=1e-5)
+    np.testing.assert_allclose(per_view, 2 * np.concatenate([t, t1]), rtol=1e-5)
+    assert apart_loss(g0, g1, v0, v1, rel_true, RefineConfig(supervision="t")) == pytest.approx(t.mean(), rel=1e-5)
+    off = make_pose(rotvec_to_matrix([0.0, np.radians(3.0), 0.0]), [0.003, 0.0, 0.0]) @ rel_true
+    assert apart_loss(g0, g1, v0, v1, rel_true) < apart_loss(g0, g1, v0, v1, off)
+    away = make_pose(np.eye(3), [5.0, 0.0, 0.0]) @ rel_true  # five metres aside: no view sees the set
+    _, missed = apart_loss(g0, g1, v0, v1, away, RefineConfig(supervision="t"), per_view=True)
+    np.testing.assert_array_equal(missed, np.ones(len(v0)))
+    with pytest.raises(LiftDataError, match="views"):
+        apart_loss(g0, g1, v0, None, rel_true, RefineConfig(supervision="both"))
+    with pytest.raises(LiftDataError, match="finite"):
+        apart_loss(g0, g1, v0, v1, np.full((4, 4), np.nan))
