@@ -156,8 +156,8 @@ def _apart_loss_per_view(moving: Gaussians, A: torch.Tensor, views: ViewSet, cfg
     of colour where they land on the object, Σ M·|rgb − alpha·L| / Σ alpha·M (rgb is premultiplied,
     on a black background). A view they miss altogether scores 1, the largest L1. No coverage term:
     a share of alpha off the mask penalised the true motion of a tumble, whose newly seen surface
-    lands beside the other frame's silhouette (design.md#fast-tumbles); the objective's geometric
-    term keeps a set from being moved off the object."""
+    lands beside the other frame's silhouette (lift_nb/method/design.md#fast-tumbles); the
+    objective's geometric term keeps a set from being moved off the object."""
     out = render(transform(moving, A), views.cam_to_centre, views.K, views.width, views.height, sh_degree=0,
                  backend=cfg.backend)
     m = views.masks.to(out.alpha.dtype)

@@ -130,13 +130,18 @@ def test_photometric_selection_prefers_the_hypothesis_the_joint_render_supports(
     _, info_wrong = coarse_motion(a, b, wrong, cfg)
     assert info_wrong["chosen"] != "prediction"
     assert info_wrong["candidate_losses"]["prediction"] > min(info_wrong["candidate_losses"].values())
-    # fitness rule and fast predicted rotation: no photometric ranking
+    # the fitness rule: no photometric ranking
     _, info_fit = coarse_motion(a, b, exact, _tiny("full", **{"coarse.selection": "fitness"}))
     assert "candidate_losses" not in info_fit and info_fit["chosen"] in ("local", "global")
+    # a fast predicted rotation is ranked by the image too (no large-motion gate by default), and
+    # not once a gate below it is set
     spin = exact.copy()
     spin[:3, :3] = spin[:3, :3] @ rotvec_to_matrix([0, 0.2, 0])  # 11.5° per frame predicted
     _, info_spin = coarse_motion(a, b, spin, cfg)
-    assert "candidate_losses" not in info_spin
+    assert set(info_spin["candidate_losses"]) == set(losses)
+    gated = _tiny("full", **{"coarse.selection": "photometric", "coarse.photometric_max_deg": 5.0})
+    _, info_gated = coarse_motion(a, b, spin, gated)
+    assert "candidate_losses" not in info_gated
 
 
 def test_tracker_survives_a_failed_disparity_fit(sequence, monkeypatch):
