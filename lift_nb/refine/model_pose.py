@@ -55,7 +55,8 @@ class TrackRefineConfig(ConfigNode):
             frame-to-frame hypotheses of lift_nb.method.pipeline.motion_hypotheses, from the
             previous frame's points: "dense" (full-density ICP), "local" (colored ICP), "global"
             (FPFH + RANSAC + colored ICP: the large rotations of a throw), "centroid", "prediction"
-            (the constant-velocity pose itself; left out by default, lift_nb/method/design.md#tracking-and-mapping).
+            (the constant-velocity pose itself; left out by default,
+            lift_nb/method/design.md#tracking-and-mapping).
         solver: "lm" (Levenberg–Marquardt, forward-difference Jacobian; the default) or "adam". LM
             reached the same or smaller errors in a third to a half of Adam's CPU time
             (lift_nb/method/design.md#pose-solver).

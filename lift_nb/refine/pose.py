@@ -151,13 +151,37 @@ def _joint_loss(fixed: Gaussians, moving: Gaussians, A: torch.Tensor, views: Vie
     return masked_l1_dice(out, views, cfg.mask_weight)
 
 
+def _supervised_parts(prev: Gaussians, curr: Gaussians, views_prev: ViewSet | None, views_curr: ViewSet | None,
+                      rel: np.ndarray, cfg: RefineConfig) -> list[tuple]:
+    """(fixed set, moving set, A, views) per frame the supervision scores, float32 and detached:
+    frame t's views with G_t fixed and G_{t+1} moved by A = inv(rel) ("t", "both"), frame t+1's
+    with the roles swapped, A = rel ("t+1", "both"). Shared by :func:`joint_loss` and
+    :func:`apart_loss`.
+
+    Raises:
+        LiftDataError: an unknown supervision, missing views for it, or a non-finite / non-(4, 4) `rel`.
+    """
+    if cfg.supervision not in SUPERVISION:
+        raise LiftDataError(f"supervision must be one of {SUPERVISION}, got {cfg.supervision!r}")
+    need_prev, need_curr = cfg.supervision in ("t", "both"), cfg.supervision in ("t+1", "both")
+    if (need_prev and views_prev is None) or (need_curr and views_curr is None):
+        raise LiftDataError(f"supervision {cfg.supervision!r} needs the views of both frames it names")
+    rel = np.asarray(rel, dtype=np.float64)
+    if rel.shape != (4, 4) or not np.all(np.isfinite(rel)):
+        raise LiftDataError(f"rel must be a finite (4, 4) motion, got shape {rel.shape}")
+    fixed, moving = prev.detach().to(dtype=torch.float32), curr.detach().to(dtype=torch.float32)
+    A = torch.as_tensor(np.linalg.inv(rel), dtype=torch.float32)
+    return ([(fixed, moving, A, views_prev)] if need_prev else []) + \
+        ([(moving, fixed, torch.linalg.inv(A), views_curr)] if need_curr else [])
+
+
 def _apart_loss_per_view(moving: Gaussians, A: torch.Tensor, views: ViewSet, cfg: RefineConfig) -> torch.Tensor:
     """(V,) one frame's Gaussians moved by A and rendered alone into the other frame's views: the L1
     of colour where they land on the object, Σ M·|rgb − alpha·L| / Σ alpha·M (rgb is premultiplied,
     on a black background). A view they miss altogether scores 1, the largest L1. No coverage term:
-    a share of alpha off the mask penalised the true motion of a tumble, whose newly seen surface
-    lands beside the other frame's silhouette (lift_nb/method/design.md#fast-tumbles); the
-    objective's geometric term keeps a set from being moved off the object."""
+    with the share of alpha off the mask added, a tumble's frame ranked a motion 11° off above one
+    2° off (lift_nb/method/design.md#fast-tumbles); the objective's geometric term keeps a set from
+    being moved off the object."""
     out = render(transform(moving, A), views.cam_to_centre, views.K, views.width, views.height, sh_degree=0,
                  backend=cfg.backend)
     m = views.masks.to(out.alpha.dtype)
@@ -182,20 +206,9 @@ def apart_loss(prev: Gaussians, curr: Gaussians, views_prev: ViewSet | None, vie
     from ..fitting.threads import torch_threads
 
     cfg = config or RefineConfig()
-    if cfg.supervision not in SUPERVISION:
-        raise LiftDataError(f"supervision must be one of {SUPERVISION}, got {cfg.supervision!r}")
-    need_prev, need_curr = cfg.supervision in ("t", "both"), cfg.supervision in ("t+1", "both")
-    if (need_prev and views_prev is None) or (need_curr and views_curr is None):
-        raise LiftDataError(f"supervision {cfg.supervision!r} needs the views of both frames it names")
-    rel = np.asarray(rel, dtype=np.float64)
-    if rel.shape != (4, 4) or not np.all(np.isfinite(rel)):
-        raise LiftDataError(f"rel must be a finite (4, 4) motion, got shape {rel.shape}")
-    fixed, moving = prev.detach().to(dtype=torch.float32), curr.detach().to(dtype=torch.float32)
-    A = torch.as_tensor(np.linalg.inv(rel), dtype=torch.float32)
+    parts = _supervised_parts(prev, curr, views_prev, views_curr, rel, cfg)
     with torch.no_grad(), torch_threads(cfg.torch_threads):
-        parts = ([(moving, A, views_prev)] if need_prev else []) + ([(fixed, torch.linalg.inv(A), views_curr)]
-                                                                     if need_curr else [])
-        results = [_apart_loss_per_view(g, M, v, cfg) for g, M, v in parts]
+        results = [_apart_loss_per_view(moving, A, views, cfg) for _, moving, A, views in parts]
     total = float(sum(float(r.mean()) for r in results))
     if not per_view:
         return total
@@ -224,20 +237,8 @@ def joint_loss(prev: Gaussians, curr: Gaussians, views_prev: ViewSet | None, vie
     from ..fitting.threads import torch_threads
 
     cfg = config or RefineConfig()
-    if cfg.supervision not in SUPERVISION:
-        raise LiftDataError(f"supervision must be one of {SUPERVISION}, got {cfg.supervision!r}")
-    need_prev, need_curr = cfg.supervision in ("t", "both"), cfg.supervision in ("t+1", "both")
-    if (need_prev and views_prev is None) or (need_curr and views_curr is None):
-        raise LiftDataError(f"supervision {cfg.supervision!r} needs the views of both frames it names")
-    rel = np.asarray(rel, dtype=np.float64)
-    if rel.shape != (4, 4) or not np.all(np.isfinite(rel)):
-        raise LiftDataError(f"rel must be a finite (4, 4) motion, got shape {rel.shape}")
-    dtype = torch.float32
-    fixed, moving = prev.detach().to(dtype=dtype), curr.detach().to(dtype=dtype)
-    A = torch.as_tensor(np.linalg.inv(rel), dtype=dtype)
+    parts = _supervised_parts(prev, curr, views_prev, views_curr, rel, cfg)
     with torch.no_grad(), torch_threads(cfg.torch_threads):
-        parts = ([(fixed, moving, A, views_prev)] if need_prev else []) + \
-            ([(moving, fixed, torch.linalg.inv(A), views_curr)] if need_curr else [])
         results = [_joint_loss(*part, cfg, per_view=per_view) for part in parts]
     if not per_view:
         return float(sum(float(r) for r in results))
