@@ -13,8 +13,8 @@ Main entry points:
 from .evaluation import badpix, box_surface_distance, coverage_metrics, mesh_surface_distance, mse_x100
 from .fusion import AffineFit, FusionConfig, fit_affine, fuse_disparity, fusion_region
 from .plane_sweep import PlaneSweepConfig, dense_disparity, plane_sweep_disparity
-from .pointcloud import (PointCloudConfig, PointCloudResult, disparity_to_depth, object_point_cloud, remove_outliers,
-                         resolve_mask, unproject)
+from .pointcloud import (PointCloudConfig, PointCloudResult, disparity_to_depth, object_point_cloud,
+                         reflection_depth_band, remove_outliers, resolve_mask, unproject)
 from .prior import (DepthAnythingConfig, dense_prior, depth_anything_disparity, disparity_offset,
                     export_depth_anything_onnx, sensor_disparity)
 from .result import DisparityResult
@@ -25,6 +25,7 @@ __all__ = [
     "PlaneSweepConfig", "plane_sweep_disparity", "dense_disparity", "DepthAnythingConfig", "dense_prior",
     "depth_anything_disparity", "sensor_disparity", "export_depth_anything_onnx", "disparity_offset",
     "FusionConfig", "AffineFit", "fit_affine", "fuse_disparity", "fusion_region", "PointCloudConfig",
-    "PointCloudResult", "object_point_cloud", "unproject", "disparity_to_depth", "remove_outliers", "resolve_mask",
+    "PointCloudResult", "object_point_cloud", "unproject", "disparity_to_depth", "reflection_depth_band",
+    "remove_outliers", "resolve_mask",
     "mse_x100", "badpix", "coverage_metrics", "box_surface_distance", "mesh_surface_distance",
 ]

@@ -7,10 +7,15 @@ For every pixel (u, v) of the (slightly eroded) centre-view object mask,
 with (u, v) the OpenCV pixel centre (docs/conventions.md) and offset = `meta["disparity_offset"]`
 for a sheared rig such as HCI's (0 otherwise). Points are in the centre camera frame, metres.
 
-Outliers are removed in two stages that each keep at least `min_keep_fraction` of their input, so
-a good cloud can never be emptied: (1) depth farther than k·σ from the median depth (σ = 1.4826·MAD,
-two-sided; the reference drops only far points with mean + 2·std), (2) statistical outlier removal
-on the mean distance to the nearest neighbours. Why: lift_nb/disparity/design.md#outliers.
+Reflections are cut first (``depth_band``): a mirror-like surface shows the room at its virtual
+depth, behind the surface, so the points deeper than the cloud's front by more than `depth_band` ×
+the silhouette's extent are dropped (a compact object is about as deep as it is wide). Why and what
+it keeps: lift_nb/disparity/design.md#reflection-depth-band.
+
+Outliers are then removed in two stages that each keep at least `min_keep_fraction` of their input,
+so a good cloud can never be emptied: (1) depth farther than k·σ from the median depth (σ =
+1.4826·MAD, two-sided; the reference drops only far points with mean + 2·std), (2) statistical
+outlier removal on the mean distance to the nearest neighbours. Why: lift_nb/disparity/design.md#outliers.
 
 Bad input raises LiftDataError with the reason (empty or whole-image mask, a box prompt outside the
 image, no confident texture near the object, a prior without valid pixels, a failed fit); with
@@ -57,6 +62,12 @@ class PointCloudConfig(ConfigNode):
         erode_px: the mask is eroded by this many px before unprojection (boundary pixels mix
             object and background); skipped when it would empty the mask.
         max_mask_share: a mask covering more of the image than this is refused (not an object).
+        depth_band: drop points deeper than the cloud's front (its 5th-percentile depth) by more
+            than this × the silhouette's extent (the larger side of the mask's bounding box at the
+            cloud's median depth): the virtual depths of reflections (lift_nb/disparity/design.md
+            #reflection-depth-band); 0: off (the paper). It keeps at least `band_min_keep` of the
+            points.
+        band_min_keep: the band's floor: the share of the points it keeps at least (the front-most).
         depth_mad_k: stage-1 outlier rule |Z − median| > k·1.4826·MAD.
         sor_neighbours, sor_std_ratio: stage-2 statistical outlier removal (k neighbours; mean
             neighbour distance above mean + ratio·std is an outlier).
@@ -77,6 +88,8 @@ class PointCloudConfig(ConfigNode):
     crop: bool = True
     erode_px: int = 1
     max_mask_share: float = 0.95
+    depth_band: float = 0.75
+    band_min_keep: float = 0.25
     depth_mad_k: float = 4.0
     sor_neighbours: int = 16
     sor_std_ratio: float = 2.0
@@ -89,6 +102,9 @@ class PointCloudConfig(ConfigNode):
         one_of("points.on_bad_fit", self.on_bad_fit, BAD_FIT_POLICIES)
         if not 0 < self.max_mask_share <= 1 or not 0 <= self.min_keep_fraction <= 1:
             raise LiftDataError("max_mask_share must be in (0, 1] and min_keep_fraction in [0, 1]")
+        if self.depth_band < 0 or not 0 <= self.band_min_keep <= 1:
+            raise LiftDataError(f"points.depth_band must be >= 0 (0: off) and points.band_min_keep in [0, 1], got "
+                                f"{self.depth_band} and {self.band_min_keep}")
 
     def concrete_prior(self) -> str:
         """The prior actually used ("auto" resolved by whether local Depth Anything weights are given)."""
@@ -182,6 +198,47 @@ def _keep_with_floor(score: np.ndarray, keep: np.ndarray, min_keep_fraction: flo
     out = np.zeros(n, bool)
     out[order[:need]] = True
     return out, True
+
+
+def reflection_depth_band(points: np.ndarray, mask: np.ndarray, focal: float, band: float,
+                          min_keep_fraction: float = 0.25, front_quantile: float = 0.05) -> tuple[np.ndarray, dict]:
+    """Which points lie within the object's own depth, not at a reflection's virtual depth.
+
+    A planar or convex mirror forms the image of the room behind its surface, so a reflection's
+    point lies deeper than the surface it is seen on, by up to the room's distance; the visible
+    surface of a compact object lies within about its width of its front. A point is kept when
+    Z <= Z_front + band·L, with Z_front the `front_quantile` depth of the points and L the
+    silhouette's extent: the larger side of the mask's bounding box, in metres at the median depth.
+
+    Args:
+        points: (N, 3) metres, centre camera frame.
+        mask: (H, W) bool centre-view silhouette the points come from.
+        focal: focal length, px.
+        band: the depth band in units of L (0: keep everything).
+        min_keep_fraction: keep at least this share (the front-most points).
+        front_quantile: the quantile of depth taken as the front: robust to that share of stray points
+            in front of the surface (the plane sweep's picks on weak texture under noise, clipped to
+            the near edge of the tracker's disparity window: 2–5 % measured).
+
+    Returns:
+        (keep (N,) bool, report {"extent_m", "front_m", "limit_m", "kept", "floor_reached"}).
+    """
+    P = np.asarray(points, dtype=np.float64)
+    n = len(P)
+    report = {"input": n, "kept": n, "floor_reached": False}
+    if band <= 0 or n < 4:
+        return np.ones(n, bool), report
+    ys, xs = np.nonzero(np.asarray(mask, dtype=bool))
+    if xs.size == 0:
+        raise LiftDataError("reflection_depth_band needs a non-empty mask")
+    Z = P[:, 2]
+    side_px = max(xs.max() - xs.min(), ys.max() - ys.min()) + 1
+    extent = side_px * float(np.median(Z)) / focal
+    front = float(np.quantile(Z, front_quantile))
+    limit = front + band * extent
+    keep, floor = _keep_with_floor(Z, Z <= limit, min_keep_fraction)
+    report.update(extent_m=extent, front_m=front, limit_m=limit, kept=int(keep.sum()), floor_reached=floor)
+    return keep, report
 
 
 def remove_outliers(points: np.ndarray, depth_mad_k: float = 4.0, neighbours: int = 16, std_ratio: float = 2.0,
@@ -435,6 +492,8 @@ def object_point_cloud(lf: LightField, mask=None, config: PointCloudConfig | Non
                             f"fused disparity + offset is <= 0 on all {good.size} object pixels)")
     xs, ys, D, Z = xs[good], ys[good], D[good], Z[good]
     P = unproject(np.column_stack([xs, ys]), Z, lf.K)
+    in_band, info["depth_band"] = reflection_depth_band(P, m, lf.focal, cfg.depth_band, cfg.band_min_keep)
+    xs, ys, D, P = xs[in_band], ys[in_band], D[in_band], P[in_band]
     keep, report = remove_outliers(P, cfg.depth_mad_k, cfg.sor_neighbours, cfg.sor_std_ratio, cfg.min_keep_fraction)
     if report["floor_reached"]:
         flags.append("outlier_floor_reached")
@@ -447,4 +506,4 @@ def object_point_cloud(lf: LightField, mask=None, config: PointCloudConfig | Non
 
 
 __all__ = ["PointCloudConfig", "PointCloudResult", "object_point_cloud", "unproject", "disparity_to_depth",
-           "remove_outliers", "resolve_mask", "FAILURE_FLAGS"]
+           "remove_outliers", "reflection_depth_band", "resolve_mask", "FAILURE_FLAGS"]

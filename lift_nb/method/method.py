@@ -117,6 +117,9 @@ for _ablation in ABLATIONS:
 register_variant("lift-frame-to-frame", "lift", {"tracking.mode": "frame"},
                  "LiFT with every frame's own Gaussians registered and refined frame to frame, then checked "
                  "against the keyframes' model (the tracker before tracking against the model)")
+register_variant("lift-no-reflection-weights", "lift", {"points.lightfield.depth_band": 0.0},
+                 "LiFT without its reflection handling: the light-field points at a reflection's virtual depth are "
+                 "kept (points.lightfield.depth_band = 0; lift_nb/disparity/design.md#reflection-depth-band)")
 register_variant("lift+depth", "lift", {"points.source": "sensor"},
                  "LiFT on a depth sensor's points: the full method (Gaussians, refinement, keyframes) on the "
                  "depth maps of --depth-source (the RGB-D setting of the peers)")

@@ -174,6 +174,15 @@ def frame_points(ctx: FrameContext) -> tuple[PointCloud, dict]:
                                 lf.meta.get("path"))
         cloud = depth_point_cloud(lf, mask)
         info = {"source": f"sensor:{lf.meta.get('depth_source', 'sensor')}", "flags": []}
+        # a depth sensor triangulates a mirror's reflections at their virtual depth as well: the
+        # light field's band applies (lift_nb/disparity/design.md#reflection-depth-band)
+        from ..disparity import reflection_depth_band
+
+        band = cfg.lightfield
+        keep, info["depth_band"] = reflection_depth_band(cloud.points, mask, lf.focal, band.depth_band,
+                                                         band.band_min_keep)
+        if not keep.all():
+            cloud = cloud.subset(keep)
     else:
         from ..disparity import object_point_cloud
 
@@ -192,7 +201,8 @@ def frame_points(ctx: FrameContext) -> tuple[PointCloud, dict]:
             res = object_point_cloud(lf, mask, pc, dense=dense)
         cloud = res.cloud
         info = {"source": "lightfield", "alpha": res.alpha, "beta": res.beta, "fit_residual": res.residual,
-                "fit_inlier_share": res.inlier_share, "flags": list(res.flags)}
+                "fit_inlier_share": res.inlier_share, "flags": list(res.flags),
+                "depth_band": res.info.get("depth_band")}
         if window_report is not None:
             info["window"] = window_report
     info["n"] = len(cloud)

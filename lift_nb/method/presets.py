@@ -59,6 +59,7 @@ DEPARTURES: dict[str, tuple[dict, dict]] = {
     "unit-scale-fusion": ({"points.lightfield.fusion.scale": "affine"}, {"points.lightfield.fusion.scale": "auto"}),
     "disparity-window": ({"tracking.disparity_window": 0.0}, {"tracking.disparity_window": 0.25}),
     "view-black-levels": ({"response.black_level": "off"}, {"response.black_level": "estimate"}),
+    "reflection-depth-band": ({"points.lightfield.depth_band": 0.0}, {"points.lightfield.depth_band": 0.75}),
 }
 
 

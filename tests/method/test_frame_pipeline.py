@@ -107,3 +107,29 @@ def test_cli_prints_its_report_and_reports_bad_input(tiny_seq, tmp_path, capsys)
     rc = main(["splat", str(tiny_seq), "--out", str(tmp_path / "x.ply"), "--set", "gaussians.train.stepz=3"])
     err = capsys.readouterr().err
     assert rc == 2 and "gaussians.train.steps" in err  # the close match is named
+
+
+def test_sensor_points_at_a_reflections_virtual_depth_are_cut(tiny_seq):
+    """A depth sensor triangulates a mirror's reflection at its virtual depth, behind the surface: the
+    reflection depth band drops those points from a sensor's cloud too. Kept: exactly the points on the
+    object (0.44-0.53 m here); the scene's background plane (0.9 m), which this small render's mask
+    edge also holds, goes with the reflections."""
+    from lift_nb.lightfield import LightField
+
+    lf = LiftSequence(tiny_seq)[0]
+    mask = lf.masks[lf.centre_index]
+    ys, xs = np.nonzero(mask)
+    mirror = (xs < np.median(xs)) & (ys < np.median(ys))  # a quarter of the object shows the room
+    depth = lf.depth.copy()
+    on_object = depth[ys, xs] < 0.7
+    depth[ys[mirror], xs[mirror]] += 0.6
+    lf = LightField(lf.images, lf.K, lf.baseline, lf.poses, masks=lf.masks, depth=depth, meta=lf.meta)
+    clouds = {}
+    for band in (0.75, 0.0):
+        cfg = build_config(overrides={"points.source": "sensor", "points.lightfield.depth_band": band}).resolved()
+        clouds[band], info = frame_points(FrameContext(lf, cfg))
+    kept = {tuple(p) for p in clouds[0.75].pixels.tolist()}
+    has_depth = np.isfinite(depth[ys, xs]) & (depth[ys, xs] > 0)
+    assert len(clouds[0.0]) == has_depth.sum()
+    assert kept == {(x, y) for x, y, m, d, o in zip(xs, ys, mirror, has_depth, on_object) if d and o and not m}
+    assert info["depth_band"]["kept"] == len(clouds[0.0])  # band 0: everything kept
