@@ -18,8 +18,10 @@ Geometry guards, photometry decides: a candidate is *admissible* when its g is w
 admissible candidate of lowest p wins; with ``consensus = "blend"`` (the default) the admissible
 candidates that the selection views cannot tell apart from the winner are averaged with it, each
 weighed by its gap in standard errors of the per-view difference (:func:`blend_weights`,
-design.md#knife-edges). Without a photometric term (no Gaussians, the ICP-only
-ablation, or a predicted rotation above ``coarse.photometric_max_deg``) the lowest g wins.
+design.md#knife-edges), those within ``blend_max_deg`` of the winner's rotation only (a tied flip is
+another answer, not a noisy copy: design.md#blend-neighbourhood). Without a photometric term (no
+Gaussians, the ICP-only ablation, or a predicted rotation above ``coarse.photometric_max_deg``) the
+lowest g wins.
 With exact depth a pose off by a millimetre has several times the best g and is never admissible,
 so the tracker cannot end below ICP on its own points; with light-field depth, whose errors are
 smooth and shared by neighbouring points, ICP fits those errors and the pose nearest the truth
@@ -36,7 +38,7 @@ import numpy as np
 
 from ..config import ConfigNode
 from ..errors import LiftDataError
-from ..geometry import bounding_box_diagonal
+from ..geometry import bounding_box_diagonal, rotation_angle_deg
 from ..refine import apart_loss, joint_loss
 from ..register.dense import point_to_plane_residual, surface_index
 from ..views import ViewSet
@@ -57,6 +59,10 @@ class ObjectiveConfig(ConfigNode):
         consensus: how the photometric term decides among admissible candidates: "blend" weighs
             each by how far its loss is above the best one's in units of the measured noise of that
             difference and averages them (design.md#knife-edges); "argmin" takes the lowest loss.
+        blend_max_deg: with "blend", only candidates whose rotation is within this many degrees of
+            the winner's are averaged with it: a candidate farther away is another hypothesis (a
+            flip of a near-symmetric object), not a noisy copy of the winner's answer, and the
+            mean of the two is neither (design.md#blend-neighbourhood).
         render: how two frames' Gaussians score a motion: "apart" (each set moved and rendered
             alone into the other frame's views, lift_nb.refine.apart_loss) or "union" (the
             refinement's joint render G_t ∪ G_{t+1}(ξ), lift_nb.refine.joint_loss). Why:
@@ -66,6 +72,7 @@ class ObjectiveConfig(ConfigNode):
     selection_views: int = 8
     gate_refinement: bool = True
     consensus: str = "blend"
+    blend_max_deg: float = 10.0
     render: str = "apart"
     geometric_tolerance: float = 0.5
     truncation: float = 0.05
@@ -76,6 +83,8 @@ class ObjectiveConfig(ConfigNode):
             raise LiftDataError("objective.selection_views must be >= 0 and objective.max_points >= 10")
         if self.geometric_tolerance < 0 or not self.truncation > 0:
             raise LiftDataError("objective.geometric_tolerance must be >= 0 and objective.truncation > 0")
+        if not self.blend_max_deg > 0:
+            raise LiftDataError(f"objective.blend_max_deg must be > 0, got {self.blend_max_deg}")
         if self.consensus not in CONSENSUS:
             raise LiftDataError(f"objective.consensus must be one of {CONSENSUS}, got {self.consensus!r}")
         if self.render not in RENDERS:
@@ -298,6 +307,11 @@ class MotionObjective:
         """(the winner, or the weighted blend of `candidates` when blending and the image decided)."""
         if self.config.consensus != "blend" or not all("weight" in t for t in terms.values()):
             return np.asarray(candidates[best], dtype=np.float64), best, terms
+        R_best = np.asarray(candidates[best], dtype=np.float64)[:3, :3]
+        for name, t in terms.items():
+            apart = rotation_angle_deg(np.asarray(candidates[name], dtype=np.float64)[:3, :3] @ R_best.T)
+            if t["weight"] > 0 and apart > self.config.blend_max_deg:
+                t["weight"], t["blend_excluded_deg"] = 0.0, round(float(apart), 2)
         return blend_poses(candidates, {n: t["weight"] for n, t in terms.items()}), best, terms
 
     def rank_poses(self, poses: dict[str, np.ndarray], reference_pose: np.ndarray | None = None,

@@ -124,6 +124,50 @@ def test_a_blended_decision_moves_continuously_where_the_lowest_loss_flips():
     assert abs(lo - hi) < 2e-5 and abs(lo) < 1e-4  # both weigh about 1: the middle, both times
 
 
+def _turn_about(centre, axis, deg):
+    from lift_nb.geometry import rotvec_to_matrix
+
+    M = np.eye(4)
+    M[:3, :3] = rotvec_to_matrix(np.radians(deg) * np.asarray(axis, dtype=np.float64))
+    M[:3, 3] = centre - M[:3, :3] @ centre
+    return M
+
+
+def test_a_tied_flip_is_not_blended_with_the_winner():
+    """A near-symmetric object's flip ties with the winner on the image and the points: blending the
+    two would give a pose half-way, which is neither; it is left out, and the near candidate blended."""
+    from lift_nb.geometry import rotation_angle_deg
+
+    P, Q = _box(), _box(seed=1)  # two samplings of one box: no candidate fits exactly
+    centre = np.array([0.02, -0.01, 0.5])
+    candidates = {"a": np.eye(4), "near": _turn_about(centre, [0, 1, 0], 0.4),
+                  "flip": _turn_about(centre, [0, 0, 1], 180.0)}  # the box onto itself
+    views = 0.04 + 0.002 * np.sin(np.arange(8.0))
+
+    def photometric(rel):
+        turned = float(rotation_angle_deg(rel[:3, :3])) > 0.1  # a's loss, plus a tie within the views' spread
+        wobble = np.cos(np.arange(8.0))
+        v = views + turned * (1e-6 + 1e-4 * (wobble - wobble.mean()))
+        return float(v.mean()), v
+
+    def decide(cfg):
+        return MotionObjective(P, Q, cfg, photometric_fn=photometric).decide(candidates)
+
+    pose, best, terms = decide(ObjectiveConfig())
+    assert best == "a" and terms["flip"]["admissible"] and terms["flip"]["weight"] == 0.0
+    assert terms["flip"]["blend_excluded_deg"] > 179 and terms["near"]["weight"] > 0.9, terms
+    assert 0.1 < rotation_angle_deg(pose[:3, :3]) < 0.3  # a and near averaged: about 0.2 degrees
+
+    def moved_mm(M):
+        return 1000 * np.linalg.norm(P @ M[:3, :3].T + M[:3, 3] - P, axis=1).mean()
+
+    assert moved_mm(pose) < 0.5
+    # blended in, the flip's rotation is outvoted (the chordal mean of I, I and a half-turn is I) but
+    # a third of its translation (the half-turn about the box's centre moves the origin 45 mm) stays
+    mixed, _, _ = decide(ObjectiveConfig(blend_max_deg=180.0))
+    assert moved_mm(mixed) > 10
+
+
 def test_per_view_losses_are_each_views_own_loss():
     import torch
 
