@@ -221,7 +221,8 @@ def reflection_depth_band(points: np.ndarray, mask: np.ndarray, focal: float, ba
             the near edge of the tracker's disparity window: 2–5 % measured).
 
     Returns:
-        (keep (N,) bool, report {"extent_m", "front_m", "limit_m", "kept", "floor_reached"}).
+        (keep (N,) bool, report {"input", "kept", "floor_reached"}, and with the band on "extent_m",
+        "front_m", "limit_m").
     """
     P = np.asarray(points, dtype=np.float64)
     n = len(P)
