@@ -49,7 +49,7 @@ class FrameContext:
             (lift_nb.response; done once, here, so every stage reads the same views);
             :func:`segment_frame` replaces it by a copy with the masks used.
         config: the resolved LiftConfig (see :meth:`LiftConfig.resolved`).
-        cache: shared products by name ("dense_disparity", "disparity_range").
+        cache: shared products by name ("dense_disparity", "disparity_range", "segment_backend").
         step_bar: optional ``step_bar(desc, total)`` returning a progress bar (``update()``,
             ``close()``) for the training steps, or None (``lift track --verbose``).
     """
@@ -148,6 +148,7 @@ def segment_frame(ctx: FrameContext, previous_masks: np.ndarray | None = None) -
         info["foreground_share"] = float(masks.mean())
         ctx.lf = LightField(lf.images, lf.K, lf.baseline, lf.poses, masks=masks, depth=lf.depth, meta=lf.meta)
     info["seconds"] = time.perf_counter() - t0
+    ctx.cache["segment_backend"] = backend
     return masks, info
 
 
@@ -178,15 +179,14 @@ def frame_points(ctx: FrameContext) -> tuple[PointCloud, dict]:
         # light field's band applies (lift_nb/disparity/design.md#reflection-depth-band)
         from ..disparity import reflection_depth_band
 
-        band = cfg.lightfield
-        keep, info["depth_band"] = reflection_depth_band(cloud.points, mask, lf.focal, band.depth_band,
-                                                         band.band_min_keep)
+        keep, info["depth_band"] = reflection_depth_band(cloud.points, mask, lf.focal, _depth_band(ctx),
+                                                         cfg.lightfield.band_min_keep)
         if not keep.all():
             cloud = cloud.subset(keep)
     else:
         from ..disparity import object_point_cloud
 
-        pc = cfg.lightfield
+        pc = replace(cfg.lightfield, depth_band=_depth_band(ctx))
         dense = ctx.cache.get("dense_disparity") if pc.prior == "plane-sweep" else None
         window = ctx.cache.get("disparity_window") if pc.sparse.disparity_range is None else None
         res, window_report = None, None
@@ -225,6 +225,15 @@ def disparity_window(lf: LightField, depth: tuple[float, float]) -> tuple[float,
         return None
     fb, off = lf.focal * lf.baseline, disparity_offset(lf)
     return fb / hi - off - 0.25, fb / lo - off + 0.25
+
+
+def _depth_band(ctx: FrameContext) -> float:
+    """The reflection depth band for this frame's points: off when the masks are the tracker's own
+    (lf-grabcut, foundation). A computed segmentation is checked against the model's projected
+    footprint, which the band's cut leaves without the mirror's regions: the prior shrinks, the next
+    segmentation is judged implausible against it, and the fallback shrinks it again
+    (lift_nb/disparity/design.md#reflection-depth-band, "With computed masks")."""
+    return ctx.config.points.lightfield.depth_band if ctx.cache.get("segment_backend", "gt") == "gt" else 0.0
 
 
 def _with_range(pc, window: tuple[float, float], keep_prior: bool):
@@ -408,6 +417,7 @@ def build_frame_model(lf: LightField, config: LiftConfig, previous_masks: np.nda
         if not has_fallback or isinstance(exc, ObjectNotVisible):  # no object: a prior would make one up
             raise
         info["segment"] = {"backend": "fallback", "fallback": True, "error": str(exc), "seconds": 0.0}
+        ctx.cache["segment_backend"] = "fallback"
     else:
         if has_fallback and ctx.config.segment.plausibility and info["segment"]["backend"] != "gt":
             check = _plausibility(ctx, masks, fallback_masks)

@@ -133,3 +133,8 @@ def test_sensor_points_at_a_reflections_virtual_depth_are_cut(tiny_seq):
     assert len(clouds[0.0]) == has_depth.sum()
     assert kept == {(x, y) for x, y, m, d, o in zip(xs, ys, mirror, has_depth, on_object) if d and o and not m}
     assert info["depth_band"]["kept"] == len(clouds[0.0])  # band 0: everything kept
+    # with masks the tracker computed itself the band is off (design.md#reflection-depth-band)
+    cfg = build_config(overrides={"points.source": "sensor"}).resolved()
+    ctx = FrameContext(lf, cfg)
+    ctx.cache["segment_backend"] = "lf-grabcut"
+    assert len(frame_points(ctx)[0]) == len(clouds[0.0])
