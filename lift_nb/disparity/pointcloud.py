@@ -66,7 +66,7 @@ class PointCloudConfig(ConfigNode):
             than this × the silhouette's extent (the larger side of the mask's bounding box at the
             cloud's median depth): the virtual depths of reflections (lift_nb/disparity/design.md
             #reflection-depth-band); 0: off (the paper). It keeps at least `band_min_keep` of the
-            points.
+            points. The tracker applies it only with the dataset's masks (lift_nb.method.pipeline).
         band_min_keep: the band's floor: the share of the points it keeps at least (the front-most).
         depth_mad_k: stage-1 outlier rule |Z − median| > k·1.4826·MAD.
         sor_neighbours, sor_std_ratio: stage-2 statistical outlier removal (k neighbours; mean
